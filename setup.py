@@ -1,0 +1,42 @@
+"""ament_python / pip packaging for slq_mpc."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'slq_mpc'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(include=[PACKAGE, PACKAGE + '.*']),
+    package_data={PACKAGE: ['core/*.c', 'models/urdf/*.urdf']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+    ],
+    python_requires='>=3.10',
+    install_requires=[
+        'numpy', 'scipy', 'casadi>=3.6', 'pyyaml', 'matplotlib',
+        'pybullet', 'mcap', 'mcap-ros2-support',
+    ],
+    extras_require={
+        # On a real ROS 2 Jazzy install, rclpy and the messages come from /opt/ros.
+        'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces',
+                'ros-jazzy-ament-index-python'],
+        'test': ['pytest', 'pytest-timeout', 'flake8', 'colcon-common-extensions'],
+    },
+    zip_safe=True,
+    maintainer='slq_mpc developers',
+    maintainer_email='slq-mpc@example.com',
+    description='Receding-horizon kinematic planning and control with Constrained SLQ.',
+    license='BSD-3-Clause',
+    entry_points={
+        'console_scripts': [
+            'slq-mpc = slq_mpc.cli:main',
+            'planner = slq_mpc.ros.planner_node:main',
+            'controller = slq_mpc.ros.controller_node:main',
+            'simulator = slq_mpc.ros.simulator_node:main',
+        ],
+    },
+)

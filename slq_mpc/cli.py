@@ -1,0 +1,46 @@
+"""``slq-mpc``: the single command-line entry point.
+
+Each subcommand lives in its own module, imported only when used, with a
+``main(argv: list[str]) -> int`` function.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+from slq_mpc.env import apply_ros_env_defaults
+
+SUBCOMMANDS = {
+    'planner': ('slq_mpc.ros.planner_node', 'outer-loop Constrained SLQ planner node'),
+    'controller': ('slq_mpc.ros.controller_node', 'inner-loop 250 Hz controller node'),
+    'simulator': ('slq_mpc.ros.simulator_node', 'PyBullet IF1 simulator node'),
+    'demo': ('slq_mpc.demo', 'closed-loop experiments A, B, C'),
+    'bench': ('slq_mpc.bench.cli', 'benchmarks: scaling, table1, peers'),
+    'record': ('slq_mpc.bags.record', 'record topics to a rosbag2 MCAP bag'),
+    'replay': ('slq_mpc.bags.replay', 'replay a bag with its original timing'),
+    'regress': ('slq_mpc.bags.regress', 'replay a bag through the planner and compare plans'),
+}
+
+
+def _usage() -> str:
+    lines = ['usage: slq-mpc <command> [args...]', '', 'commands:']
+    lines += [f'  {k:<11} {v[1]}' for k, v in SUBCOMMANDS.items()]
+    return '\n'.join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ('-h', '--help'):
+        print(_usage())
+        return 0
+    cmd, rest = argv[0], argv[1:]
+    if cmd not in SUBCOMMANDS:
+        print(f'slq-mpc: unknown command {cmd!r}\n\n{_usage()}', file=sys.stderr)
+        return 2
+    apply_ros_env_defaults()
+    module = importlib.import_module(SUBCOMMANDS[cmd][0])
+    return int(module.main(rest) or 0)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

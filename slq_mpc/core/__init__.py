@@ -1,0 +1,1 @@
+"""ROS-free solver core: problem definition, Constrained SLQ, policy."""

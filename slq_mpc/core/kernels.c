@@ -1,0 +1,608 @@
+/*
+ * Constrained SLQ hot-path kernels, compiled together with the CasADi-generated
+ * problem functions (slq_f, slq_lq, slq_ev, slq_phi) into one shared library.
+ *
+ * All matrices are row-major. Per node k the arrays are contiguous blocks.
+ * Return codes: >= 0 success (rollout: number of nodes), < 0 error (see SLQ_E_*),
+ * with the failing node / time written to info[0], info[1].
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef double casadi_real;
+typedef long long int casadi_int;
+
+int slq_f(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+int slq_lq(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+int slq_ev(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+int slq_f_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
+int slq_lq_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
+int slq_ev_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
+
+#define SLQ_E_NONFINITE -1
+#define SLQ_E_MAXNODES -2
+#define SLQ_E_RANK -3
+#define SLQ_E_RNOTPD -4
+#define SLQ_E_STEP -5
+
+/* ---------------------------------------------------------------- work areas */
+static casadi_real *g_w = 0;
+static casadi_int *g_iw = 0;
+static size_t g_wsz = 0, g_iwsz = 0;
+
+static void ensure_work(void) {
+    casadi_int a, r, iw, w, iwmax = 0, wmax = 0;
+    slq_f_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
+    slq_lq_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
+    slq_ev_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
+    if ((size_t)wmax + 1 > g_wsz) { free(g_w); g_wsz = wmax + 1; g_w = malloc(g_wsz * sizeof(double)); }
+    if ((size_t)iwmax + 1 > g_iwsz) { free(g_iw); g_iwsz = iwmax + 1; g_iw = malloc(g_iwsz * sizeof(casadi_int)); }
+}
+
+/* ---------------------------------------------------------------- small dense linear algebra */
+/* C[m x n] = A[m x k] * B[k x n] (+= if acc) */
+static void mm(int m, int k, int n, const double *A, const double *B, double *C, int acc) {
+    for (int i = 0; i < m; ++i) {
+        double *ci = C + i * n;
+        if (!acc) memset(ci, 0, sizeof(double) * n);
+        for (int p = 0; p < k; ++p) {
+            double a = A[i * k + p];
+            if (a == 0.0) continue;
+            const double *bp = B + p * n;
+            for (int j = 0; j < n; ++j) ci[j] += a * bp[j];
+        }
+    }
+}
+/* C[m x n] = A^T * B with A [k x m], B [k x n] (+= if acc) */
+static void mtm(int k, int m, int n, const double *A, const double *B, double *C, int acc) {
+    if (!acc) memset(C, 0, sizeof(double) * m * n);
+    for (int p = 0; p < k; ++p) {
+        const double *ap = A + p * m, *bp = B + p * n;
+        for (int i = 0; i < m; ++i) {
+            double a = ap[i];
+            if (a == 0.0) continue;
+            double *ci = C + i * n;
+            for (int j = 0; j < n; ++j) ci[j] += a * bp[j];
+        }
+    }
+}
+/* y[m] = A[m x n] x (+= if acc) */
+static void mv(int m, int n, const double *A, const double *x, double *y, int acc) {
+    for (int i = 0; i < m; ++i) {
+        double s = acc ? y[i] : 0.0;
+        for (int j = 0; j < n; ++j) s += A[i * n + j] * x[j];
+        y[i] = s;
+    }
+}
+/* y[n] = A^T x with A [m x n] (+= if acc) */
+static void mtv(int m, int n, const double *A, const double *x, double *y, int acc) {
+    if (!acc) memset(y, 0, sizeof(double) * n);
+    for (int i = 0; i < m; ++i) {
+        double xi = x[i];
+        if (xi == 0.0) continue;
+        for (int j = 0; j < n; ++j) y[j] += A[i * n + j] * xi;
+    }
+}
+/* In-place Cholesky of SPD M (n x n) -> lower L. Returns 0 or the 1-based failing pivot. */
+static int chol(int n, double *M, double reltol) {
+    double scale = 0.0;
+    for (int i = 0; i < n; ++i) if (fabs(M[i * n + i]) > scale) scale = fabs(M[i * n + i]);
+    if (scale == 0.0) scale = 1.0;
+    for (int j = 0; j < n; ++j) {
+        double d = M[j * n + j];
+        for (int k = 0; k < j; ++k) d -= M[j * n + k] * M[j * n + k];
+        if (!(d > reltol * scale)) return j + 1;
+        d = sqrt(d);
+        M[j * n + j] = d;
+        for (int i = j + 1; i < n; ++i) {
+            double s = M[i * n + j];
+            for (int k = 0; k < j; ++k) s -= M[i * n + k] * M[j * n + k];
+            M[i * n + j] = s / d;
+        }
+        for (int i = 0; i < j; ++i) M[i * n + j] = 0.0;
+    }
+    return 0;
+}
+/* Solve (L L^T) X = B in place, B is n x m (row-major, columns are right-hand sides). */
+static void chol_solve(int n, int m, const double *L, double *B) {
+    for (int c = 0; c < m; ++c) {
+        for (int i = 0; i < n; ++i) {
+            double s = B[i * m + c];
+            for (int k = 0; k < i; ++k) s -= L[i * n + k] * B[k * m + c];
+            B[i * m + c] = s / L[i * n + i];
+        }
+        for (int i = n - 1; i >= 0; --i) {
+            double s = B[i * m + c];
+            for (int k = i + 1; k < n; ++k) s -= L[k * n + i] * B[k * m + c];
+            B[i * m + c] = s / L[i * n + i];
+        }
+    }
+}
+
+/* ---------------------------------------------------------------- dimensions */
+typedef struct { int nx, nu, n1, n2, np; } dims_t;
+
+/* size of one node of slq_lq output */
+static int lq_size(const dims_t *d) {
+    int nx = d->nx, nu = d->nu;
+    return nx * nx + nx * nu + nx + nu + nx * nx + nu * nu + nx * nu
+        + d->n1 * nx + d->n1 * nu + d->n1 + d->n2 * nx + d->n2 + 1;
+}
+/* size of one node of Riccati coefficients */
+int slq_coef_size(int nx, int nu) {
+    return 2 * nx * nx + 3 * nu * nx + nu * nu + 2 * nx + 2 * nu;
+}
+/* offsets inside a coefficient block */
+#define CO_AT 0
+#define CO_QT (nx * nx)
+#define CO_PT (2 * nx * nx)
+#define CO_BT (2 * nx * nx + nu * nx)
+#define CO_CT (2 * nx * nx + 2 * nu * nx)
+#define CO_W (2 * nx * nx + 3 * nu * nx)
+#define CO_QV (2 * nx * nx + 3 * nu * nx + nu * nu)
+#define CO_CE (CO_QV + nx)
+#define CO_R (CO_CE + nx)
+#define CO_ET (CO_R + nu)
+
+/* ---------------------------------------------------------------- policy evaluation */
+typedef struct {
+    int n; const double *t, *uff, *K; int idx;
+} policy_t;
+
+static void policy_eval(policy_t *pol, const dims_t *d, double t, const double *x, double *u) {
+    int nx = d->nx, nu = d->nu, n = pol->n;
+    int i = pol->idx;
+    if (i > n - 2) i = n - 2;
+    if (i < 0) i = 0;
+    while (i > 0 && t < pol->t[i]) --i;
+    while (i < n - 2 && t >= pol->t[i + 1]) ++i;
+    pol->idx = i;
+    double w = (t - pol->t[i]) / (pol->t[i + 1] - pol->t[i]);
+    if (w < 0.0) w = 0.0;
+    if (w > 1.0) w = 1.0;
+    const double *u0 = pol->uff + i * nu, *u1 = u0 + nu;
+    const double *K0 = pol->K + (size_t)i * nu * nx, *K1 = K0 + nu * nx;
+    for (int a = 0; a < nu; ++a) {
+        double s = (1 - w) * u0[a] + w * u1[a];
+        for (int b = 0; b < nx; ++b) s += ((1 - w) * K0[a * nx + b] + w * K1[a * nx + b]) * x[b];
+        u[a] = s;
+    }
+}
+
+static int allfinite(int n, const double *v) {
+    for (int i = 0; i < n; ++i) if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* ---------------------------------------------------------------- Dormand-Prince 5(4) tableau */
+static const double DP_C[7] = {0, 1.0 / 5, 3.0 / 10, 4.0 / 5, 8.0 / 9, 1.0, 1.0};
+static const double DP_A[7][6] = {
+    {0},
+    {1.0 / 5},
+    {3.0 / 40, 9.0 / 40},
+    {44.0 / 45, -56.0 / 15, 32.0 / 9},
+    {19372.0 / 6561, -25360.0 / 2187, 64448.0 / 6561, -212.0 / 729},
+    {9017.0 / 3168, -355.0 / 33, 46732.0 / 5247, 49.0 / 176, -5103.0 / 18656},
+    {35.0 / 384, 0, 500.0 / 1113, 125.0 / 192, -2187.0 / 6784, 11.0 / 84}};
+/* error coefficients b5 - b4 */
+static const double DP_E[7] = {71.0 / 57600, 0, -71.0 / 16695, 71.0 / 1920, -17253.0 / 339200,
+                               22.0 / 525, -1.0 / 40};
+
+typedef void (*rhs_fn)(void *ctx, double t, const double *y, double *dy);
+
+/*
+ * One adaptive DP5 integration from t0 to t1 (t1 > t0) of dimension n with FSAL.
+ * Calls on_step(ctx, t, y) after each accepted step when given. h is the step
+ * guess in/out. Returns 0 or an error code.
+ */
+typedef int (*step_cb)(void *ctx, double t, const double *y);
+
+static int dp5(rhs_fn f, void *ctx, int n, double t0, double t1, double *y, double *h_io,
+               double rtol, double atol, double hmax, double hmin, step_cb cb, double *tfail,
+               int *nsteps, double *ws) {
+    double *k = ws;              /* 7 * n */
+    double *ytmp = ws + 7 * n;   /* n */
+    double *ynew = ytmp + n;     /* n */
+    double t = t0, h = *h_io;
+    if (h > hmax) h = hmax;
+    if (h <= 0) h = fmin(hmax, t1 - t0);
+    f(ctx, t, y, k);
+    int steps = 0;
+    while (t < t1) {
+        int last = 0;
+        if (t + h >= t1 - 1e-12 * fabs(t1)) { h = t1 - t; last = 1; }
+        for (int s = 1; s < 7; ++s) {
+            for (int i = 0; i < n; ++i) {
+                double acc = y[i];
+                for (int j = 0; j < s; ++j) acc += h * DP_A[s][j] * k[j * n + i];
+                ytmp[i] = acc;
+            }
+            f(ctx, t + DP_C[s] * h, ytmp, k + s * n);
+        }
+        /* 5th-order solution is stage 7's input (row 6 of A) */
+        for (int i = 0; i < n; ++i) {
+            double acc = y[i];
+            for (int j = 0; j < 6; ++j) acc += h * DP_A[6][j] * k[j * n + i];
+            ynew[i] = acc;
+        }
+        double err = 0.0;
+        for (int i = 0; i < n; ++i) {
+            double e = 0.0;
+            for (int j = 0; j < 7; ++j) e += DP_E[j] * k[j * n + i];
+            e *= h;
+            double sc = atol + rtol * fmax(fabs(y[i]), fabs(ynew[i]));
+            err += (e / sc) * (e / sc);
+        }
+        err = sqrt(err / (n > 0 ? n : 1));
+        if (!isfinite(err)) { *tfail = t; return SLQ_E_NONFINITE; }
+        if (err <= 1.0 || h <= hmin) {
+            t = last ? t1 : t + h;
+            memcpy(y, ynew, sizeof(double) * n);
+            memcpy(k, k + 6 * n, sizeof(double) * n); /* FSAL */
+            ++steps;
+            if (!allfinite(n, y)) { *tfail = t; return SLQ_E_NONFINITE; }
+            if (cb) { int rc = cb(ctx, t, y); if (rc) { *tfail = t; return rc; } }
+            double fac = err > 0 ? 0.9 * pow(err, -0.2) : 5.0;
+            if (fac > 5.0) fac = 5.0;
+            if (!last) *h_io = h;
+            h *= fac;
+            if (h > hmax) h = hmax;
+        } else {
+            double fac = 0.9 * pow(err, -0.25);
+            if (fac < 0.2) fac = 0.2;
+            h *= fac;
+            if (h < hmin) h = hmin;
+        }
+    }
+    if (nsteps) *nsteps += steps;
+    return 0;
+}
+
+/* ---------------------------------------------------------------- forward rollout */
+typedef struct {
+    dims_t d; policy_t pol; const double *p;
+    double *tout, *xout, *uout; int nout, maxout;
+    double *u; double viol2;
+} roll_ctx;
+
+/* Augmented closed-loop state y = [x, J_run, ISE(g1), ISE(g2)]: the running cost and the
+ * constraint ISEs are integrated with the same error control as the state. */
+static void roll_rhs(void *vc, double t, const double *y, double *dy) {
+    roll_ctx *c = (roll_ctx *)vc;
+    int nx = c->d.nx;
+    double ev[4];
+    policy_eval(&c->pol, &c->d, t, y, c->u);
+    const double *arg[4] = {y, c->u, c->p, 0};
+    double *res[1] = {dy};
+    slq_f(arg, res, g_iw, g_w, 0);
+    const double *arg2[4] = {y, c->u, &t, c->p};
+    double *res2[1] = {ev};
+    slq_ev(arg2, res2, g_iw, g_w, 0);
+    dy[nx] = ev[0]; dy[nx + 1] = ev[1]; dy[nx + 2] = ev[2];
+}
+
+static int roll_cb(void *vc, double t, const double *x) {
+    roll_ctx *c = (roll_ctx *)vc;
+    if (c->nout >= c->maxout) return SLQ_E_MAXNODES;
+    int nx = c->d.nx, nu = c->d.nu;
+    double *u = c->uout + (size_t)c->nout * nu, ev[4];
+    c->tout[c->nout] = t;
+    memcpy(c->xout + (size_t)c->nout * nx, x, sizeof(double) * nx);
+    policy_eval(&c->pol, &c->d, t, x, u);
+    if (!allfinite(nu, u)) return SLQ_E_NONFINITE;
+    const double *arg[4] = {x, u, &t, c->p};
+    double *res[1] = {ev};
+    slq_ev(arg, res, g_iw, g_w, 0);
+    if (ev[3] > c->viol2) c->viol2 = ev[3];
+    c->nout++;
+    return 0;
+}
+
+/*
+ * Closed-loop rollout x' = f(x, u_ff(t) + K(t) x) from (t0, x0) to tf with adaptive DP5.
+ * Accepted steps are the new nodes: tout (maxout), xout (maxout*nx), uout (maxout*nu).
+ * Returns the number of nodes or an error code; info[0] = failing time.
+ */
+int slq_rollout(int nx, int nu, int n1, int n2, int np,
+                int npol, const double *pt, const double *puff, const double *pK,
+                const double *p, double t0, const double *x0, double tf,
+                double rtol, double atol, double hmax, double hmin,
+                int maxout, double *tout, double *xout, double *uout, double *info) {
+    ensure_work();
+    roll_ctx c;
+    c.d.nx = nx; c.d.nu = nu; c.d.n1 = n1; c.d.n2 = n2; c.d.np = np;
+    c.pol.n = npol; c.pol.t = pt; c.pol.uff = puff; c.pol.K = pK; c.pol.idx = 0;
+    c.p = p; c.tout = tout; c.xout = xout; c.uout = uout; c.nout = 0; c.maxout = maxout;
+    c.viol2 = 0.0;
+    int ny = nx + 3;
+    double *ws = malloc(sizeof(double) * (10 * ny + nu + 8));
+    c.u = ws + 9 * ny;
+    double *y = ws + 9 * ny + nu;
+    memcpy(y, x0, sizeof(double) * nx);
+    y[nx] = y[nx + 1] = y[nx + 2] = 0.0;
+    double tfail = t0;
+    int rc = roll_cb(&c, t0, y);
+    double h = hmax;
+    int steps = 0;
+    if (rc == 0)
+        rc = dp5(roll_rhs, &c, ny, t0, tf, y, &h, rtol, atol, hmax, hmin, roll_cb, &tfail,
+                 &steps, ws);
+    info[0] = tfail;
+    info[1] = y[nx]; info[2] = y[nx + 1]; info[3] = y[nx + 2]; info[4] = sqrt(c.viol2);
+    free(ws);
+    if (rc < 0) return rc;
+    return c.nout;
+}
+
+/* ---------------------------------------------------------------- LQ approximation at all nodes */
+int slq_lq_all(int nx, int nu, int n1, int n2, int np, int n, const double *t, const double *x,
+               const double *u, const double *p, double *out, double *info) {
+    ensure_work();
+    dims_t d = {nx, nu, n1, n2, np};
+    int sz = lq_size(&d);
+    for (int k = 0; k < n; ++k) {
+        const double *arg[4] = {x + (size_t)k * nx, u + (size_t)k * nu, t + k, p};
+        double *res[1] = {out + (size_t)k * sz};
+        slq_lq(arg, res, g_iw, g_w, 0);
+        if (!allfinite(sz, out + (size_t)k * sz)) { info[0] = k; return SLQ_E_NONFINITE; }
+    }
+    return 0;
+}
+
+/* Cost / constraint evaluation at all nodes: out[k] = [L, |g1|^2, |g2|^2, limit viol^2]. */
+int slq_eval_all(int nx, int nu, int n1, int n2, int np, int n, const double *t, const double *x,
+                 const double *u, const double *p, double *out) {
+    ensure_work();
+    for (int k = 0; k < n; ++k) {
+        const double *arg[4] = {x + (size_t)k * nx, u + (size_t)k * nu, t + k, p};
+        double *res[1] = {out + (size_t)k * 4};
+        slq_ev(arg, res, g_iw, g_w, 0);
+    }
+    return 0;
+}
+
+/* ---------------------------------------------------------------- constraint projection */
+/*
+ * From the LQ blocks build the Riccati coefficients of the projected problem
+ * (see docs/algorithm.md):  D+ = R^-1 D^T (D R^-1 D^T)^-1,  Ct = D+ C,  et = D+ e,
+ * At = A - B Ct,  Qt = Q + Ct^T R Ct - P Ct - (P Ct)^T + rho F^T F,
+ * qt = q - Ct^T r + rho F^T h,  W = (I - D+ D) R^-1,  ce = Ct^T R et.
+ * Returns 0, SLQ_E_RNOTPD (R not positive definite) or SLQ_E_RANK (D lost row rank);
+ * info[0] = node index, info[1] = failing pivot.
+ */
+int slq_project(int nx, int nu, int n1, int n2, int np, int n, const double *lq, double rho,
+                double rank_tol, double *coef, double *info) {
+    dims_t d = {nx, nu, n1, n2, np};
+    int sz = lq_size(&d), cs = slq_coef_size(nx, nu);
+    int mx = nx > nu ? nx : nu, m1 = n1 > 0 ? n1 : 1;
+    size_t ntmp = (size_t)mx * mx + (size_t)m1 * mx + mx;
+    double *ws = malloc(sizeof(double) * (2 * nu * nu + 2 * nu * m1 + m1 * m1 + ntmp + nu * nx + 8));
+    double *Rc = ws, *Ri = Rc + nu * nu, *RiDt = Ri + nu * nu, *M = RiDt + nu * m1;
+    double *Dd = M + m1 * m1, *tmp = Dd + nu * m1;
+    double *RCt = tmp + ntmp;
+    int rc = 0;
+    for (int k = 0; k < n && rc == 0; ++k) {
+        const double *b = lq + (size_t)k * sz;
+        const double *A = b, *B = A + nx * nx, *q = B + nx * nu, *r = q + nx, *Q = r + nu;
+        const double *R = Q + nx * nx, *P = R + nu * nu, *C = P + nx * nu, *D = C + n1 * nx;
+        const double *e = D + n1 * nu, *F = e + n1, *h = F + n2 * nx;
+        double *co = coef + (size_t)k * cs;
+        double *At = co + CO_AT, *Qt = co + CO_QT, *Pt = co + CO_PT, *Bt = co + CO_BT;
+        double *Ct = co + CO_CT, *W = co + CO_W, *qv = co + CO_QV, *ce = co + CO_CE;
+        double *rv = co + CO_R, *et = co + CO_ET;
+        /* R^-1 */
+        memcpy(Rc, R, sizeof(double) * nu * nu);
+        int piv = chol(nu, Rc, 1e-14);
+        if (piv) { info[0] = k; info[1] = piv; rc = SLQ_E_RNOTPD; break; }
+        memset(Ri, 0, sizeof(double) * nu * nu);
+        for (int i = 0; i < nu; ++i) Ri[i * nu + i] = 1.0;
+        chol_solve(nu, nu, Rc, Ri);
+        memset(Ct, 0, sizeof(double) * nu * nx);
+        memset(et, 0, sizeof(double) * nu);
+        memcpy(W, Ri, sizeof(double) * nu * nu);
+        if (n1 > 0) {
+            /* RiDt = R^-1 D^T (nu x n1) */
+            for (int i = 0; i < nu; ++i)
+                for (int j = 0; j < n1; ++j) {
+                    double s = 0.0;
+                    for (int a = 0; a < nu; ++a) s += Ri[i * nu + a] * D[j * nu + a];
+                    RiDt[i * n1 + j] = s;
+                }
+            mm(n1, nu, n1, D, RiDt, M, 0);
+            piv = chol(n1, M, rank_tol);
+            if (piv) { info[0] = k; info[1] = piv; rc = SLQ_E_RANK; break; }
+            /* Dd = RiDt M^-1  -> solve M Dd^T = RiDt^T */
+            for (int i = 0; i < n1; ++i)
+                for (int j = 0; j < nu; ++j) tmp[i * nu + j] = RiDt[j * n1 + i];
+            chol_solve(n1, nu, M, tmp);
+            for (int i = 0; i < nu; ++i)
+                for (int j = 0; j < n1; ++j) Dd[i * n1 + j] = tmp[j * nu + i];
+            mm(nu, n1, nx, Dd, C, Ct, 0);
+            mv(nu, n1, Dd, e, et, 0);
+            /* W = R^-1 - Dd (R^-1 D^T)^T */
+            for (int i = 0; i < nu; ++i)
+                for (int j = 0; j < nu; ++j) {
+                    double s = 0.0;
+                    for (int a = 0; a < n1; ++a) s += Dd[i * n1 + a] * RiDt[j * n1 + a];
+                    W[i * nu + j] -= s;
+                }
+        }
+        /* At = A - B Ct */
+        memcpy(At, A, sizeof(double) * nx * nx);
+        for (int i = 0; i < nx; ++i)
+            for (int j = 0; j < nx; ++j) {
+                double s = 0.0;
+                for (int a = 0; a < nu; ++a) s += B[i * nu + a] * Ct[a * nx + j];
+                At[i * nx + j] -= s;
+            }
+        /* Qt = Q + Ct^T R Ct - P Ct - (P Ct)^T + rho F^T F */
+        memcpy(Qt, Q, sizeof(double) * nx * nx);
+        if (n1 > 0) {
+            mm(nu, nu, nx, R, Ct, RCt, 0);                 /* R Ct (nu x nx) */
+            mtm(nu, nx, nx, Ct, RCt, Qt, 1);               /* += Ct^T R Ct */
+            mm(nx, nu, nx, P, Ct, tmp, 0);                 /* P Ct (nx x nx) */
+            for (int i = 0; i < nx; ++i)
+                for (int j = 0; j < nx; ++j) Qt[i * nx + j] -= tmp[i * nx + j] + tmp[j * nx + i];
+        }
+        if (n2 > 0 && rho > 0) {
+            for (int i = 0; i < nx; ++i)
+                for (int j = 0; j < nx; ++j) {
+                    double s = 0.0;
+                    for (int a = 0; a < n2; ++a) s += F[a * nx + i] * F[a * nx + j];
+                    Qt[i * nx + j] += rho * s;
+                }
+        }
+        for (int i = 0; i < nx; ++i)   /* symmetrize */
+            for (int j = i + 1; j < nx; ++j) {
+                double s = 0.5 * (Qt[i * nx + j] + Qt[j * nx + i]);
+                Qt[i * nx + j] = Qt[j * nx + i] = s;
+            }
+        /* qt = q - Ct^T r + rho F^T h ; ce = Ct^T R et */
+        memcpy(qv, q, sizeof(double) * nx);
+        memset(ce, 0, sizeof(double) * nx);
+        if (n1 > 0) {
+            for (int j = 0; j < nx; ++j) {
+                double s = 0.0;
+                for (int a = 0; a < nu; ++a) s += Ct[a * nx + j] * r[a];
+                qv[j] -= s;
+            }
+            double *Ret = tmp;
+            mv(nu, nu, R, et, Ret, 0);
+            mtv(nu, nx, Ct, Ret, ce, 0);
+        }
+        if (n2 > 0 && rho > 0)
+            for (int j = 0; j < nx; ++j) {
+                double s = 0.0;
+                for (int a = 0; a < n2; ++a) s += F[a * nx + j] * h[a];
+                qv[j] += rho * s;
+            }
+        /* Pt = P^T (nu x nx), Bt = B^T (nu x nx), r */
+        for (int i = 0; i < nu; ++i)
+            for (int j = 0; j < nx; ++j) { Pt[i * nx + j] = P[j * nu + i]; Bt[i * nx + j] = B[j * nu + i]; }
+        memcpy(rv, r, sizeof(double) * nu);
+        if (!allfinite(cs, co)) { info[0] = k; info[1] = 0; rc = SLQ_E_NONFINITE; }
+    }
+    free(ws);
+    return rc;
+}
+
+/* ---------------------------------------------------------------- backward Riccati sweep */
+typedef struct {
+    int nx, nu, cs;
+    const double *c0, *c1; double ta, tb, tf_ref; /* interval [ta, tb], coefficients at ends */
+    double *cw;  /* interpolated coefficients */
+    double *G, *WG, *v1, *v2;
+} ric_ctx;
+
+/* y = [S (nx*nx), s (nx), se (nx)], integrated in tau = -t, so dy/dtau = -dy/dt. */
+static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
+    ric_ctx *c = (ric_ctx *)vc;
+    int nx = c->nx, nu = c->nu, cs = c->cs;
+    double t = -tau;
+    double w = (t - c->ta) / (c->tb - c->ta);
+    if (w < 0) w = 0;
+    if (w > 1) w = 1;
+    for (int i = 0; i < cs; ++i) c->cw[i] = (1 - w) * c->c0[i] + w * c->c1[i];
+    const double *co = c->cw;
+    const double *At = co + CO_AT, *Qt = co + CO_QT, *Pt = co + CO_PT, *Bt = co + CO_BT;
+    const double *W = co + CO_W, *qv = co + CO_QV, *ce = co + CO_CE, *rv = co + CO_R;
+    const double *et = co + CO_ET;
+    const double *S = y, *s = y + nx * nx, *se = s + nx;
+    double *dS = dy, *ds = dy + nx * nx, *dse = ds + nx;
+    double *G = c->G, *WG = c->WG, *v1 = c->v1, *v2 = c->v2;
+    /* G = Pt + Bt S (nu x nx) */
+    memcpy(G, Pt, sizeof(double) * nu * nx);
+    mm(nu, nx, nx, Bt, S, G, 1);
+    mm(nu, nu, nx, W, G, WG, 0);
+    /* dS = Qt + At^T S + S At - G^T W G */
+    memcpy(dS, Qt, sizeof(double) * nx * nx);
+    mtm(nx, nx, nx, At, S, dS, 1);
+    mm(nx, nx, nx, S, At, dS, 1);
+    for (int p = 0; p < nu; ++p)
+        for (int i = 0; i < nx; ++i) {
+            double g = G[p * nx + i];
+            if (g == 0.0) continue;
+            for (int j = 0; j < nx; ++j) dS[i * nx + j] -= g * WG[p * nx + j];
+        }
+    /* ds = qt + At^T s - G^T W (r + Bt s) */
+    memcpy(v1, rv, sizeof(double) * nu);
+    mv(nu, nx, Bt, s, v1, 1);
+    mv(nu, nu, W, v1, v2, 0);
+    memcpy(ds, qv, sizeof(double) * nx);
+    mtv(nx, nx, At, s, ds, 1);
+    for (int p = 0; p < nu; ++p) for (int j = 0; j < nx; ++j) ds[j] -= G[p * nx + j] * v2[p];
+    /* dse = At^T se - G^T W Bt se + ce - G^T et */
+    mv(nu, nx, Bt, se, v1, 0);
+    mv(nu, nu, W, v1, v2, 0);
+    memcpy(dse, ce, sizeof(double) * nx);
+    mtv(nx, nx, At, se, dse, 1);
+    for (int p = 0; p < nu; ++p)
+        for (int j = 0; j < nx; ++j) dse[j] -= G[p * nx + j] * (v2[p] + et[p]);
+}
+
+/*
+ * Integrate the Riccati-like equations backward from tf (S = Qf, s = qf, se = 0) over the
+ * nodes t[0..n-1], adaptively within each interval, and compute the controller at each node:
+ *   L = -W G - Ct,  l = -W (r + Bt s),  le = -W Bt se - et,  G = Pt + Bt S.
+ * Outputs S (n*nx*nx), Lk (n*nu*nx), lk (n*nu), lek (n*nu). info[0] = failing node,
+ * info[1] = total steps.
+ */
+int slq_riccati(int nx, int nu, int n, const double *t, const double *coef, const double *Qf,
+                const double *qf, double rtol, double atol, double hmax,
+                double *Sout, double *Lk, double *lk, double *lek, double *info) {
+    int cs = slq_coef_size(nx, nu);
+    int ny = nx * nx + 2 * nx;
+    double *buf = malloc(sizeof(double) * (ny * 10 + cs + 4 * nu * nx + 4 * nu + 8));
+    double *y = buf, *ws = y + ny;
+    ric_ctx c;
+    c.nx = nx; c.nu = nu; c.cs = cs;
+    c.cw = ws + 9 * ny;
+    c.G = c.cw + cs; c.WG = c.G + nu * nx; c.v1 = c.WG + nu * nx; c.v2 = c.v1 + nu;
+    memcpy(y, Qf, sizeof(double) * nx * nx);
+    memcpy(y + nx * nx, qf, sizeof(double) * nx);
+    memset(y + nx * nx + nx, 0, sizeof(double) * nx);
+    int rc = 0, steps = 0;
+    double h = hmax, tfail = 0;
+    for (int k = n - 1; k >= 0; --k) {
+        if (k < n - 1) {
+            c.c0 = coef + (size_t)k * cs; c.c1 = coef + (size_t)(k + 1) * cs;
+            c.ta = t[k]; c.tb = t[k + 1];
+            double hk = fmin(h, t[k + 1] - t[k]);
+            rc = dp5(ric_rhs, &c, ny, -t[k + 1], -t[k], y, &hk, rtol, atol, hmax,
+                     1e-9 * (t[n - 1] - t[0]), 0, &tfail, &steps, ws);
+            if (hk > 0) h = hk;
+            if (rc) { info[0] = k; break; }
+            /* symmetrize S */
+            for (int i = 0; i < nx; ++i)
+                for (int j = i + 1; j < nx; ++j) {
+                    double s = 0.5 * (y[i * nx + j] + y[j * nx + i]);
+                    y[i * nx + j] = y[j * nx + i] = s;
+                }
+        }
+        memcpy(Sout + (size_t)k * nx * nx, y, sizeof(double) * nx * nx);
+        /* controller at node k */
+        const double *co = coef + (size_t)k * cs;
+        const double *Pt = co + CO_PT, *Bt = co + CO_BT, *Ct = co + CO_CT, *W = co + CO_W;
+        const double *rv = co + CO_R, *et = co + CO_ET;
+        const double *S = y, *s = y + nx * nx, *se = s + nx;
+        double *G = c.G, *L = Lk + (size_t)k * nu * nx, *v1 = c.v1;
+        memcpy(G, Pt, sizeof(double) * nu * nx);
+        mm(nu, nx, nx, Bt, S, G, 1);
+        mm(nu, nu, nx, W, G, L, 0);
+        for (int i = 0; i < nu * nx; ++i) L[i] = -L[i] - Ct[i];
+        memcpy(v1, rv, sizeof(double) * nu);
+        mv(nu, nx, Bt, s, v1, 1);
+        mv(nu, nu, W, v1, lk + (size_t)k * nu, 0);
+        mv(nu, nx, Bt, se, v1, 0);
+        mv(nu, nu, W, v1, lek + (size_t)k * nu, 0);
+        for (int i = 0; i < nu; ++i) {
+            lk[(size_t)k * nu + i] = -lk[(size_t)k * nu + i];
+            lek[(size_t)k * nu + i] = -lek[(size_t)k * nu + i] - et[i];
+        }
+        if (!allfinite(nu * nx, L)) { rc = SLQ_E_NONFINITE; info[0] = k; break; }
+    }
+    info[1] = steps;
+    free(buf);
+    return rc;
+}

@@ -1,0 +1,125 @@
+"""Time-varying affine feedback policy u = u_ff(t) + K(t) x (eq. 1), ROS-free.
+
+Arrays are stored per node, with linear interpolation between nodes (Sec. II-C)
+and the end values held outside ``[times[0], times[-1]]``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from slq_mpc.core.errors import PolicyError
+
+
+@dataclass(frozen=True)
+class Policy:
+    """A feedback-feedforward plan.
+
+    times: (N,) strictly increasing node times [s] (absolute, same clock as the plan stamp)
+    x_nom: (N, nx) nominal state;  u_nom: (N, nu) nominal input
+    u_ff:  (N, nu) feedforward;    K: (N, nu, nx) feedback gain
+    """
+
+    times: np.ndarray
+    x_nom: np.ndarray
+    u_nom: np.ndarray
+    u_ff: np.ndarray
+    K: np.ndarray
+
+    def __post_init__(self):
+        t = np.asarray(self.times, float)
+        n = t.shape[0] if t.ndim == 1 else -1
+        if t.ndim != 1 or n < 2:
+            raise PolicyError(f'times must be 1-D with >= 2 nodes, got shape {t.shape}')
+        x, u, uff, K = (np.asarray(a, float) for a in (self.x_nom, self.u_nom, self.u_ff, self.K))
+        if x.ndim != 2 or x.shape[0] != n:
+            raise PolicyError(f'x_nom must be (N={n}, nx), got {x.shape}')
+        nx = x.shape[1]
+        if u.ndim != 2 or u.shape[0] != n:
+            raise PolicyError(f'u_nom must be (N={n}, nu), got {u.shape}')
+        nu = u.shape[1]
+        if uff.shape != (n, nu):
+            raise PolicyError(f'u_ff must be ({n}, {nu}), got {uff.shape}')
+        if K.shape != (n, nu, nx):
+            raise PolicyError(f'K must be ({n}, {nu}, {nx}), got {K.shape}')
+        for name, a in (('times', t), ('x_nom', x), ('u_nom', u), ('u_ff', uff), ('K', K)):
+            if not np.all(np.isfinite(a)):
+                raise PolicyError(f'{name} contains NaN/Inf')
+        if np.any(np.diff(t) <= 0):
+            raise PolicyError('times must be strictly increasing')
+        for name, a in (('times', t), ('x_nom', x), ('u_nom', u), ('u_ff', uff), ('K', K)):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def nx(self) -> int:
+        return self.x_nom.shape[1]
+
+    @property
+    def nu(self) -> int:
+        return self.u_nom.shape[1]
+
+    @property
+    def t_start(self) -> float:
+        return float(self.times[0])
+
+    @property
+    def t_end(self) -> float:
+        return float(self.times[-1])
+
+    def _locate(self, t: float) -> tuple[int, float]:
+        """Index i and weight w with value = (1-w)*a[i] + w*a[i+1]; clamped at the ends."""
+        ts = self.times
+        if t <= ts[0]:
+            return 0, 0.0
+        if t >= ts[-1]:
+            return len(ts) - 2, 1.0
+        i = int(np.searchsorted(ts, t, side='right')) - 1
+        return i, (t - ts[i]) / (ts[i + 1] - ts[i])
+
+    def gains(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Interpolated (u_ff(t) (nu,), K(t) (nu, nx))."""
+        i, w = self._locate(float(t))
+        uff = (1 - w) * self.u_ff[i] + w * self.u_ff[i + 1]
+        K = (1 - w) * self.K[i] + w * self.K[i + 1]
+        return uff, K
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """u = u_ff(t) + K(t) x, linear interpolation between nodes."""
+        uff, K = self.gains(t)
+        return uff + K @ np.asarray(x, float)
+
+    def nominal(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Interpolated nominal (x(t), u(t))."""
+        i, w = self._locate(float(t))
+        return ((1 - w) * self.x_nom[i] + w * self.x_nom[i + 1],
+                (1 - w) * self.u_nom[i] + w * self.u_nom[i + 1])
+
+    def shifted(self, t0: float, t_end: float) -> 'Policy':
+        """This policy restricted/extended to ``[t0, t_end]`` for a warm start.
+
+        Nodes inside the window are kept, the window ends are added by
+        interpolation (held values beyond the old horizon).
+        """
+        if not t_end > t0:
+            raise PolicyError(f'shift window is empty: t0={t0}, t_end={t_end}')
+        inner = (self.times > t0) & (self.times < t_end)
+        ts = np.concatenate([[t0], self.times[inner], [t_end]])
+        idx = np.clip(np.searchsorted(self.times, ts, side='right') - 1, 0, len(self.times) - 2)
+        w = np.clip((ts - self.times[idx]) / (self.times[idx + 1] - self.times[idx]), 0.0, 1.0)
+
+        def lerp(a):
+            wb = w.reshape((-1,) + (1,) * (a.ndim - 1))
+            return (1 - wb) * a[idx] + wb * a[idx + 1]
+
+        return Policy(ts, lerp(self.x_nom), lerp(self.u_nom), lerp(self.u_ff), lerp(self.K))
+
+    @staticmethod
+    def zero(t0: float, t_end: float, x0: np.ndarray, nu: int) -> 'Policy':
+        """The stabilising initial policy of kinematic planning: u = 0 (Sec. II-B)."""
+        x0 = np.asarray(x0, float).reshape(-1)
+        nx = x0.size
+        ts = np.array([t0, t_end], float)
+        return Policy(ts, np.tile(x0, (2, 1)), np.zeros((2, nu)), np.zeros((2, nu)),
+                      np.zeros((2, nu, nx)))

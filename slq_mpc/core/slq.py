@@ -1,0 +1,305 @@
+"""Constrained SLQ (Sec. II, Algorithm 1), continuous time, ROS-free.
+
+Each iteration: adaptive closed-loop rollout -> LQ approximation at the nodes ->
+projection of the state-input constraints (R-weighted pseudo-inverse) and
+penalty of the state-only constraints -> adaptive backward Riccati sweep ->
+controller update -> line search over (alpha, alpha_e) on a merit function.
+The equations, derived from the KKT conditions of the LQ subproblem, are in
+docs/algorithm.md. The hot path runs in compiled code (see codegen.py).
+"""
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from slq_mpc.core.codegen import E_RANK, E_RNOTPD, CompiledProblem, Trajectory
+from slq_mpc.core.errors import NumericalError, ProblemDefinitionError
+from slq_mpc.core.policy import Policy
+from slq_mpc.core.problem import OcpProblem
+
+
+class Status(enum.Enum):
+    """How a solve ended."""
+
+    CONVERGED = 'converged'
+    MAX_ITERATIONS = 'max_iterations'          # best policy returned, not converged
+    LINE_SEARCH_FAILED = 'line_search_failed'  # no step decreased the merit
+    RANK_DEFICIENT = 'rank_deficient'          # D(t) lost full row rank
+    NUMERICAL_ERROR = 'numerical_error'        # NaN/Inf in a pass
+
+
+@dataclass(frozen=True)
+class SlqSettings:
+    """Solver settings (config/solver.yaml). Times in s."""
+
+    max_iterations: int = 20            #: iteration limit
+    cost_tol: float = 1e-4              #: converged if |dJ| <= cost_tol * max(1, |J|) ...
+    ise_tol: float = 1e-6               #: ... and both constraint ISEs <= ise_tol
+    update_tol: float = 1e-6            #: ... or the LQ step max|l| + |l_e| is below this
+    rtol_forward: float = 1e-6          #: forward pass relative tolerance
+    atol_forward: float = 1e-6          #: forward pass absolute tolerance
+    rtol_backward: float = 1e-6         #: Riccati sweep relative tolerance
+    atol_backward: float = 1e-6         #: Riccati sweep absolute tolerance
+    max_step_s: float = 0.1             #: largest integrator step (node spacing bound) [s]
+    min_step_s: float = 1e-7            #: smallest forward step [s]
+    max_nodes: int = 20000              #: node buffer size
+    alpha_min: float = 1.0 / 64         #: smallest line-search step
+    alpha_contraction: float = 0.5      #: backtracking factor
+    penalty_initial: float = 100.0      #: rho_0 of the state-only constraint penalty
+    penalty_growth: float = 10.0        #: rho_{k+1} = min(growth * rho_k, rho_max) while ISE2 > tol
+    penalty_max: float = 1e5            #: rho_max
+    merit_g1_weight: float = 1e3        #: mu: merit = J + rho/2 ISE(g2) + mu/2 ISE(g1)
+    rank_tol: float = 1e-10             #: relative pivot tolerance of D R^-1 D^T
+
+    @staticmethod
+    def from_dict(d: dict) -> 'SlqSettings':
+        """Build from a mapping; unknown keys are an error."""
+        names = {f.name: f.type for f in fields(SlqSettings)}
+        unknown = set(d) - set(names)
+        if unknown:
+            raise ProblemDefinitionError(f'unknown solver settings: {sorted(unknown)}')
+        kw = {}
+        for k, v in d.items():
+            default = getattr(SlqSettings, k)
+            kw[k] = type(default)(v)
+        return SlqSettings(**kw)
+
+    @staticmethod
+    def from_config(name: str = 'solver', section: str | None = None) -> 'SlqSettings':
+        """Load ``config/<name>.yaml`` (optionally one named section of it)."""
+        from slq_mpc.config import load_yaml
+        d = load_yaml(name)
+        if section is not None:
+            d = d[section]
+        return SlqSettings.from_dict(d)
+
+    def replace(self, **kw) -> 'SlqSettings':
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d.update(kw)
+        return SlqSettings(**d)
+
+
+@dataclass(frozen=True)
+class IterationStats:
+    """Statistics of one SLQ iteration (after its line search)."""
+
+    iteration: int
+    cost: float            #: J of the accepted trajectory (without penalties)
+    merit: float           #: line-search merit
+    ise_g1: float          #: integral of |g1|^2 dt
+    ise_g2: float          #: integral of |g2|^2 dt
+    limit_violation: float  #: max |soft-limit violation| over nodes
+    alpha: float
+    alpha_e: float
+    penalty: float         #: rho used in this iteration
+    nodes: int             #: nodes of the forward pass (LQ grid)
+    riccati_steps: int     #: accepted steps of the backward sweep
+    wall_s: float          #: wall time of this iteration
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """A solve's policy, how it ended, and per-iteration statistics."""
+
+    policy: Policy
+    status: Status
+    reason: str
+    iterations: list = field(default_factory=list)
+    cost: float = float('nan')
+    ise_g1: float = float('nan')
+    ise_g2: float = float('nan')
+    wall_time_s: float = 0.0
+
+    @property
+    def converged(self) -> bool:
+        return self.status is Status.CONVERGED
+
+    @property
+    def n_iterations(self) -> int:
+        return len(self.iterations)
+
+
+@dataclass
+class _Eval:
+    traj: Trajectory
+    cost: float
+    ise1: float
+    ise2: float
+    viol: float
+
+    def merit(self, rho: float, mu: float) -> float:
+        return self.cost + 0.5 * rho * self.ise2 + 0.5 * mu * self.ise1
+
+
+class SlqSolver:
+    """Constrained SLQ for one :class:`OcpProblem`; build once, solve many times."""
+
+    def __init__(self, problem: OcpProblem, settings: SlqSettings | None = None):
+        self.problem = problem
+        self.settings = settings or SlqSettings()
+        self.compiled = CompiledProblem(problem, self.settings.max_nodes)
+
+    # ------------------------------------------------------------------ passes
+    def _rollout(self, pol_t, uff, K, p, t0, x0, tf) -> Trajectory:
+        s = self.settings
+        return self.compiled.rollout(pol_t, uff, K, p, t0, x0, tf, s.rtol_forward,
+                                     s.atol_forward, s.max_step_s, s.min_step_s)
+
+    def _evaluate(self, traj: Trajectory, p) -> _Eval:
+        phi, _, _ = self.compiled.terminal(traj.x[-1], p)
+        cost = traj.running_cost + phi
+        if not np.isfinite(cost):
+            raise NumericalError('NaN/Inf in the cost of the forward pass')
+        return _Eval(traj, cost, traj.ise_g1, traj.ise_g2, traj.max_violation)
+
+    def _rank_reason(self, lq: np.ndarray, traj: Trajectory, k: int, what: int) -> str:
+        pr = self.problem
+        nx, nu, n1 = pr.nx, pr.nu, pr.n1
+        off = 2 * nx * nx + 2 * nx * nu + nx + nu + nu * nu + n1 * nx
+        if what == E_RNOTPD:
+            return (f'R(t) = d2L/du2 is not positive definite at node {k} (t = {traj.t[k]:.4f} s); '
+                    'the running cost must penalise every input')
+        D = lq[k, off:off + n1 * nu].reshape(n1, nu)
+        sv = np.linalg.svd(D, compute_uv=False)
+        return (f'D(t) = dg1/du lost full row rank at node {k} (t = {traj.t[k]:.4f} s, '
+                f'x = {np.array2string(traj.x[k], precision=3)}): singular values '
+                f'{np.array2string(sv, precision=3)}; the state-input constraints are dependent '
+                'there (e.g. a kinematic singularity of the constrained point)')
+
+    def _lq_step(self, ev: _Eval, p, rho: float):
+        """LQ approximation, projection and Riccati sweep around ev.traj."""
+        s, cp, traj = self.settings, self.compiled, ev.traj
+        lq = cp.lq(traj, p)
+        coef, rc, k = cp.project(lq, rho, s.rank_tol)
+        if rc in (E_RANK, E_RNOTPD):
+            return None, self._rank_reason(lq, traj, k, rc)
+        if rc < 0:
+            raise NumericalError(f'NaN/Inf in the constraint projection at node {k} '
+                                 f'(t = {traj.t[k]:.4f} s)')
+        _, g, H = cp.terminal(traj.x[-1], p)
+        _, L, l_ff, l_e, rc, k, steps = cp.riccati(traj.t, coef, H, g, s.rtol_backward,
+                                                   s.atol_backward, s.max_step_s)
+        if rc < 0:
+            raise NumericalError(f'NaN/Inf in the backward (Riccati) pass at node {k} '
+                                 f'(t = {traj.t[k]:.4f} s)')
+        return (L, l_ff, l_e, steps), ''
+
+    @staticmethod
+    def _controller(traj: Trajectory, L, l_ff, l_e, alpha, alpha_e):
+        """u_ff = u_bar + alpha l + alpha_e l_e - L x_bar;  K = L."""
+        uff = traj.u + alpha * l_ff + alpha_e * l_e - np.einsum('kij,kj->ki', L, traj.x)
+        return uff
+
+    def _policy(self, traj_lq: Trajectory, uff, K, ev: _Eval) -> Policy:
+        """Policy on the LQ grid with the nominal of the accepted rollout."""
+        tr = ev.traj
+        t = traj_lq.t
+        x_nom = np.column_stack([np.interp(t, tr.t, tr.x[:, i]) for i in range(tr.x.shape[1])])
+        u_nom = uff + np.einsum('kij,kj->ki', K, x_nom)
+        return Policy(t, x_nom, u_nom, uff, K)
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, x0, t0: float, horizon_s: float, p=None,
+              init_policy: Policy | None = None) -> SolveResult:
+        """Solve from state ``x0`` at time ``t0`` [s] over ``[t0, t0 + horizon_s]``.
+
+        ``init_policy`` (e.g. the previous plan) warm-starts the solve; it is
+        shifted to the new window. Without it the zero policy u = 0 is used.
+        """
+        wall0 = time.perf_counter()
+        pr, s = self.problem, self.settings
+        x0 = np.asarray(x0, float).reshape(-1)
+        if x0.shape != (pr.nx,):
+            raise ProblemDefinitionError(f'x0 has length {x0.size}, problem {pr.name!r} '
+                                         f'has nx = {pr.nx}')
+        if not np.all(np.isfinite(x0)):
+            raise ProblemDefinitionError(f'x0 contains NaN/Inf: {x0}')
+        if not (np.isfinite(t0) and np.isfinite(horizon_s) and horizon_s > 0):
+            raise ProblemDefinitionError(f'bad time window t0={t0}, horizon_s={horizon_s}')
+        p = pr.check_p(p)
+        tf = t0 + horizon_s
+        if init_policy is not None:
+            if (init_policy.nx, init_policy.nu) != (pr.nx, pr.nu):
+                raise ProblemDefinitionError(
+                    f'init_policy has (nx, nu) = ({init_policy.nx}, {init_policy.nu}), '
+                    f'problem has ({pr.nx}, {pr.nu})')
+            pol = init_policy.shifted(t0, tf)
+        else:
+            pol = Policy.zero(t0, tf, x0, pr.nu)
+        stats: list[IterationStats] = []
+        rho = s.penalty_initial
+        try:
+            cur = self._evaluate(self._rollout(pol.times, pol.u_ff, pol.K, p, t0, x0, tf), p)
+        except NumericalError as exc:
+            return SolveResult(pol, Status.NUMERICAL_ERROR, f'initial rollout: {exc}',
+                               stats, wall_time_s=time.perf_counter() - wall0)
+        best_pol = pol
+        status, reason = Status.MAX_ITERATIONS, f'no convergence in {s.max_iterations} iterations'
+        for it in range(1, s.max_iterations + 1):
+            it0 = time.perf_counter()
+            try:
+                step, why = self._lq_step(cur, p, rho)
+                if step is None:
+                    status, reason = Status.RANK_DEFICIENT, why
+                    break
+                L, l_ff, l_e, ric_steps = step
+                update = float(np.max(np.abs(l_ff)) + np.max(np.abs(l_e)))
+                if update < s.update_tol and self._feasible(cur):
+                    # The LQ model predicts no change: converged at the current nominal;
+                    # keep the feedback of this last LQ step.
+                    uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
+                    best_pol = self._policy(cur.traj, uff, L, cur)
+                    status, reason = Status.CONVERGED, 'LQ step below update_tol'
+                    break
+                acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf)
+            except NumericalError as exc:
+                status, reason = Status.NUMERICAL_ERROR, f'iteration {it}: {exc}'
+                break
+            if acc is None:
+                uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
+                best_pol = self._policy(cur.traj, uff, L, cur)
+                if self._feasible(cur):
+                    status, reason = Status.CONVERGED, 'no further decrease of the merit'
+                else:
+                    status, reason = (Status.LINE_SEARCH_FAILED,
+                                      f'iteration {it}: no step size decreased the merit')
+                break
+            new, alpha, alpha_e, uff = acc
+            best_pol = self._policy(cur.traj, uff, L, new)
+            stats.append(IterationStats(it, new.cost, new.merit(rho, s.merit_g1_weight),
+                                        new.ise1, new.ise2, new.viol, alpha, alpha_e, rho,
+                                        len(cur.traj.t), ric_steps, time.perf_counter() - it0))
+            dJ = abs(new.cost - cur.cost)
+            cur = new
+            if dJ <= s.cost_tol * max(1.0, abs(new.cost)) and self._feasible(new):
+                status, reason = Status.CONVERGED, 'relative cost change below cost_tol'
+                break
+            if new.ise2 > s.ise_tol:
+                rho = min(rho * s.penalty_growth, s.penalty_max)
+        return SolveResult(best_pol, status, reason, stats, cur.cost, cur.ise1, cur.ise2,
+                           time.perf_counter() - wall0)
+
+    def _feasible(self, ev: _Eval) -> bool:
+        return ev.ise1 <= self.settings.ise_tol and ev.ise2 <= self.settings.ise_tol
+
+    def _line_search(self, cur: _Eval, L, l_ff, l_e, p, rho, t0, x0, tf):
+        """Backtracking on alpha with alpha_e = 1, then on both; first merit decrease wins."""
+        s = self.settings
+        mu = s.merit_g1_weight
+        m0 = cur.merit(rho, mu)
+        for joint in (False, True):
+            alpha = 1.0
+            while alpha >= s.alpha_min - 1e-15:
+                alpha_e = alpha if joint else 1.0
+                uff = self._controller(cur.traj, L, l_ff, l_e, alpha, alpha_e)
+                try:
+                    cand = self._evaluate(self._rollout(cur.traj.t, uff, L, p, t0, x0, tf), p)
+                except NumericalError:
+                    cand = None
+                if cand is not None and cand.merit(rho, mu) < m0 - 1e-12 * max(1.0, abs(m0)):
+                    return cand, alpha, alpha_e, uff
+                alpha *= s.alpha_contraction
+        return None

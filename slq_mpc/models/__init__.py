@@ -1,0 +1,1 @@
+"""slq_mpc.models"""
