@@ -46,7 +46,7 @@ def lq_expressions(prob: OcpProblem) -> ca.SX:
     Blocks: A, B, q, r, Q, R, P, C, D, e, F, h, L (see kernels.c ``slq_project``).
     """
     s = prob.sym
-    x, u, t, p = s['x'], s['u'], s['t'], s['p']
+    x, u = s['x'], s['u']
     f, L, g1, g2 = s['f'], s['L'], s['g1'], s['g2']
     A, B = ca.jacobian(f, x), ca.jacobian(f, u)
     z = ca.vertcat(x, u)
@@ -212,7 +212,10 @@ class CompiledProblem:
         return coef, rc, int(self._info[0])
 
     def riccati(self, t, coef, Qf, qf, rtol, atol, hmax):
-        """Backward sweep; returns (S (N,nx,nx), L (N,nu,nx), l (N,nu), le (N,nu), rc, node, steps)."""
+        """Backward sweep.
+
+        Returns (S (N,nx,nx), L (N,nu,nx), l (N,nu), le (N,nu), rc, failing node, steps).
+        """
         nx, nu = self.prob.nx, self.prob.nu
         n = len(t)
         S = np.empty((n, nx, nx))

@@ -36,9 +36,9 @@ class SlqSettings:
     """Solver settings (config/solver.yaml). Times in s."""
 
     max_iterations: int = 20            #: iteration limit
-    cost_tol: float = 1e-4              #: converged if |dJ| <= cost_tol * max(1, |J|) ...
-    ise_tol: float = 1e-6               #: ... and both constraint ISEs <= ise_tol
-    update_tol: float = 1e-6            #: ... or the LQ step max|l| + |l_e| is below this
+    cost_tol: float = 1e-4              #: converged if the actual or LQ-predicted cost
+    #: decrease is <= cost_tol * max(1, |J|) and both constraint ISEs are <= ise_tol
+    ise_tol: float = 1e-6
     rtol_forward: float = 1e-6          #: forward pass relative tolerance
     atol_forward: float = 1e-6          #: forward pass absolute tolerance
     rtol_backward: float = 1e-6         #: Riccati sweep relative tolerance
@@ -49,7 +49,7 @@ class SlqSettings:
     alpha_min: float = 1.0 / 64         #: smallest line-search step
     alpha_contraction: float = 0.5      #: backtracking factor
     penalty_initial: float = 100.0      #: rho_0 of the state-only constraint penalty
-    penalty_growth: float = 10.0        #: rho_{k+1} = min(growth * rho_k, rho_max) while ISE2 > tol
+    penalty_growth: float = 10.0        #: rho_{k+1} = min(growth rho_k, rho_max) while ISE2 > tol
     penalty_max: float = 1e5            #: rho_max
     merit_g1_weight: float = 1e3        #: mu: merit = J + rho/2 ISE(g2) + mu/2 ISE(g1)
     rank_tol: float = 1e-10             #: relative pivot tolerance of D R^-1 D^T
@@ -185,7 +185,14 @@ class SlqSolver:
         if rc < 0:
             raise NumericalError(f'NaN/Inf in the backward (Riccati) pass at node {k} '
                                  f'(t = {traj.t[k]:.4f} s)')
-        return (L, l_ff, l_e, steps), ''
+        # LQ-model cost decrease of the step alpha = 1: -1/2 int l' R l dt (docs/algorithm.md)
+        pr = self.problem
+        nx, nu = pr.nx, pr.nu
+        o = 2 * nx * nx + nx * nu + nx + nu
+        R = lq[:, o:o + nu * nu].reshape(-1, nu, nu)
+        lRl = np.einsum('ki,kij,kj->k', l_ff, R, l_ff)
+        predicted = 0.5 * float(np.sum(0.5 * (lRl[1:] + lRl[:-1]) * np.diff(traj.t)))
+        return (L, l_ff, l_e, steps, predicted), ''
 
     @staticmethod
     def _controller(traj: Trajectory, L, l_ff, l_e, alpha, alpha_e):
@@ -245,14 +252,13 @@ class SlqSolver:
                 if step is None:
                     status, reason = Status.RANK_DEFICIENT, why
                     break
-                L, l_ff, l_e, ric_steps = step
-                update = float(np.max(np.abs(l_ff)) + np.max(np.abs(l_e)))
-                if update < s.update_tol and self._feasible(cur):
-                    # The LQ model predicts no change: converged at the current nominal;
-                    # keep the feedback of this last LQ step.
+                L, l_ff, l_e, ric_steps, predicted = step
+                if predicted <= s.cost_tol * max(1.0, abs(cur.cost)) and self._feasible(cur):
+                    # The LQ model predicts no further decrease: converged at the current
+                    # nominal; keep the feedback gains of this last LQ step.
                     uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
                     best_pol = self._policy(cur.traj, uff, L, cur)
-                    status, reason = Status.CONVERGED, 'LQ step below update_tol'
+                    status, reason = Status.CONVERGED, 'predicted cost decrease below cost_tol'
                     break
                 acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf)
             except NumericalError as exc:

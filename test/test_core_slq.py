@@ -1,0 +1,286 @@
+"""Constrained SLQ against independent references (Riccati/CARE, fine-grid NLP, KKT)."""
+import ast
+import pathlib
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.integrate import solve_ivp
+
+from slq_mpc.bench.transcription import solve_nlp
+from slq_mpc.core.errors import PolicyError, ProblemDefinitionError
+from slq_mpc.core.policy import Policy
+from slq_mpc.core.problem import OcpProblem
+from slq_mpc.core.slq import SlqSettings, SlqSolver, Status
+
+TIGHT = SlqSettings(rtol_forward=1e-9, atol_forward=1e-9, rtol_backward=1e-10,
+                    atol_backward=1e-10)
+
+
+def _syms(nx, nu, np_=0):
+    return ca.SX.sym('x', nx), ca.SX.sym('u', nu), ca.SX.sym('t'), ca.SX.sym('p', np_)
+
+
+def lq_problem(name='lq2'):
+    x, u, t, p = _syms(2, 1)
+    A = np.array([[0, 1], [-0.5, -0.1]])
+    B = np.array([[0], [1.]])
+    Q, R, Qf = np.diag([1, 0.5]), np.array([[0.2]]), np.diag([5, 1.])
+    prob = OcpProblem.from_expressions(name, x, u, t, p, ca.mtimes(A, x) + ca.mtimes(B, u),
+                                       0.5 * ca.bilin(Q, x, x) + 0.5 * ca.bilin(R, u, u),
+                                       0.5 * ca.bilin(Qf, x, x))
+    return prob, (A, B, Q, R, Qf)
+
+
+def unicycle_problem(d=0.1):
+    """Two-wheel base of Sec. IV-A: x = [x, y, theta], u = xdot, CoR offset d."""
+    x, u, t, p = _syms(3, 3, 3)
+    g1 = u[1] * ca.cos(x[2]) - u[0] * ca.sin(x[2]) - u[2] * d
+    e = x - p
+    return OcpProblem.from_expressions('unicycle', x, u, t, p, u, ca.sumsqr(u),
+                                       30 * ca.sumsqr(e), g1=g1, p_default=[1, 0.5, 0.3])
+
+
+def test_unconstrained_lq_one_iteration_matches_riccati_ode():
+    prob, (A, B, Q, R, Qf) = lq_problem()
+    T = 4.0
+    res = SlqSolver(prob, TIGHT).solve([1.0, 0.0], 0.0, T)
+    assert res.converged, res.reason
+    assert res.n_iterations == 1
+    # independent fine ODE solve of the Riccati equation backward from T
+    Ri = np.linalg.inv(R)
+
+    def rhs(t, s):
+        S = s.reshape(2, 2)
+        return -(A.T @ S + S @ A - S @ B @ Ri @ B.T @ S + Q).ravel()
+
+    sol = solve_ivp(rhs, (T, 0.0), Qf.ravel(), rtol=1e-12, atol=1e-12, dense_output=True)
+    pol = res.policy
+    for k in range(0, len(pol.times), 7):
+        S = sol.sol(pol.times[k]).reshape(2, 2)
+        K_ref = -Ri @ B.T @ S
+        np.testing.assert_allclose(pol.K[k], K_ref, rtol=1e-4, atol=1e-7)
+    # optimal cost = x0' S(0) x0 / 2
+    S0 = sol.sol(0.0).reshape(2, 2)
+    assert res.cost == pytest.approx(0.5 * np.array([1, 0]) @ S0 @ np.array([1, 0]), rel=1e-6)
+
+
+def test_long_horizon_gain_matches_care():
+    prob, (A, B, Q, R, Qf) = lq_problem('lq2b')
+    res = SlqSolver(prob, TIGHT).solve([1.0, 0.0], 0.0, 30.0)
+    P = sla.solve_continuous_are(A, B, Q, R)
+    K_inf = -np.linalg.solve(R, B.T @ P)
+    np.testing.assert_allclose(res.policy.K[0], K_inf, rtol=1e-4)
+
+
+def _constrained_lq(kind):
+    x, u, t, p = _syms(3, 2)
+    A = np.array([[0, 1, 0], [0, 0, 1], [-0.2, 0, -0.3]])
+    B = np.array([[0, 0], [1, 0], [0, 1.]])
+    Q, R = np.diag([1, 0.1, 0.1]), np.diag([1, 2.])
+    C, D, e, F, h = None, None, None, None, None
+    g1 = g2 = None
+    if kind == 'state_input':
+        C, D, e = np.array([[0.5, 0, 1]]), np.array([[1, -1.]]), np.array([0.2])
+        g1 = ca.mtimes(C, x) + ca.mtimes(D, u) + e
+    else:
+        F, h = np.array([[0, 1, 1.]]), np.array([-0.0])
+        g2 = ca.mtimes(F, x) + h
+    prob = OcpProblem.from_expressions(
+        'clq_' + kind, x, u, t, p, ca.mtimes(A, x) + ca.mtimes(B, u),
+        0.5 * ca.bilin(Q, x, x) + 0.5 * ca.bilin(R, u, u), 5.0 * ca.sumsqr(x), g1=g1, g2=g2)
+    return prob, (A, B, Q, R, C, D, e, F, h)
+
+
+@pytest.mark.parametrize('kind', ['state_input', 'state_only'])
+def test_equality_constrained_lq_matches_kkt(kind):
+    prob, (A, B, Q, R, C, D, e, F, h) = _constrained_lq(kind)
+    x0 = np.array([1.0, 0.5, -0.5])
+    T = 3.0
+    settings = TIGHT.replace(penalty_initial=1e3, penalty_max=1e6, max_iterations=30)
+    res = SlqSolver(prob, settings).solve(x0, 0.0, T)
+    assert res.status in (Status.CONVERGED, Status.MAX_ITERATIONS), res.reason
+    # terminal cost 5|x|^2 = 0.5 x' (10 I) x in the reference
+    Qf = 10 * np.eye(3)
+    J_ref, x_ref, u_ref = _kkt_reference(A, B, Q, R, C, D, e, F, h, x0, T, 600, Qf)
+    assert res.cost == pytest.approx(J_ref, rel=5e-3)
+    ts = np.linspace(0, T, 601)
+    x_slq = np.array([res.policy.nominal(t)[0] for t in ts])
+    assert np.max(np.abs(x_slq - x_ref)) < 2e-2
+    if kind == 'state_input':
+        assert res.ise_g1 < 1e-10
+    else:
+        assert res.ise_g2 < 1e-4
+
+
+def _kkt_reference(A, B, Q, R, C, D, e, F, h, x0, T, n, Qf):
+    """Direct KKT solve of the trapezoidal discretisation (inputs at nodes) of the LQ problem."""
+    nx, nu = B.shape
+    dt = T / n
+    nz = (n + 1) * (nx + nu)
+    H = np.zeros((nz, nz))
+    w = np.full(n + 1, dt)
+    w[0] = w[-1] = dt / 2
+    rows, rhs = [], []
+    for k in range(n + 1):
+        a = k * (nx + nu)
+        H[a:a + nx, a:a + nx] += w[k] * Q + (Qf if k == n else 0)
+        H[a + nx:a + nx + nu, a + nx:a + nx + nu] += w[k] * R
+        if C is not None:
+            row = np.zeros((C.shape[0], nz))
+            row[:, a:a + nx], row[:, a + nx:a + nx + nu] = C, D
+            rows.append(row)
+            rhs.append(-e)
+        if F is not None and k > 0:
+            row = np.zeros((F.shape[0], nz))
+            row[:, a:a + nx] = F
+            rows.append(row)
+            rhs.append(-h)
+    row = np.zeros((nx, nz))
+    row[:, :nx] = np.eye(nx)
+    rows.append(row)
+    rhs.append(x0)
+    for k in range(n):
+        a, b = k * (nx + nu), (k + 1) * (nx + nu)
+        row = np.zeros((nx, nz))
+        row[:, a:a + nx] = -np.eye(nx) - 0.5 * dt * A
+        row[:, a + nx:a + nx + nu] = -0.5 * dt * B
+        row[:, b:b + nx] = np.eye(nx) - 0.5 * dt * A
+        row[:, b + nx:b + nx + nu] = -0.5 * dt * B
+        rows.append(row)
+        rhs.append(np.zeros(nx))
+    G, g = sp.csr_matrix(np.vstack(rows)), np.concatenate(rhs)
+    K = sp.bmat([[sp.csr_matrix(H), G.T], [G, None]], format='csc')
+    z = spla.spsolve(K, np.concatenate([np.zeros(nz), g]))[:nz]
+    zz = z.reshape(n + 1, nx + nu)
+    return 0.5 * z @ H @ z, zz[:, :nx], zz[:, nx:]
+
+
+def test_nonholonomic_matches_ipopt_and_satisfies_constraint():
+    prob = unicycle_problem()
+    res = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
+    assert res.converged, res.reason
+    assert res.ise_g1 < 1e-6
+    ref = solve_nlp(prob, [0, 0, 0], 0.0, 5.0, n=400)
+    assert ref.success
+    assert res.cost == pytest.approx(ref.cost, rel=1e-2)
+    # trajectories agree
+    x_slq = np.array([res.policy.nominal(t)[0] for t in ref.t])
+    assert np.max(np.abs(x_slq - ref.x)) < 1e-2
+    # independent check of the constraint along the nominal
+    xs, us = res.policy.x_nom, res.policy.u_nom
+    g = us[:, 1] * np.cos(xs[:, 2]) - us[:, 0] * np.sin(xs[:, 2]) - 0.1 * us[:, 2]
+    assert np.max(np.abs(g)) < 1e-3
+
+
+def test_tighter_tolerances_give_more_nodes():
+    prob = unicycle_problem()
+    nodes = []
+    for tol in (1e-3, 1e-6, 1e-9):
+        s = SlqSettings(rtol_forward=tol, atol_forward=tol, rtol_backward=tol,
+                        atol_backward=tol, max_step_s=1.0)
+        nodes.append(len(SlqSolver(prob, s).solve([0, 0, 0], 0.0, 5.0).policy.times))
+    assert nodes[0] < nodes[1] < nodes[2]
+
+
+def test_warm_start_after_perturbation_converges_fast():
+    prob = unicycle_problem()
+    solver = SlqSolver(prob, SlqSettings())
+    res = solver.solve([0, 0, 0], 0.0, 5.0)
+    assert res.converged
+    # half a second later, slightly off the plan
+    x_pert = res.policy.nominal(0.5)[0] + np.array([0.01, -0.01, 0.01])
+    warm = solver.solve(x_pert, 0.5, 5.0, init_policy=res.policy)
+    assert warm.converged, warm.reason
+    assert warm.n_iterations <= 3
+    cold = solver.solve(x_pert, 0.5, 5.0)
+    assert warm.n_iterations < cold.n_iterations
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-2)
+
+
+def test_soft_limits_reduce_violation_and_report_it():
+    x, u, t, p = _syms(3, 3, 3)
+    g1 = u[1] * ca.cos(x[2]) - u[0] * ca.sin(x[2]) - u[2] * 0.1
+    common = dict(g1=g1, p_default=[2, 0, 0])
+    free = OcpProblem.from_expressions('lim_free', x, u, t, p, u, ca.sumsqr(u),
+                                       30 * ca.sumsqr(x - p), **common)
+    lim = OcpProblem.from_expressions('lim_box', x, u, t, p, u, ca.sumsqr(u),
+                                      30 * ca.sumsqr(x - p), u_bounds=([-0.3] * 3, [0.3] * 3),
+                                      limit_weight=1e3, **common)
+    fine = SlqSettings(max_step_s=0.02)  # the penalty's kink needs nodes to resolve it
+    r_free = SlqSolver(free, fine).solve([0, 0, 0], 0.0, 4.0)
+    r_lim = SlqSolver(lim, fine).solve([0, 0, 0], 0.0, 4.0)
+    assert np.max(np.abs(r_free.policy.u_nom[:, 0])) > 0.4
+    assert r_lim.iterations[-1].limit_violation < 0.05
+    assert np.max(np.abs(r_lim.policy.u_nom[:, 0])) < 0.35
+
+
+# ------------------------------------------------------------------ bad input
+
+
+def test_inconsistent_dimensions_raise():
+    x, u, t, p = _syms(3, 2)
+    with pytest.raises(ProblemDefinitionError, match='dynamics'):
+        OcpProblem.from_expressions('bad', x, u, t, p, u, ca.sumsqr(u), ca.sumsqr(x))
+    with pytest.raises(ProblemDefinitionError, match='g1'):
+        OcpProblem.from_expressions('bad', x, u, t, p, ca.vertcat(u, 0), ca.sumsqr(u),
+                                    ca.sumsqr(x), g1=ca.vertcat(u, u[0]))
+    prob = unicycle_problem()
+    solver = SlqSolver(prob)
+    with pytest.raises(ProblemDefinitionError, match='x0'):
+        solver.solve([0, 0], 0.0, 1.0)
+    with pytest.raises(ProblemDefinitionError, match='NaN'):
+        solver.solve([0, np.nan, 0], 0.0, 1.0)
+    with pytest.raises(ProblemDefinitionError, match='parameter'):
+        solver.solve([0, 0, 0], 0.0, 1.0, p=[1, 2])
+    with pytest.raises(PolicyError):
+        Policy(np.array([0.0, 1.0]), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)),
+               np.zeros((2, 3, 2)))
+
+
+def test_rank_loss_of_D_is_reported_with_location():
+    # g1 = [u0 - u1, x0 * u1]: D = [[1, -1], [0, x0]] is singular where x0 = 0.
+    x, u, t, p = _syms(2, 2)
+    g1 = ca.vertcat(u[0] - u[1], x[0] * u[1])
+    prob = OcpProblem.from_expressions('rank', x, u, t, p, u, ca.sumsqr(u),
+                                       ca.sumsqr(x - ca.DM([1, 1])), g1=g1)
+    res = SlqSolver(prob).solve([0.0, -1.0], 0.0, 2.0)
+    assert res.status is Status.RANK_DEFICIENT
+    assert 'full row rank at node 0' in res.reason and 't = 0.0000' in res.reason
+
+
+def test_nan_in_a_pass_stops_with_diagnostic_and_keeps_last_policy():
+    # L = u^2 + sqrt(x): finite at the start x = 0, but its gradient 1/(2 sqrt(x)) is Inf.
+    x, u, t, p = _syms(1, 1)
+    prob = OcpProblem.from_expressions('nan', x, u, t, p, u, ca.sumsqr(u) + ca.sqrt(x[0]),
+                                       10 * ca.sumsqr(x - 2.0))
+    res = SlqSolver(prob).solve([0.0], 0.0, 2.0)
+    assert res.status is Status.NUMERICAL_ERROR
+    assert 'NaN/Inf in the LQ approximation at node 0' in res.reason
+    assert np.all(np.isfinite(res.policy.u_ff)) and np.all(res.policy.u_ff == 0)
+
+
+def test_no_convergence_returns_best_policy_with_flag():
+    prob = unicycle_problem()
+    res = SlqSolver(prob, SlqSettings(max_iterations=1)).solve([0, 0, 0], 0.0, 5.0)
+    assert res.status is Status.MAX_ITERATIONS and not res.converged
+    assert 'no convergence' in res.reason
+    assert res.n_iterations == 1
+    assert res.cost < 0.25 * 30 * (1 + 0.25 + 0.09)  # below the zero policy's cost
+
+
+def test_core_does_not_import_rclpy():
+    root = pathlib.Path(__file__).resolve().parents[1] / 'slq_mpc'
+    for sub in ('core', 'models', 'sim'):
+        for f in (root / sub).glob('*.py'):
+            tree = ast.parse(f.read_text())
+            for node in ast.walk(tree):
+                names = []
+                if isinstance(node, ast.Import):
+                    names = [a.name for a in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.module:
+                    names = [node.module]
+                assert not any(n.split('.')[0] == 'rclpy' for n in names), f
