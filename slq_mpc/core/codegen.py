@@ -25,7 +25,7 @@ from slq_mpc.core.errors import NumericalError, SlqError
 from slq_mpc.core.problem import OcpProblem
 
 KERNELS = Path(__file__).with_name('kernels.c')
-CFLAGS = ['-O2', '-fPIC', '-shared', '-fno-math-errno']
+CFLAGS = ['-O3', '-march=native', '-ffp-contract=fast', '-fPIC', '-shared', '-fno-math-errno']
 
 E_NONFINITE, E_MAXNODES, E_RANK, E_RNOTPD, E_STEP = -1, -2, -3, -4, -5
 

@@ -51,7 +51,7 @@ class SlqSettings:
     penalty_initial: float = 100.0      #: rho_0 of the state-only constraint penalty
     penalty_growth: float = 10.0        #: rho_{k+1} = min(growth rho_k, rho_max) while ISE2 > tol
     penalty_max: float = 1e5            #: rho_max
-    merit_g1_weight: float = 1e3        #: mu: merit = J + rho/2 ISE(g2) + mu/2 ISE(g1)
+    merit_g1_weight: float = 10.0       #: mu: merit = J + rho/2 ISE(g2) + mu/2 ISE(g1)
     rank_tol: float = 1e-10             #: relative pivot tolerance of D R^-1 D^T
 
     @staticmethod

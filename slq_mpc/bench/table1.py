@@ -1,0 +1,203 @@
+"""``slq-mpc bench table1``: reproduce Table I (IF2-A, IF2-B, IF1-inf) beside the paper's row.
+
+Each task is solved ``--runs`` times from the zero policy with a solver built once (code
+generation excluded from the timing); CPU time is ``time.process_time`` per solve (this
+process, all threads), mean over runs. Writes JSON and, with ``--png-dir``, top-view snapshots
+(like Fig. 3a-c) and the wrist-singularity distance of IF1-inf (like Fig. 4).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from slq_mpc.models import if1, if2
+from slq_mpc.models.irb4600 import wrist_singularity_distance
+from slq_mpc.models.tasks import Task, table1_tasks
+
+
+def _settings():
+    from slq_mpc.core.slq import SlqSettings
+    try:
+        return SlqSettings.from_config()
+    except (FileNotFoundError, KeyError):
+        return SlqSettings()
+
+
+def solve_task(task: Task, runs: int, settings=None) -> tuple[dict, object]:
+    """Solve ``task`` ``runs`` times; return (JSON row, last SolveResult)."""
+    from slq_mpc.core.slq import SlqSolver
+    solver = SlqSolver(task.problem, settings or _settings())
+    cpu, wall, res = [], [], None
+    for _ in range(max(1, runs)):
+        c0, w0 = time.process_time(), time.perf_counter()
+        res = solver.solve(task.x0, 0.0, task.horizon_s, p=task.p)
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    ise = float(res.ise_g1) + (float(res.ise_g2) if np.isfinite(res.ise_g2) else 0.0)
+    row = dict(name=task.name, horizon_s=task.horizon_s, iterations=len(res.iterations),
+               constraint_ise=ise, ise_g1=float(res.ise_g1), ise_g2=float(res.ise_g2),
+               ise_bound=task.ise_bound, cpu_time_s=float(np.mean(cpu)),
+               cpu_time_std_s=float(np.std(cpu)), wall_time_s=float(np.mean(wall)),
+               runs=len(cpu), converged=bool(res.converged), status=res.status.value,
+               reason=res.reason, cost=float(res.cost),
+               paper=dict(iterations=task.paper.iterations, ise_bound=task.paper.ise_bound,
+                          cpu_time_s=task.paper.cpu_time_s))
+    return row, res
+
+
+def format_table(rows: list[dict]) -> str:
+    """Measured rows beside the paper's Table I."""
+    head = (f'{"task":<8} {"T [s]":>6} | {"#iter":>5} {"ISE":>9} {"CPU [s]":>9} {"conv":>5} |'
+            f' {"paper #iter":>11} {"ISE":>7} {"CPU [s]":>8}')
+    lines = [head, '-' * len(head)]
+    for r in rows:
+        pp = r['paper']
+        lines.append(
+            f'{r["name"]:<8} {r["horizon_s"]:>6.1f} | {r["iterations"]:>5d} '
+            f'{r["constraint_ise"]:>9.2e} {r["cpu_time_s"]:>9.4f} {str(r["converged"]):>5} |'
+            f' {pp["iterations"]:>11d} {"<%.0e" % pp["ise_bound"]:>7} {pp["cpu_time_s"]:>8.3f}')
+    return '\n'.join(lines)
+
+
+# ----------------------------------------------------------------------------- plots
+def _rect(ax, cx, cy, yaw, length, width, **kw):
+    c, s = np.cos(yaw), np.sin(yaw)
+    pts = np.array([[length, width], [length, -width], [-length, -width], [-length, width],
+                    [length, width]]) / 2
+    w = pts @ np.array([[c, s], [-s, c]]) + [cx, cy]
+    ax.plot(w[:, 0], w[:, 1], **kw)
+
+
+def plot_if2(task: Task, res, path: Path, n_snap: int = 7) -> None:
+    """Top view of an IF2 solution: trunk outline and wheels at equidistant times."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    prm = if2.If2Params.from_config()
+    pol = res.policy
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(pol.x_nom[:, 3], pol.x_nom[:, 4], 'k-', lw=1, label='trunk path')
+    cmap = plt.get_cmap('viridis')
+    length = 2 * (np.max(prm.hips[:, 0]) + prm.hip_offset)
+    width = 2 * np.max(prm.hips[:, 1])
+    for k, t in enumerate(np.linspace(pol.t_start, pol.t_end, n_snap)):
+        x, _ = pol.nominal(t)
+        col = cmap(k / max(1, n_snap - 1))
+        _rect(ax, x[3], x[4], x[2], length, width, color=col, lw=1)
+        C, _, A = if2.wheel_frames(prm, x)
+        for c, a in zip(C, A):
+            head = np.array([a[1], -a[0]])
+            head /= max(np.linalg.norm(head), 1e-9)
+            seg = np.array([c[:2] - head * prm.wheel_radius, c[:2] + head * prm.wheel_radius])
+            ax.plot(seg[:, 0], seg[:, 1], color='r', lw=3, alpha=0.4 + 0.6 * k / n_snap)
+    ax.plot(task.p[3], task.p[4], 'bx', ms=10, label='goal')
+    ax.set_aspect('equal')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_title(f'{task.name}: top view, {n_snap} equidistant snapshots (red: wheels)')
+    ax.legend(loc='best')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_if1(task: Task, res, path: Path, n_snap: int = 9) -> None:
+    """Top view of the IF1-inf solution: base, arm projection, end-effector path vs reference."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    prm = if1.If1Params.from_config()
+    pol = res.policy
+    ts = np.linspace(pol.t_start, pol.t_end, 400)
+    xs = np.array([pol.nominal(t)[0] for t in ts])
+    ee = if1.ee_positions(prm, xs)
+    ref = if1.figure_eight_np(ts, task.p)
+    g = prm.base_geometry
+    fig, ax = plt.subplots(figsize=(7, 5))
+    ax.plot(ref[:, 0], ref[:, 1], 'r--', lw=1, label='reference r_ref(t)')
+    ax.plot(ee[:, 0], ee[:, 1], 'b-', lw=1, label='end effector')
+    ax.plot(xs[:, 0], xs[:, 1], 'k-', lw=2, label='base reference point')
+    cmap = plt.get_cmap('viridis')
+    for k, t in enumerate(np.linspace(pol.t_start, pol.t_end, n_snap)):
+        x, _ = pol.nominal(t)
+        col = cmap(k / max(1, n_snap - 1))
+        _rect(ax, x[0], x[1], x[2], float(g.get('length', 1.6)),
+              2 * prm.b + float(g.get('track_width', 0.25)), color=col, lw=1)
+        c, s = np.cos(x[2]), np.sin(x[2])
+        mx, my = prm.mount_xyz[:2]
+        m = [x[0] + c * mx - s * my, x[1] + s * mx + c * my]
+        e = if1.ee_position(prm, x)
+        ax.plot([m[0], e[0]], [m[1], e[1]], '-', color=col, lw=2)
+    ax.set_aspect('equal')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_title(f'{task.name}: top view (arm projected, {n_snap} snapshots)')
+    ax.legend(loc='best', fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_singularity(task: Task, res, path: Path) -> None:
+    """Fig. 4: delta = q5^2 (squared distance to the q5 = 0 wrist singularity) over time."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    pol = res.policy
+    ts = np.linspace(pol.t_start, pol.t_end, 400)
+    q = np.array([pol.nominal(t)[0][3:9] for t in ts])
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.plot(ts, wrist_singularity_distance(q), 'b-')
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('delta = q5^2 [rad^2]')
+    ax.set_title(f'{task.name}: distance to the wrist singularity (joints 4, 6)')
+    ax.grid(True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='slq-mpc bench table1', description=__doc__.split('\n')[0])
+    ap.add_argument('--json', type=Path, required=True, help='output JSON path')
+    ap.add_argument('--runs', type=int, default=20, help='solves per task (CPU time is the mean)')
+    ap.add_argument('--png-dir', type=Path, default=None, help='write snapshot PNGs here')
+    ap.add_argument('--tasks', nargs='*', default=None, help='subset of task names')
+    args = ap.parse_args(argv)
+    if args.runs < 1:
+        print('--runs must be >= 1', file=sys.stderr)
+        return 2
+    tasks = table1_tasks()
+    if args.tasks:
+        unknown = set(args.tasks) - {t.name for t in tasks}
+        if unknown:
+            print(f'unknown tasks {sorted(unknown)}', file=sys.stderr)
+            return 2
+        tasks = [t for t in tasks if t.name in args.tasks]
+    settings = _settings()
+    rows = []
+    if args.png_dir:
+        args.png_dir.mkdir(parents=True, exist_ok=True)
+    for task in tasks:
+        row, res = solve_task(task, args.runs, settings)
+        rows.append(row)
+        if args.png_dir:
+            stem = task.name.lower().replace('-', '_')
+            if task.robot == 'if2':
+                plot_if2(task, res, args.png_dir / f'{stem}_top.png')
+            else:
+                plot_if1(task, res, args.png_dir / f'{stem}_top.png')
+                plot_singularity(task, res, args.png_dir / f'{stem}_singularity.png')
+    print(format_table(rows))
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps({'tasks': rows}, indent=2), encoding='utf-8')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

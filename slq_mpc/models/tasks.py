@@ -1,0 +1,85 @@
+"""The simulation tasks of Table I (IF2-A, IF2-B, IF1-inf), ROS-free.
+
+Each :class:`Task` carries its problem (from the robot factories), a start state, the horizon,
+the parameter vector and the paper's row for comparison.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from slq_mpc.core.problem import OcpProblem
+from slq_mpc.models import if1, if2
+
+
+@dataclass(frozen=True)
+class PaperRow:
+    """A row of Table I: iterations, constraint ISE bound, single-core CPU time [s]."""
+
+    iterations: int
+    ise_bound: float
+    cpu_time_s: float
+
+
+@dataclass(frozen=True)
+class Task:
+    """One Table-I task.
+
+    problem: the OcpProblem;  x0: (nx,) start state;  horizon_s: [s];  p: (np,) parameters;
+    ise_bound: constraint ISE the solution should stay below;  paper: the published row.
+    """
+
+    name: str
+    problem: OcpProblem
+    x0: np.ndarray
+    horizon_s: float
+    p: np.ndarray
+    ise_bound: float
+    paper: PaperRow
+    robot: str = ''
+
+
+# Start arm pose of IF1-inf [P]: upper arm 0.5 rad forward, wrist bent -0.5 rad (away from
+# the q5 = 0 singularity); the flange is 2.03 m in front of axis 1, 1.0 m above the arm base.
+IF1_INF_Q0 = np.array([0.0, 0.5, 0.0, 0.0, -0.5, 0.0])
+# Figure-eight (a_x, a_y, T) [m, m, s]: x spans +-0.8 m, so the far point lies 2.83 m in
+# front of axis 1 while the flange reaches at most ~2.63 m at that height: the base must move.
+IF1_INF_FIG8 = (0.8, 1.2, 5.0)
+
+
+def if1_inf_task(params: if1.If1Params | None = None, ee_form: str = 'position') -> Task:
+    """IF1-inf: the end effector follows one loop of a figure-eight in 5 s (Fig. 3c, 4).
+
+    ee_form 'position' (default, g2 = r_ee - r_ref(t)) converges to ISE ~1e-7; the velocity
+    form (g1) leaves an ISE floor from interpolating u between nodes (~3.5e-4 at 0.1-s
+    node spacing, falling as spacing^4), so it is offered for comparison only.
+    """
+    params = params or if1.If1Params.from_config()
+    x0 = np.r_[0.0, 0.0, 0.0, IF1_INF_Q0]
+    r0 = if1.ee_position(params, x0)
+    p = if1.if1_parameters(x0, r0, k_ee=params.k_ee, fig8=IF1_INF_FIG8, t0=0.0)
+    prob = if1.if1_problem(params, ee_mode='track', ee_form=ee_form, name='IF1-inf')
+    return Task('IF1-inf', prob, x0, 5.0, p, 1e-4, PaperRow(8, 1e-4, 0.091), 'if1')
+
+
+def if2_tasks(params: if2.If2Params | None = None) -> list[Task]:
+    """IF2-A (move 1 m in x and 1 m in y) and IF2-B (translate 1 m in x, rotate the trunk 180
+    deg); 12 s each. Goal: the full start body pose moved (wheel spin angles not penalised)."""
+    params = params or if2.If2Params.from_config()
+    prob = if2.if2_problem(params)
+    x0 = if2.start_state(params)
+    xa = x0.copy()
+    xa[3:5] += [1.0, 1.0]
+    xb = x0.copy()
+    xb[3] += 1.0
+    xb[2] = np.pi
+    return [Task('IF2-A', prob, x0, 12.0, if2.if2_parameters(xa), 1e-4,
+                 PaperRow(15, 1e-4, 3.35), 'if2'),
+            Task('IF2-B', prob, x0, 12.0, if2.if2_parameters(xb), 1e-3,
+                 PaperRow(17, 1e-3, 3.92), 'if2')]
+
+
+def table1_tasks() -> list[Task]:
+    """The three Table-I tasks in paper order: IF2-A, IF2-B, IF1-inf."""
+    return if2_tasks() + [if1_inf_task()]

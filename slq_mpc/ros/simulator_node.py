@@ -1,0 +1,236 @@
+"""``simulator``: the PyBullet IF1 simulator as a ROS 2 node (thin layer over slq_mpc.sim).
+
+The physics runs on a dedicated stepping thread, paced against the wall clock by
+``real_time_factor``; every step publishes ``/clock`` so nodes with ``use_sim_time`` tick.
+Stamps are sim time. Parameters: every field of :class:`slq_mpc.sim.world.SimConfig` under its
+dotted name (``slip.chi``, ``noise.jump_rate_hz``, ...), defaults from config/simulator.yaml.
+
+Publishers (reliable, depth 10):
+  /clock (rosgraph_msgs/Clock): every physics step
+  /odom (nav_msgs/Odometry, world -> base_link): noisy fiducial-style pose at odom_rate_hz
+      (nothing during dropouts); twist = true body twist of base_link [m/s, rad/s]
+  /joint_states (sensor_msgs/JointState, joint_1..joint_6): encoders [rad, rad/s]
+  /sim/ground_truth/odom (nav_msgs/Odometry): true base pose and body twist
+  /sim/ground_truth/ee_point (geometry_msgs/PointStamped, world): true tool0 origin [m]
+Subscriptions (best effort, depth 1; stale after command_timeout_s):
+  /track_controller/commands (std_msgs/Float64MultiArray): [v_left, v_right] [m/s]
+  /arm_controller/commands (std_msgs/Float64MultiArray): joint_1..6 velocities [rad/s]
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+
+import rclpy
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from slq_mpc.core.errors import SimConfigError
+from slq_mpc.env import apply_ros_env_defaults
+from slq_mpc.models.if1 import If1Params
+from slq_mpc.ros.params import ros_args
+from slq_mpc.sim.world import SimConfig, Simulation
+
+WORLD_FRAME = 'world'
+BASE_FRAME = 'base_link'
+
+
+def _set_stamp(stamp, t_ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
+
+
+def _fill_odom(msg: Odometry, pose, twist) -> None:
+    """Pose (3,) [m, m, rad] world frame and BodyTwist (base_link frame) into ``msg``."""
+    p = msg.pose.pose
+    p.position.x, p.position.y = float(pose[0]), float(pose[1])
+    p.orientation.z, p.orientation.w = math.sin(pose[2] / 2.0), math.cos(pose[2] / 2.0)
+    tw = msg.twist.twist
+    tw.linear.x, tw.linear.y, tw.angular.z = float(twist.v_x), float(twist.v_y), \
+        float(twist.omega)
+
+
+class SimulatorNode(Node):
+    """PyBullet IF1 simulator node; see the module docstring for topics and parameters."""
+
+    def __init__(self, params: If1Params | None = None, **node_kwargs):
+        super().__init__('simulator', **node_kwargs)
+        defaults = SimConfig().to_flat()
+        for name, value in defaults.items():
+            self.declare_parameter(name, value, ParameterDescriptor(
+                description=f'simulator setting {name} (see docs/simulator.md)',
+                read_only=True))
+        flat = {n: self.get_parameter(n).value for n in defaults}
+        self.cfg = SimConfig.from_flat(flat)
+        self.model = params or If1Params.from_config()
+        self.sim = Simulation(self.model, self.cfg)
+        self._lock = threading.Lock()
+        self._running = threading.Event()
+        self.failed = False
+
+        rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        cmd_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.pub_clock = self.create_publisher(Clock, '/clock', rel)
+        self.pub_odom = self.create_publisher(Odometry, '/odom', rel)
+        self.pub_joints = self.create_publisher(JointState, '/joint_states', rel)
+        self.pub_gt_odom = self.create_publisher(Odometry, '/sim/ground_truth/odom', rel)
+        self.pub_gt_ee = self.create_publisher(PointStamped, '/sim/ground_truth/ee_point', rel)
+        self.create_subscription(Float64MultiArray, '/track_controller/commands',
+                                 self._on_track_cmd, cmd_qos)
+        self.create_subscription(Float64MultiArray, '/arm_controller/commands',
+                                 self._on_arm_cmd, cmd_qos)
+
+        # preallocated messages
+        self._clock = Clock()
+        self._odom = Odometry()
+        self._gt_odom = Odometry()
+        for m in (self._odom, self._gt_odom):
+            m.header.frame_id, m.child_frame_id = WORLD_FRAME, BASE_FRAME
+        n = self.cfg.noise if self.cfg.noise_enabled else None
+        sxy = (n.white_xy_std_m ** 2 + n.bias_clip_m ** 2) if n else 1e-9
+        syaw = (n.white_yaw_std_rad ** 2 + n.bias_yaw_clip_rad ** 2) if n else 1e-9
+        cov = [0.0] * 36
+        cov[0], cov[7], cov[14], cov[21], cov[28], cov[35] = sxy, sxy, 1e6, 1e6, 1e6, syaw
+        self._odom.pose.covariance = cov
+        self._joints = JointState()
+        self._joints.name = list(self.model.arm.names)
+        self._ee = PointStamped()
+        self._ee.header.frame_id = WORLD_FRAME
+        self._thread = threading.Thread(target=self._run, name='sim_step', daemon=True)
+        self.get_logger().info(
+            f'IF1 simulator: {self.cfg.physics_rate_hz:g} Hz physics, real_time_factor '
+            f'{self.cfg.real_time_factor:g}, seed {self.cfg.seed}, noise '
+            f'{"on" if self.cfg.noise_enabled else "off"}, slip chi {self.cfg.slip.chi:g}')
+
+    # --- commands (executor thread)
+    def _on_track_cmd(self, msg: Float64MultiArray) -> None:
+        if len(msg.data) != 2:
+            self.get_logger().warning(
+                f'/track_controller/commands needs 2 values, got {len(msg.data)}',
+                throttle_duration_sec=5.0)
+            return
+        try:
+            with self._lock:
+                self.sim.world.set_track_command(msg.data[0], msg.data[1])
+        except SimConfigError as exc:
+            self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
+
+    def _on_arm_cmd(self, msg: Float64MultiArray) -> None:
+        if len(msg.data) != 6:
+            self.get_logger().warning(
+                f'/arm_controller/commands needs 6 values, got {len(msg.data)}',
+                throttle_duration_sec=5.0)
+            return
+        try:
+            with self._lock:
+                self.sim.world.set_arm_command(msg.data)
+        except SimConfigError as exc:
+            self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
+
+    # --- stepping thread
+    def start(self) -> None:
+        """Start the stepping thread."""
+        self._running.set()
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the stepping thread (returns once it has finished its step)."""
+        self._running.clear()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except Exception as exc:  # noqa: BLE001 - report, then stop the whole node
+            self.failed = True
+            self.get_logger().fatal(f'simulation step failed: {exc!r}')
+            rclpy.try_shutdown(context=self.context)
+
+    def _loop(self) -> None:
+        rtf = self.cfg.real_time_factor
+        sim, world = self.sim, self.sim.world
+        wall0, t0 = time.monotonic(), world.t
+        while self._running.is_set() and rclpy.ok(context=self.context):
+            with self._lock:
+                ev = sim.step()
+                t_ns = round(world.t * 1e9)
+                _set_stamp(self._clock.clock, t_ns)
+                try:
+                    self.pub_clock.publish(self._clock)
+                    if ev.joint_states or ev.ground_truth:
+                        q, qd = world.joint_states()
+                    if ev.joint_states:
+                        _set_stamp(self._joints.header.stamp, t_ns)
+                        self._joints.position = q.tolist()
+                        self._joints.velocity = qd.tolist()
+                        self.pub_joints.publish(self._joints)
+                    if ev.odom:
+                        _set_stamp(self._odom.header.stamp, t_ns)
+                        _fill_odom(self._odom, sim.last_estimate, world.twist)
+                        self.pub_odom.publish(self._odom)
+                    if ev.ground_truth:
+                        _set_stamp(self._gt_odom.header.stamp, t_ns)
+                        _fill_odom(self._gt_odom, world.pose, world.twist)
+                        self.pub_gt_odom.publish(self._gt_odom)
+                        ee = world.ee_position()
+                        _set_stamp(self._ee.header.stamp, t_ns)
+                        self._ee.point.x, self._ee.point.y, self._ee.point.z = (
+                            float(ee[0]), float(ee[1]), float(ee[2]))
+                        self.pub_gt_ee.publish(self._ee)
+                except Exception:  # noqa: BLE001 - context shut down under us
+                    if not rclpy.ok(context=self.context):
+                        break
+                    raise
+            if rtf > 0.0:
+                lag = (world.t - t0) / rtf - (time.monotonic() - wall0)
+                if lag > 0.0:
+                    time.sleep(lag)
+                elif lag < -0.25:   # far behind: re-anchor instead of bursting
+                    wall0, t0 = time.monotonic(), world.t
+
+    def destroy_node(self) -> None:
+        self.stop()
+        self.sim.close()
+        super().destroy_node()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the simulator node; ``argv`` are extra ROS arguments (``--ros-args -p seed:=3``)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ('-h', '--help'):
+        flat = SimConfig.from_config().to_flat()
+        print('usage: simulator [--ros-args [-p name:=value] [--params-file FILE] ...]\n\n'
+              'PyBullet IF1 simulator node. Parameters (defaults: config/simulator.yaml):\n'
+              + '\n'.join(f'  {k} (default {v!r})' for k, v in flat.items()))
+        return 0
+    apply_ros_env_defaults()
+    args, _ = ros_args(argv, 'simulator', 'simulator')
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimulatorNode()
+        node.start()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except SimConfigError as exc:
+        print(f'simulator: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 1 if node is not None and node.failed else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

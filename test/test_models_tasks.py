@@ -1,0 +1,70 @@
+"""Table-I tasks: goals as specified, IF1-inf provably beyond a fixed base's reach, bench CLI."""
+import json
+
+import numpy as np
+
+from slq_mpc.models import if1, if2
+from slq_mpc.models.tasks import table1_tasks
+
+
+def _tasks():
+    return {t.name: t for t in table1_tasks()}
+
+
+def test_models_tasks_goals_and_horizons():
+    t = _tasks()
+    assert list(t) == ['IF2-A', 'IF2-B', 'IF1-inf']
+    a, b, c = t['IF2-A'], t['IF2-B'], t['IF1-inf']
+    assert a.horizon_s == b.horizon_s == 12.0 and c.horizon_s == 5.0
+    np.testing.assert_allclose(a.p[3:5] - a.x0[3:5], [1.0, 1.0], atol=1e-15)
+    np.testing.assert_allclose(a.p[0:3], a.x0[0:3], atol=0)
+    np.testing.assert_allclose(np.linalg.norm(b.p[3:5] - b.x0[3:5]), 1.0, atol=1e-15)
+    np.testing.assert_allclose(b.p[2] - b.x0[2], np.pi, atol=1e-15)
+    assert (a.paper.iterations, b.paper.iterations, c.paper.iterations) == (15, 17, 8)
+    for task in t.values():
+        assert task.x0.shape == (task.problem.nx,) and task.p.shape == (task.problem.np_,)
+        # the start is consistent: standing still satisfies every constraint
+        g1 = np.asarray(task.problem.g1(task.x0, np.zeros(task.problem.nu), 0.0, task.p))
+        # (IF1-inf: the reference moves at t = 0, so only the non-holonomic row is zero)
+        assert abs(g1[0, 0]) < 1e-15
+        if task.robot == 'if2':
+            assert np.max(np.abs(g1)) < 1e-15
+    # IF2 start: wheels on the ground, within soft joint limits
+    p2 = if2.If2Params.from_config()
+    assert np.all(a.x0 >= p2.x_lb) and np.all(a.x0 <= p2.x_ub)
+
+
+def test_models_if1_inf_requires_base_motion():
+    """Independent reach bound: the flange is at most 1.095 + |(1.270, 0.175)| + 0.135 m from
+    the shoulder (joint 2), which lies on a circle of radius 0.175 m, 0.495 m above the arm
+    base. The figure-eight's far point is farther than that from every shoulder position."""
+    task = _tasks()['IF1-inf']
+    prm = if1.If1Params.from_config()
+    reach = 1.095 + np.hypot(1.270, 0.175) + 0.135
+    ts = np.linspace(0, 5, 501)
+    ref = if1.figure_eight_np(ts, task.p)
+    base = np.array([task.x0[0], task.x0[1], 0.0]) + prm.mount_xyz   # theta0 = 0
+    q1 = np.linspace(-np.pi, np.pi, 721)
+    shoulders = base + np.column_stack([0.175 * np.cos(q1), 0.175 * np.sin(q1),
+                                        0.495 + 0 * q1])
+    dist = np.linalg.norm(ref[:, None, :] - shoulders[None, :, :], axis=2).min(axis=1)
+    assert dist.max() > reach + 0.1     # at least 10 cm out of reach
+    # ... while the start pose is consistent with the reference
+    np.testing.assert_allclose(if1.ee_position(prm, task.x0), ref[0], atol=1e-12)
+
+
+def test_models_bench_table1_cli(tmp_path):
+    from slq_mpc.bench import table1
+    out = tmp_path / 'table1.json'
+    rc = table1.main(['--json', str(out), '--runs', '1', '--tasks', 'IF1-inf',
+                      '--png-dir', str(tmp_path)])
+    assert rc == 0
+    rows = json.loads(out.read_text())['tasks']
+    assert [r['name'] for r in rows] == ['IF1-inf']
+    r = rows[0]
+    for k in ('name', 'horizon_s', 'iterations', 'constraint_ise', 'cpu_time_s', 'converged'):
+        assert k in r
+    assert r['horizon_s'] == 5.0 and r['cpu_time_s'] > 0 and r['iterations'] >= 1
+    assert (tmp_path / 'if1_inf_top.png').stat().st_size > 1000
+    assert (tmp_path / 'if1_inf_singularity.png').stat().st_size > 1000
+    assert table1.main(['--json', str(out), '--tasks', 'nope']) == 2

@@ -1,0 +1,134 @@
+"""Simulator node over real DDS (own ROS_DOMAIN_ID, loopback): `slq-mpc simulator` in a child
+process publishes /clock, /odom at 20 Hz of sim time, /joint_states and ground truth, obeys
+track commands and times them out."""
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from slq_mpc.env import apply_ros_env_defaults
+from slq_mpc.models.if1 import If1Params, ee_position
+
+rclpy = pytest.importorskip('rclpy')
+
+DOMAIN = '47'
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _stamp(h) -> float:
+    return h.stamp.sec + h.stamp.nanosec * 1e-9
+
+
+@pytest.mark.ros
+def test_sim_node_publishes_and_obeys_commands():
+    from geometry_msgs.msg import PointStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    env = apply_ros_env_defaults(dict(os.environ))
+    env['ROS_DOMAIN_ID'] = DOMAIN
+    env['PYTHONPATH'] = os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')])
+    apply_ros_env_defaults()
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'slq_mpc.cli', 'simulator', '--ros-args',
+         '-p', 'noise_enabled:=false', '-p', 'slip.longitudinal:=0.1',
+         '-p', 'track.time_constant_s:=0.0', '-p', 'command_timeout_s:=0.5'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(DOMAIN))
+    node = rclpy.create_node('sim_probe', context=ctx)
+    got = {'clock': [], 'odom': [], 'js': [], 'gt': [], 'ee': []}
+    qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(Clock, '/clock', lambda m: got['clock'].append(
+        m.clock.sec + m.clock.nanosec * 1e-9), qos)
+    node.create_subscription(Odometry, '/odom', lambda m: got['odom'].append(
+        (_stamp(m.header), m.header.frame_id, m.child_frame_id)), qos)
+    node.create_subscription(JointState, '/joint_states', lambda m: got['js'].append(
+        (_stamp(m.header), list(m.name), np.array(m.position))), qos)
+    node.create_subscription(Odometry, '/sim/ground_truth/odom', lambda m: got['gt'].append(
+        (_stamp(m.header), m.pose.pose.position.x, m.pose.pose.position.y,
+         2 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w),
+         m.twist.twist.linear.x)), qos)
+    node.create_subscription(
+        PointStamped, '/sim/ground_truth/ee_point', lambda m: got['ee'].append(
+            (_stamp(m.header), m.header.frame_id, np.array([m.point.x, m.point.y, m.point.z]))),
+        qos)
+    pub = node.create_publisher(Float64MultiArray, '/track_controller/commands', 1)
+    cmd = Float64MultiArray(data=[0.2, 0.2])
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 40.0
+        t_cmd0 = t_cmd_stop = None
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.005)
+            t_sim = got['clock'][-1] if got['clock'] else 0.0
+            if got['clock'] and t_cmd_stop is None:
+                if t_cmd0 is None:
+                    t_cmd0, wall0 = t_sim, time.monotonic()
+                pub.publish(cmd)
+                if t_sim - t_cmd0 > 2.0:
+                    t_cmd_stop = t_sim
+            if t_cmd_stop is not None and t_sim > t_cmd_stop + 1.5:
+                rtf = (t_sim - t_cmd0) / (time.monotonic() - wall0)
+                break
+            assert proc.poll() is None, proc.stdout.read()
+        assert t_cmd_stop is not None, 'no /clock from the simulator'
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, _ = proc.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+    assert proc.returncode == 0, out
+
+    assert 0.7 < rtf < 1.2        # real_time_factor 1 (config default)
+    clock = np.array(got['clock'])
+    assert np.all(np.diff(clock) > 0)
+    span = clock[-1] - clock[0]
+    # /clock every 2 ms of sim time (500 Hz physics); allow a few lost at startup
+    assert len(clock) >= 0.95 * span / 0.002
+    np.testing.assert_allclose(np.diff(clock).min(), 0.002, atol=1e-9)
+    # /odom at 20 Hz of sim time with the right frames (noise and dropouts off)
+    t_odom = np.array([o[0] for o in got['odom']])
+    assert {(o[1], o[2]) for o in got['odom']} == {('world', 'base_link')}
+    np.testing.assert_allclose(np.median(np.diff(t_odom)), 0.05, atol=1e-9)
+    assert len(t_odom) >= 0.9 * (t_odom[-1] - t_odom[0]) / 0.05
+    # /joint_states at 250 Hz, names joint_1..joint_6
+    t_js = np.array([j[0] for j in got['js']])
+    assert got['js'][0][1] == [f'joint_{i}' for i in range(1, 7)]
+    np.testing.assert_allclose(np.median(np.diff(t_js)), 0.004, atol=1e-9)
+    # ground-truth end effector equals the planner's ee_position of truth pose + encoders
+    params = If1Params.from_config()
+    js_by_t = {round(j[0], 6): j[2] for j in got['js']}
+    gt_by_t = {round(g[0], 6): g for g in got['gt']}
+    n_cmp = 0
+    for t, frame, ee in got['ee']:
+        key = round(t, 6)
+        if key in js_by_t and key in gt_by_t:
+            g = gt_by_t[key]
+            x = np.concatenate([[g[1], g[2], g[3]], js_by_t[key]])
+            np.testing.assert_allclose(ee, ee_position(params, x), atol=1e-4)
+            assert frame == 'world'
+            n_cmp += 1
+    assert n_cmp > 20
+    # commands move the base at (1 - longitudinal slip) * 0.2 m/s, then time out to zero
+    v = np.array([g[4] for g in got['gt']])
+    t_gt = np.array([g[0] for g in got['gt']])
+    assert np.isclose(v, 0.9 * 0.2, atol=1e-9).sum() > 100
+    after = t_gt > t_cmd_stop + 0.5 + 0.1
+    assert after.sum() > 50 and np.all(v[after] == 0.0)

@@ -1,0 +1,224 @@
+"""PyBullet IF1 world (slq_mpc.sim.world), ROS-free: closed-form base motion with slip,
+agreement with the planner's IF1 model, command timeouts, arm servo, seeds, config."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from slq_mpc.core.errors import SimConfigError
+from slq_mpc.models.if1 import If1Params, base_velocity_from_tracks, ee_position, track_speeds
+from slq_mpc.sim.noise import PoseNoiseParams
+from slq_mpc.sim.slip import SlipParams
+from slq_mpc.sim.world import ArmServoParams, If1World, SimConfig, Simulation, TrackParams
+
+X0 = (0.3, -0.2, 0.4, 0.1, 0.3, -0.3, 0.2, 0.8, -0.1)
+
+
+@pytest.fixture(scope='module')
+def if1():
+    return If1Params.from_config()
+
+
+def _exact_cfg(**kw) -> SimConfig:
+    """No slip, no noise, no lags: the planner's model."""
+    base = dict(noise_enabled=False, noise=PoseNoiseParams.off(), slip=SlipParams(),
+                track=TrackParams(), arm=ArmServoParams(), initial_state=X0,
+                command_timeout_s=10.0)
+    base.update(kw)
+    return SimConfig(**base)
+
+
+def _drive(world: If1World, vl: float, vr: float, T: float, qd=None):
+    for _ in range(int(round(T / world.dt))):
+        world.set_track_command(vl, vr)
+        if qd is not None:
+            world.set_arm_command(qd)
+        world.step()
+
+
+@pytest.mark.parametrize('vl,vr', [(0.2, 0.2), (0.1, 0.3), (0.25, -0.15), (-0.1, 0.05)])
+@pytest.mark.parametrize('slip', [SlipParams(),
+                                  SlipParams(chi=1.4, longitudinal=0.05, cor_offset_m=0.06,
+                                             lateral_skid_s=0.3)])
+def test_sim_world_constant_commands_closed_form(if1, vl, vr, slip):
+    """Constant belt speeds give a straight line or a circular arc about the fixed ICR whose
+    geometry follows from the ICR formulas (Martinez et al.) evaluated here by hand."""
+    params = if1.with_(d=0.08)
+    T = 3.0
+    with If1World(params, _exact_cfg(slip=slip), np.random.default_rng(0)) as w:
+        _drive(w, vl, vr, T)
+        pose = w.pose.copy()
+    s, yb = slip.longitudinal, slip.chi * params.b
+    Vl, Vr = (1 - s) * vl, (1 - s) * vr
+    omega = (Vr - Vl) / (2 * yb)
+    v_x = (Vr + Vl) / 2
+    x_icr = -params.d + slip.cor_offset_m
+    v_y = -x_icr * omega - slip.lateral_skid_s * v_x * omega
+    x0, y0, th0 = X0[:3]
+    R0 = np.array([[math.cos(th0), -math.sin(th0)], [math.sin(th0), math.cos(th0)]])
+    if vl == vr:
+        expect = np.array([x0, y0]) + R0 @ np.array([v_x, 0.0]) * T
+    else:
+        centre = np.array([x0, y0]) + R0 @ np.array([-v_y, v_x]) / omega
+        a = omega * T
+        Ra = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        expect = centre + Ra @ (np.array([x0, y0]) - centre)
+    np.testing.assert_allclose(pose[:2], expect, atol=1e-9)
+    assert pose[2] == pytest.approx(th0 + omega * T, abs=1e-12)
+
+
+@pytest.mark.parametrize('d', [0.0, 0.15])
+def test_sim_world_matches_planner_model(if1, d):
+    """Slip and noise off: the PyBullet end effector equals ee_position() of the planner's
+    two-wheel model integrated with the same track speeds and joint velocities."""
+    params = if1.with_(d=d)
+    segments = [(0.5, (0.2, 0.2)), (1.0, (0.05, 0.3)), (1.0, (0.3, -0.1))]
+    qd = np.array([0.2, -0.1, 0.15, 0.3, -0.2, 0.4])
+    cfg = _exact_cfg()
+    with If1World(params, cfg, np.random.default_rng(0)) as w:
+        t_end, ee_sim, x_sim = [], [], []
+        for dur, (vl, vr) in segments:
+            _drive(w, vl, vr, dur, qd)
+            t_end.append(w.t)
+            ee_sim.append(w.ee_position())
+            x_sim.append(w.state_vector())
+    x = np.array(X0, float)
+    t = 0.0
+    for (dur, (vl, vr)), te, ee, xs in zip(segments, t_end, ee_sim, x_sim):
+        def xdot(_t, z, vl=vl, vr=vr):
+            return np.concatenate([base_velocity_from_tracks(params, z[2], vl, vr), qd])
+        sol = solve_ivp(xdot, (t, te), x, rtol=1e-11, atol=1e-12)
+        x, t = sol.y[:, -1], te
+        u = xdot(t, x)
+        np.testing.assert_allclose(track_speeds(params, x, u), (vl, vr), atol=1e-12)
+        np.testing.assert_allclose(xs[:3], x[:3], atol=1e-8)
+        np.testing.assert_allclose(xs[3:], x[3:], atol=2e-5)   # position-motor tracking
+        np.testing.assert_allclose(ee, ee_position(params, x), atol=1e-4)
+
+
+def test_sim_world_commands_time_out(if1):
+    """A single command acts for command_timeout_s, then belts and joints stop."""
+    cfg = _exact_cfg(command_timeout_s=0.5)
+    with If1World(if1, cfg, np.random.default_rng(0)) as w:
+        w.set_track_command(0.2, 0.2)
+        w.set_arm_command([0.1] * 6)
+        w.step(int(1.0 / w.dt))
+        p1, q1 = w.pose.copy(), w.joint_states()[0]
+        assert w.commands_active() == (False, False)
+        w.step(int(1.0 / w.dt))
+        np.testing.assert_array_equal(w.pose, p1)
+        np.testing.assert_allclose(w.joint_states()[0], q1, atol=1e-7)
+    dist = math.hypot(p1[0] - X0[0], p1[1] - X0[1])
+    assert 0.2 * 0.5 - 1e-12 <= dist <= 0.2 * (0.5 + 2 * w.dt)
+    dq = q1 - np.array(X0[3:])
+    assert np.all(dq >= 0.1 * 0.5 - 1e-5) and np.all(dq <= 0.1 * (0.5 + 2 * w.dt) + 1e-5)
+
+
+def test_sim_world_arm_servo_lag_and_accel_limit(if1):
+    """Limited-gain servo: first-order velocity lag q(t) = q0 + c (t - tau (1 - e^-t/tau));
+    with an acceleration limit a, q(t) = q0 + a t^2 / 2 until the speed is reached."""
+    tau, c, T = 0.2, 0.3, 0.6
+    with If1World(if1, _exact_cfg(arm=ArmServoParams(time_constant_s=tau)),
+                  np.random.default_rng(0)) as w:
+        _drive(w, 0.0, 0.0, T, [c] * 6)
+        q = w.joint_states()[0]
+    expect = np.array(X0[3:]) + c * (T - tau * (1 - math.exp(-T / tau)))
+    np.testing.assert_allclose(q, expect, atol=c * w.dt + 1e-5)
+    a = 1.0
+    with If1World(if1, _exact_cfg(arm=ArmServoParams(max_accel_rad_s2=a)),
+                  np.random.default_rng(0)) as w:
+        _drive(w, 0.0, 0.0, 0.2, [c] * 6)       # reaches 0.2 rad/s < c: still ramping
+        q, qd = w.joint_states()
+    np.testing.assert_allclose(q, np.array(X0[3:]) + a * 0.2 ** 2 / 2, atol=a * 0.2 * w.dt)
+    np.testing.assert_allclose(qd, a * 0.2, atol=1e-4)
+
+
+def test_sim_world_joint_limits_hold(if1):
+    x0 = list(X0)
+    x0[4] = if1.arm.q_upper[1] - 0.01
+    with If1World(if1, _exact_cfg(initial_state=tuple(x0)), np.random.default_rng(0)) as w:
+        _drive(w, 0.0, 0.0, 0.5, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+        q = w.joint_states()[0]
+    assert q[1] == pytest.approx(if1.arm.q_upper[1], abs=1e-4)
+
+
+def test_sim_world_cor_follows_centre_of_mass(if1):
+    """With cor_gain on, swinging the arm backwards moves the ICR back; the base's lateral
+    velocity (finite-differenced pose) then equals -x_ICR * omega."""
+    slip = SlipParams(cor_gain=0.5, cor_shift_max_m=1.0)
+    with If1World(if1, _exact_cfg(slip=slip), np.random.default_rng(0)) as w:
+        x_icr0 = w.truth().x_icr
+        com0 = w.com_body_x()
+        _drive(w, 0.0, 0.0, 1.0, [math.pi / 1.0 * 0.9, 0, 0, 0, 0, 0])   # q1 +~2.8 rad
+        com1 = w.com_body_x()
+        x_icr1 = w.truth().x_icr
+        assert com1 < com0 - 0.1
+        assert x_icr0 == pytest.approx(-if1.d, abs=1e-12)
+        assert x_icr1 == pytest.approx(-if1.d + 0.5 * (com1 - com0), abs=1e-9)
+        p0 = w.pose.copy()
+        w.set_track_command(-0.1, 0.1)
+        w.step()
+        p1 = w.pose.copy()
+    omega = (p1[2] - p0[2]) / w.dt
+    c, s = math.cos(p0[2]), math.sin(p0[2])
+    v_lat = (-s * (p1[0] - p0[0]) + c * (p1[1] - p0[1])) / w.dt
+    assert omega == pytest.approx(0.2 / (2 * if1.b), rel=1e-9)
+    assert v_lat == pytest.approx(-x_icr1 * omega, rel=1e-3)
+
+
+def _sticky_noisy(seed: int) -> SimConfig:
+    return SimConfig(seed=seed, initial_state=X0, noise_enabled=True,
+                     noise=PoseNoiseParams(jump_rate_hz=0.5, dropout_rate_hz=0.5),
+                     slip=SlipParams(chi=1.3, stick_rate_hz=1.0, stick_duration_s=0.5),
+                     command_timeout_s=10.0, physics_rate_hz=500.0)
+
+
+def _run_traj(if1, cfg, T=4.0):
+    with Simulation(if1, cfg) as sim:
+        sim.world.set_track_command(0.2, 0.3)
+        sim.world.set_arm_command([0.05] * 6)
+        est = sim.run(T)
+        return est, sim.world.state_vector()
+
+
+def test_sim_world_seed_reproducible(if1):
+    est_a, x_a = _run_traj(if1, _sticky_noisy(5))
+    est_b, x_b = _run_traj(if1, _sticky_noisy(5))
+    est_c, x_c = _run_traj(if1, _sticky_noisy(6))
+    assert [t for t, _ in est_a] == [t for t, _ in est_b]
+    np.testing.assert_array_equal(np.array([e for _, e in est_a]),
+                                  np.array([e for _, e in est_b]))
+    np.testing.assert_array_equal(x_a, x_b)
+    assert np.abs(x_a[:3] - x_c[:3]).max() > 1e-3      # sticking differs -> trajectory
+    # sticking is what differs: the same seed without sticking drives further
+    free = _sticky_noisy(5)
+    free = SimConfig.from_flat({'slip.stick_rate_hz': 0.0}, base=free)
+    _, x_free = _run_traj(if1, free)
+    moved = np.hypot(*(x_a[:2] - np.array(X0[:2])))
+    assert moved < np.hypot(*(x_free[:2] - np.array(X0[:2]))) - 0.02
+
+
+def test_sim_world_sensor_rates(if1):
+    cfg = SimConfig(initial_state=X0, noise_enabled=False, physics_rate_hz=500.0,
+                    odom_rate_hz=20.0, joint_state_rate_hz=250.0, ground_truth_rate_hz=100.0)
+    with Simulation(if1, cfg) as sim:
+        ev = [sim.step() for _ in range(1000)]
+    assert sum(e.odom for e in ev) == 40
+    assert sum(e.joint_states for e in ev) == 500
+    assert sum(e.ground_truth for e in ev) == 200
+
+
+def test_sim_world_config_file_and_validation():
+    cfg = SimConfig.from_config()
+    assert cfg.decimation('odom_rate_hz') * cfg.odom_rate_hz == pytest.approx(
+        cfg.physics_rate_hz)
+    assert SimConfig.from_flat(cfg.to_flat()) == cfg
+    with pytest.raises(SimConfigError, match='slip.nope'):
+        SimConfig.from_flat({'slip.nope': 1.0})
+    with pytest.raises(SimConfigError, match='odom_rate_hz'):
+        SimConfig(odom_rate_hz=30.0, physics_rate_hz=500.0)
+    with pytest.raises(SimConfigError, match='initial_state'):
+        SimConfig(initial_state=(0.0, 0.0))
+    with pytest.raises(SimConfigError, match='chi'):
+        SimConfig.from_flat({'slip': {'chi': 0.5}})
