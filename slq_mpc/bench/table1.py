@@ -20,18 +20,16 @@ from slq_mpc.models.irb4600 import wrist_singularity_distance
 from slq_mpc.models.tasks import Task, table1_tasks
 
 
-def _settings():
+def _settings(task: Task):
+    """Solver settings for a task: section ``table1_<robot>`` of config/solver.yaml."""
     from slq_mpc.core.slq import SlqSettings
-    try:
-        return SlqSettings.from_config()
-    except (FileNotFoundError, KeyError):
-        return SlqSettings()
+    return SlqSettings.from_config(section=f'table1_{task.robot}')
 
 
 def solve_task(task: Task, runs: int, settings=None) -> tuple[dict, object]:
     """Solve ``task`` ``runs`` times; return (JSON row, last SolveResult)."""
     from slq_mpc.core.slq import SlqSolver
-    solver = SlqSolver(task.problem, settings or _settings())
+    solver = SlqSolver(task.problem, settings or _settings(task))
     cpu, wall, res = [], [], None
     for _ in range(max(1, runs)):
         c0, w0 = time.process_time(), time.perf_counter()
@@ -179,12 +177,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f'unknown tasks {sorted(unknown)}', file=sys.stderr)
             return 2
         tasks = [t for t in tasks if t.name in args.tasks]
-    settings = _settings()
     rows = []
     if args.png_dir:
         args.png_dir.mkdir(parents=True, exist_ok=True)
     for task in tasks:
-        row, res = solve_task(task, args.runs, settings)
+        row, res = solve_task(task, args.runs)
         rows.append(row)
         if args.png_dir:
             stem = task.name.lower().replace('-', '_')

@@ -27,6 +27,7 @@ from slq_mpc.core.problem import OcpProblem
 KERNELS = Path(__file__).with_name('kernels.c')
 CFLAGS = ['-O3', '-march=native', '-ffp-contract=fast', '-fPIC', '-shared', '-fno-math-errno']
 
+BACKWARD_METHODS = {'dp5': 0, 'bs3': 1}  #: Dormand-Prince 5(4) or Bogacki-Shampine 3(2)
 E_NONFINITE, E_MAXNODES, E_RANK, E_RNOTPD, E_STEP = -1, -2, -3, -4, -5
 
 _dp = ctypes.POINTER(ctypes.c_double)
@@ -97,13 +98,14 @@ def compile_problem(prob: OcpProblem) -> Path:
     with tempfile.TemporaryDirectory() as tmp:
         gen = Path(tmp) / 'slq_problem.c'
         _generate_c(prob, gen)
-        src = gen.read_bytes() + KERNELS.read_bytes() + ' '.join(CFLAGS).encode()
+        flags = CFLAGS + [f'-DSLQ_NX={prob.nx}', f'-DSLQ_NU={prob.nu}']
+        src = gen.read_bytes() + KERNELS.read_bytes() + ' '.join(flags).encode()
         key = hashlib.sha256(src).hexdigest()[:20]
         lib = _cache_dir() / f'{prob.name}_{key}.so'
         if lib.exists():
             return lib
         tmp_lib = Path(tmp) / lib.name
-        cmd = [cc, *CFLAGS, str(gen), str(KERNELS), '-o', str(tmp_lib), '-lm']
+        cmd = [cc, *flags, str(gen), str(KERNELS), '-o', str(tmp_lib), '-lm']
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             raise SlqError(f'compiling problem {prob.name!r} failed:\n{res.stderr[-2000:]}')
@@ -152,7 +154,7 @@ class CompiledProblem:
         L.slq_project.restype = _i
         L.slq_project.argtypes = [_i] * 6 + [_dp, _d, _d, _dp, _dp]
         L.slq_riccati.restype = _i
-        L.slq_riccati.argtypes = [_i, _i, _i, _dp, _dp, _dp, _dp, _d, _d, _d,
+        L.slq_riccati.argtypes = [_i, _i, _i, _dp, _dp, _dp, _dp, _d, _d, _d, _i,
                                   _dp, _dp, _dp, _dp, _dp]
         self._tbuf = np.empty(self.max_nodes)
         self._xbuf = np.empty((self.max_nodes, nx))
@@ -211,7 +213,7 @@ class CompiledProblem:
                                    _ptr(self._info))
         return coef, rc, int(self._info[0])
 
-    def riccati(self, t, coef, Qf, qf, rtol, atol, hmax):
+    def riccati(self, t, coef, Qf, qf, rtol, atol, hmax, method: str = 'dp5'):
         """Backward sweep.
 
         Returns (S (N,nx,nx), L (N,nu,nx), l (N,nu), le (N,nu), rc, failing node, steps).
@@ -225,7 +227,8 @@ class CompiledProblem:
         Qf = np.ascontiguousarray(Qf, float)
         qf = np.ascontiguousarray(qf, float)
         rc = self._lib.slq_riccati(nx, nu, n, _ptr(np.ascontiguousarray(t)), _ptr(coef), _ptr(Qf),
-                                   _ptr(qf), rtol, atol, hmax, _ptr(S), _ptr(L), _ptr(lff),
+                                   _ptr(qf), rtol, atol, hmax, BACKWARD_METHODS[method],
+                                   _ptr(S), _ptr(L), _ptr(lff),
                                    _ptr(le), _ptr(self._info))
         return S, L, lff, le, rc, int(self._info[0]), int(self._info[1])
 

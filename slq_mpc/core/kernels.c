@@ -42,33 +42,31 @@ static void ensure_work(void) {
 
 /* ---------------------------------------------------------------- small dense linear algebra */
 /* C[m x n] = A[m x k] * B[k x n] (+= if acc) */
-static void mm(int m, int k, int n, const double *A, const double *B, double *C, int acc) {
+static inline void mm(int m, int k, int n, const double *A, const double *B, double *C, int acc) {
     for (int i = 0; i < m; ++i) {
         double *ci = C + i * n;
         if (!acc) memset(ci, 0, sizeof(double) * n);
         for (int p = 0; p < k; ++p) {
             double a = A[i * k + p];
-            if (a == 0.0) continue;
             const double *bp = B + p * n;
             for (int j = 0; j < n; ++j) ci[j] += a * bp[j];
         }
     }
 }
 /* C[m x n] = A^T * B with A [k x m], B [k x n] (+= if acc) */
-static void mtm(int k, int m, int n, const double *A, const double *B, double *C, int acc) {
+static inline void mtm(int k, int m, int n, const double *A, const double *B, double *C, int acc) {
     if (!acc) memset(C, 0, sizeof(double) * m * n);
     for (int p = 0; p < k; ++p) {
         const double *ap = A + p * m, *bp = B + p * n;
         for (int i = 0; i < m; ++i) {
             double a = ap[i];
-            if (a == 0.0) continue;
             double *ci = C + i * n;
             for (int j = 0; j < n; ++j) ci[j] += a * bp[j];
         }
     }
 }
 /* y[m] = A[m x n] x (+= if acc) */
-static void mv(int m, int n, const double *A, const double *x, double *y, int acc) {
+static inline void mv(int m, int n, const double *A, const double *x, double *y, int acc) {
     for (int i = 0; i < m; ++i) {
         double s = acc ? y[i] : 0.0;
         for (int j = 0; j < n; ++j) s += A[i * n + j] * x[j];
@@ -76,11 +74,10 @@ static void mv(int m, int n, const double *A, const double *x, double *y, int ac
     }
 }
 /* y[n] = A^T x with A [m x n] (+= if acc) */
-static void mtv(int m, int n, const double *A, const double *x, double *y, int acc) {
+static inline void mtv(int m, int n, const double *A, const double *x, double *y, int acc) {
     if (!acc) memset(y, 0, sizeof(double) * n);
     for (int i = 0; i < m; ++i) {
         double xi = x[i];
-        if (xi == 0.0) continue;
         for (int j = 0; j < n; ++j) y[j] += A[i * n + j] * xi;
     }
 }
@@ -121,6 +118,15 @@ static void chol_solve(int n, int m, const double *L, double *B) {
 }
 
 /* ---------------------------------------------------------------- dimensions */
+/* The library is compiled per problem with -DSLQ_NX=.. -DSLQ_NU=..: compile-time sizes let
+ * the compiler unroll and vectorise the small matrix products of the Riccati sweep. */
+#ifdef SLQ_NX
+#define NX_(v) SLQ_NX
+#define NU_(v) SLQ_NU
+#else
+#define NX_(v) (v)
+#define NU_(v) (v)
+#endif
 typedef struct { int nx, nu, n1, n2, np; } dims_t;
 
 /* size of one node of slq_lq output */
@@ -259,6 +265,62 @@ static int dp5(rhs_fn f, void *ctx, int n, double t0, double t1, double *y, doub
     return 0;
 }
 
+
+/*
+ * Bogacki-Shampine 3(2) with FSAL (3 evaluations per step): same interface as dp5, for the
+ * backward pass at loose receding-horizon tolerances.
+ */
+static int bs3(rhs_fn f, void *ctx, int n, double t0, double t1, double *y, double *h_io,
+               double rtol, double atol, double hmax, double hmin, step_cb cb, double *tfail,
+               int *nsteps, double *ws) {
+    double *k1 = ws, *k2 = ws + n, *k3 = ws + 2 * n, *k4 = ws + 3 * n;
+    double *ytmp = ws + 4 * n, *ynew = ws + 5 * n;
+    double t = t0, h = *h_io;
+    if (h > hmax) h = hmax;
+    if (h <= 0) h = fmin(hmax, t1 - t0);
+    f(ctx, t, y, k1);
+    int steps = 0;
+    while (t < t1) {
+        int last = 0;
+        if (t + h >= t1 - 1e-12 * fabs(t1)) { h = t1 - t; last = 1; }
+        for (int i = 0; i < n; ++i) ytmp[i] = y[i] + 0.5 * h * k1[i];
+        f(ctx, t + 0.5 * h, ytmp, k2);
+        for (int i = 0; i < n; ++i) ytmp[i] = y[i] + 0.75 * h * k2[i];
+        f(ctx, t + 0.75 * h, ytmp, k3);
+        for (int i = 0; i < n; ++i)
+            ynew[i] = y[i] + h * (2.0 / 9 * k1[i] + 1.0 / 3 * k2[i] + 4.0 / 9 * k3[i]);
+        f(ctx, t + h, ynew, k4);
+        double err = 0.0;
+        for (int i = 0; i < n; ++i) {
+            double e = h * (-5.0 / 72 * k1[i] + 1.0 / 12 * k2[i] + 1.0 / 9 * k3[i] - 1.0 / 8 * k4[i]);
+            double sc = atol + rtol * fmax(fabs(y[i]), fabs(ynew[i]));
+            err += (e / sc) * (e / sc);
+        }
+        err = sqrt(err / (n > 0 ? n : 1));
+        if (!isfinite(err)) { *tfail = t; return SLQ_E_NONFINITE; }
+        if (err <= 1.0 || h <= hmin) {
+            t = last ? t1 : t + h;
+            memcpy(y, ynew, sizeof(double) * n);
+            memcpy(k1, k4, sizeof(double) * n);
+            ++steps;
+            if (!allfinite(n, y)) { *tfail = t; return SLQ_E_NONFINITE; }
+            if (cb) { int rc = cb(ctx, t, y); if (rc) { *tfail = t; return rc; } }
+            double fac = err > 0 ? 0.9 * pow(err, -1.0 / 3) : 5.0;
+            if (fac > 5.0) fac = 5.0;
+            if (!last) *h_io = h;
+            h *= fac;
+            if (h > hmax) h = hmax;
+        } else {
+            double fac = 0.9 * pow(err, -1.0 / 3);
+            if (fac < 0.2) fac = 0.2;
+            h *= fac;
+            if (h < hmin) h = hmin;
+        }
+    }
+    if (nsteps) *nsteps += steps;
+    return 0;
+}
+
 /* ---------------------------------------------------------------- forward rollout */
 typedef struct {
     dims_t d; policy_t pol; const double *p;
@@ -371,8 +433,9 @@ int slq_eval_all(int nx, int nu, int n1, int n2, int np, int n, const double *t,
  * Returns 0, SLQ_E_RNOTPD (R not positive definite) or SLQ_E_RANK (D lost row rank);
  * info[0] = node index, info[1] = failing pivot.
  */
-int slq_project(int nx, int nu, int n1, int n2, int np, int n, const double *lq, double rho,
+int slq_project(int nx_, int nu_, int n1, int n2, int np, int n, const double *lq, double rho,
                 double rank_tol, double *coef, double *info) {
+    const int nx = NX_(nx_), nu = NU_(nu_);
     dims_t d = {nx, nu, n1, n2, np};
     int sz = lq_size(&d), cs = slq_coef_size(nx, nu);
     int mx = nx > nu ? nx : nu, m1 = n1 > 0 ? n1 : 1;
@@ -492,13 +555,13 @@ typedef struct {
     int nx, nu, cs;
     const double *c0, *c1; double ta, tb, tf_ref; /* interval [ta, tb], coefficients at ends */
     double *cw;  /* interpolated coefficients */
-    double *G, *WG, *v1, *v2;
+    double *G, *WG, *v1, *v2, *M;
 } ric_ctx;
 
 /* y = [S (nx*nx), s (nx), se (nx)], integrated in tau = -t, so dy/dtau = -dy/dt. */
 static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
     ric_ctx *c = (ric_ctx *)vc;
-    int nx = c->nx, nu = c->nu, cs = c->cs;
+    const int nx = NX_(c->nx), nu = NU_(c->nu), cs = c->cs;
     double t = -tau;
     double w = (t - c->ta) / (c->tb - c->ta);
     if (w < 0) w = 0;
@@ -516,13 +579,13 @@ static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
     mm(nu, nx, nx, Bt, S, G, 1);
     mm(nu, nu, nx, W, G, WG, 0);
     /* dS = Qt + At^T S + S At - G^T W G */
-    memcpy(dS, Qt, sizeof(double) * nx * nx);
-    mtm(nx, nx, nx, At, S, dS, 1);
-    mm(nx, nx, nx, S, At, dS, 1);
+    double *M = c->M;
+    mtm(nx, nx, nx, At, S, M, 0);   /* S symmetric: S At = (At^T S)^T */
+    for (int i = 0; i < nx; ++i)
+        for (int j = 0; j < nx; ++j) dS[i * nx + j] = Qt[i * nx + j] + M[i * nx + j] + M[j * nx + i];
     for (int p = 0; p < nu; ++p)
         for (int i = 0; i < nx; ++i) {
             double g = G[p * nx + i];
-            if (g == 0.0) continue;
             for (int j = 0; j < nx; ++j) dS[i * nx + j] -= g * WG[p * nx + j];
         }
     /* ds = qt + At^T s - G^T W (r + Bt s) */
@@ -548,17 +611,19 @@ static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
  * Outputs S (n*nx*nx), Lk (n*nu*nx), lk (n*nu), lek (n*nu). info[0] = failing node,
  * info[1] = total steps.
  */
-int slq_riccati(int nx, int nu, int n, const double *t, const double *coef, const double *Qf,
-                const double *qf, double rtol, double atol, double hmax,
+int slq_riccati(int nx_, int nu_, int n, const double *t, const double *coef, const double *Qf,
+                const double *qf, double rtol, double atol, double hmax, int method,
                 double *Sout, double *Lk, double *lk, double *lek, double *info) {
+    const int nx = NX_(nx_), nu = NU_(nu_);
     int cs = slq_coef_size(nx, nu);
     int ny = nx * nx + 2 * nx;
-    double *buf = malloc(sizeof(double) * (ny * 10 + cs + 4 * nu * nx + 4 * nu + 8));
+    double *buf = malloc(sizeof(double) * (ny * 10 + cs + 4 * nu * nx + 4 * nu + nx * nx + 8));
     double *y = buf, *ws = y + ny;
     ric_ctx c;
     c.nx = nx; c.nu = nu; c.cs = cs;
     c.cw = ws + 9 * ny;
     c.G = c.cw + cs; c.WG = c.G + nu * nx; c.v1 = c.WG + nu * nx; c.v2 = c.v1 + nu;
+    c.M = c.v2 + nu;
     memcpy(y, Qf, sizeof(double) * nx * nx);
     memcpy(y + nx * nx, qf, sizeof(double) * nx);
     memset(y + nx * nx + nx, 0, sizeof(double) * nx);
@@ -569,8 +634,9 @@ int slq_riccati(int nx, int nu, int n, const double *t, const double *coef, cons
             c.c0 = coef + (size_t)k * cs; c.c1 = coef + (size_t)(k + 1) * cs;
             c.ta = t[k]; c.tb = t[k + 1];
             double hk = fmin(h, t[k + 1] - t[k]);
-            rc = dp5(ric_rhs, &c, ny, -t[k + 1], -t[k], y, &hk, rtol, atol, hmax,
-                     1e-9 * (t[n - 1] - t[0]), 0, &tfail, &steps, ws);
+            rc = (method == 1 ? bs3 : dp5)(ric_rhs, &c, ny, -t[k + 1], -t[k], y, &hk, rtol,
+                                           atol, hmax, 1e-9 * (t[n - 1] - t[0]), 0, &tfail,
+                                           &steps, ws);
             if (hk > 0) h = hk;
             if (rc) { info[0] = k; break; }
             /* symmetrize S */

@@ -26,7 +26,7 @@ class Status(enum.Enum):
 
     CONVERGED = 'converged'
     MAX_ITERATIONS = 'max_iterations'          # best policy returned, not converged
-    LINE_SEARCH_FAILED = 'line_search_failed'  # no step decreased the merit
+    LINE_SEARCH_FAILED = 'line_search_failed'  # no step was acceptable to the filter
     RANK_DEFICIENT = 'rank_deficient'          # D(t) lost full row rank
     NUMERICAL_ERROR = 'numerical_error'        # NaN/Inf in a pass
 
@@ -43,6 +43,7 @@ class SlqSettings:
     atol_forward: float = 1e-6          #: forward pass absolute tolerance
     rtol_backward: float = 1e-6         #: Riccati sweep relative tolerance
     atol_backward: float = 1e-6         #: Riccati sweep absolute tolerance
+    backward_method: str = 'dp5'        #: 'dp5' (Dormand-Prince 5(4)) or 'bs3' (3(2), cheaper)
     max_step_s: float = 0.1             #: largest integrator step (node spacing bound) [s]
     min_step_s: float = 1e-7            #: smallest forward step [s]
     max_nodes: int = 20000              #: node buffer size
@@ -52,6 +53,8 @@ class SlqSettings:
     penalty_growth: float = 10.0        #: rho_{k+1} = min(growth rho_k, rho_max) while ISE2 > tol
     penalty_max: float = 1e5            #: rho_max
     merit_g1_weight: float = 10.0       #: mu: merit = J + rho/2 ISE(g2) + mu/2 ISE(g1)
+    filter_gamma: float = 1e-4          #: filter margin: a step must cut ISE by this fraction
+    #: or the merit by gamma * ISE against every filter entry (see _line_search)
     rank_tol: float = 1e-10             #: relative pivot tolerance of D R^-1 D^T
 
     @staticmethod
@@ -133,6 +136,10 @@ class _Eval:
     def merit(self, rho: float, mu: float) -> float:
         return self.cost + 0.5 * rho * self.ise2 + 0.5 * mu * self.ise1
 
+    @property
+    def violation(self) -> float:
+        return self.ise1 + self.ise2
+
 
 class SlqSolver:
     """Constrained SLQ for one :class:`OcpProblem`; build once, solve many times."""
@@ -160,8 +167,8 @@ class SlqSolver:
         nx, nu, n1 = pr.nx, pr.nu, pr.n1
         off = 2 * nx * nx + 2 * nx * nu + nx + nu + nu * nu + n1 * nx
         if what == E_RNOTPD:
-            return (f'R(t) = d2L/du2 is not positive definite at node {k} (t = {traj.t[k]:.4f} s); '
-                    'the running cost must penalise every input')
+            return (f'R(t) = d2L/du2 is not positive definite at node {k} '
+                    f'(t = {traj.t[k]:.4f} s); the running cost must penalise every input')
         D = lq[k, off:off + n1 * nu].reshape(n1, nu)
         sv = np.linalg.svd(D, compute_uv=False)
         return (f'D(t) = dg1/du lost full row rank at node {k} (t = {traj.t[k]:.4f} s, '
@@ -181,7 +188,8 @@ class SlqSolver:
                                  f'(t = {traj.t[k]:.4f} s)')
         _, g, H = cp.terminal(traj.x[-1], p)
         _, L, l_ff, l_e, rc, k, steps = cp.riccati(traj.t, coef, H, g, s.rtol_backward,
-                                                   s.atol_backward, s.max_step_s)
+                                                   s.atol_backward, s.max_step_s,
+                                                   s.backward_method)
         if rc < 0:
             raise NumericalError(f'NaN/Inf in the backward (Riccati) pass at node {k} '
                                  f'(t = {traj.t[k]:.4f} s)')
@@ -238,6 +246,7 @@ class SlqSolver:
             pol = Policy.zero(t0, tf, x0, pr.nu)
         stats: list[IterationStats] = []
         rho = s.penalty_initial
+        filt: list[tuple[float, float]] = []  # line-search filter, reset when rho changes
         try:
             cur = self._evaluate(self._rollout(pol.times, pol.u_ff, pol.K, p, t0, x0, tf), p)
         except NumericalError as exc:
@@ -260,7 +269,7 @@ class SlqSolver:
                     best_pol = self._policy(cur.traj, uff, L, cur)
                     status, reason = Status.CONVERGED, 'predicted cost decrease below cost_tol'
                     break
-                acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf)
+                acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf, filt)
             except NumericalError as exc:
                 status, reason = Status.NUMERICAL_ERROR, f'iteration {it}: {exc}'
                 break
@@ -268,10 +277,11 @@ class SlqSolver:
                 uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
                 best_pol = self._policy(cur.traj, uff, L, cur)
                 if self._feasible(cur):
-                    status, reason = Status.CONVERGED, 'no further decrease of the merit'
+                    status, reason = Status.CONVERGED, 'no acceptable step: at a local optimum'
                 else:
                     status, reason = (Status.LINE_SEARCH_FAILED,
-                                      f'iteration {it}: no step size decreased the merit')
+                                      f'iteration {it}: no step size was acceptable (ISE1 = '
+                                      f'{cur.ise1:.3g}, ISE2 = {cur.ise2:.3g})')
                 break
             new, alpha, alpha_e, uff = acc
             best_pol = self._policy(cur.traj, uff, L, new)
@@ -283,19 +293,33 @@ class SlqSolver:
             if dJ <= s.cost_tol * max(1.0, abs(new.cost)) and self._feasible(new):
                 status, reason = Status.CONVERGED, 'relative cost change below cost_tol'
                 break
-            if new.ise2 > s.ise_tol:
+            if new.ise2 > s.ise_tol and rho < s.penalty_max:
                 rho = min(rho * s.penalty_growth, s.penalty_max)
+                filt.clear()
         return SolveResult(best_pol, status, reason, stats, cur.cost, cur.ise1, cur.ise2,
                            time.perf_counter() - wall0)
 
     def _feasible(self, ev: _Eval) -> bool:
         return ev.ise1 <= self.settings.ise_tol and ev.ise2 <= self.settings.ise_tol
 
-    def _line_search(self, cur: _Eval, L, l_ff, l_e, p, rho, t0, x0, tf):
-        """Backtracking on alpha with alpha_e = 1, then on both; first merit decrease wins."""
+    def _line_search(self, cur: _Eval, L, l_ff, l_e, p, rho, t0, x0, tf, filt):
+        """Backtracking on alpha with alpha_e = 1, then on both, with a filter acceptance test.
+
+        A candidate (merit m, violation v = ISE1 + ISE2) is acceptable if against every
+        filter entry (m_i, v_i), including the current point, v <= (1 - gamma) v_i or
+        m <= m_i - gamma v_i - 1e-12 |m_i|: it must improve feasibility or the merit
+        (Fletcher-Leyffer filter). The first acceptable step wins.
+        """
         s = self.settings
-        mu = s.merit_g1_weight
-        m0 = cur.merit(rho, mu)
+        mu, gam = s.merit_g1_weight, s.filter_gamma
+        entries = filt + [(cur.merit(rho, mu), cur.violation)]
+
+        def acceptable(c: _Eval) -> bool:
+            m, v = c.merit(rho, mu), c.violation
+            return np.isfinite(m) and all(
+                v <= (1 - gam) * vi or m <= mi - gam * vi - 1e-12 * max(1.0, abs(mi))
+                for mi, vi in entries)
+
         for joint in (False, True):
             alpha = 1.0
             while alpha >= s.alpha_min - 1e-15:
@@ -305,7 +329,8 @@ class SlqSolver:
                     cand = self._evaluate(self._rollout(cur.traj.t, uff, L, p, t0, x0, tf), p)
                 except NumericalError:
                     cand = None
-                if cand is not None and cand.merit(rho, mu) < m0 - 1e-12 * max(1.0, abs(m0)):
+                if cand is not None and acceptable(cand):
+                    filt.append(entries[-1])
                     return cand, alpha, alpha_e, uff
                 alpha *= s.alpha_contraction
         return None

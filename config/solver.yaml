@@ -1,0 +1,44 @@
+# Constrained SLQ settings (slq_mpc.core.slq.SlqSettings), one section per use.
+# Times in s; tolerances are the adaptive integrators' relative / absolute error bounds.
+
+# Offline planning (Table I tasks, tests): tight tolerances.
+default:
+  max_iterations: 30
+  cost_tol: 1.0e-4          # converged if actual or predicted decrease <= cost_tol*max(1,|J|)
+  ise_tol: 1.0e-6           # ... and ISE(g1), ISE(g2) below this
+  rtol_forward: 1.0e-6
+  atol_forward: 1.0e-6
+  rtol_backward: 1.0e-6
+  atol_backward: 1.0e-6
+  backward_method: dp5
+  max_step_s: 0.1           # s, largest integrator step = largest node spacing
+  merit_g1_weight: 10.0     # mu in merit = J + rho/2 ISE(g2) + mu/2 ISE(g1)
+  penalty_initial: 100.0    # rho_0 of the g2 penalty; x penalty_growth per iteration ...
+  penalty_growth: 10.0
+  penalty_max: 1.0e+5       # ... up to this, while ISE(g2) > ise_tol
+
+# IF2 tasks of Table I: 12 wheel constraints; a stiffer merit weight keeps the line search
+# on the constraint manifold (8 instead of 23 iterations on IF2-A, same optimum).
+table1_if2:
+  max_iterations: 40
+  cost_tol: 1.0e-4
+  ise_tol: 1.0e-6
+  merit_g1_weight: 1.0e+4
+
+table1_if1:
+  max_iterations: 30
+  cost_tol: 1.0e-4
+  ise_tol: 1.0e-6
+
+# Receding-horizon IF1 planner (Sec. II-C): looser tolerances for speed, as in the paper.
+receding_horizon:
+  max_iterations: 10
+  cost_tol: 1.0e-3
+  ise_tol: 1.0e-4
+  rtol_forward: 1.0e-4
+  atol_forward: 1.0e-4
+  rtol_backward: 1.0e-4
+  atol_backward: 1.0e-4
+  backward_method: dp5
+  max_step_s: 0.1
+  merit_g1_weight: 10.0

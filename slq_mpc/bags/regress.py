@@ -1,0 +1,279 @@
+"""Planner regression against a recorded run: ``slq-mpc regress BAG``.
+
+For every recorded plan (``/slq_mpc/plan``, decoded with
+:func:`slq_mpc.ros.conversions.plan_from_msg`) the ROS-free :class:`slq_mpc.planning.Planner`
+is given the inputs the planner node had when that solve started and re-plans:
+
+1. events are applied in log-time order: ``/odom`` + ``/joint_states`` -> ``set_state``
+   (state (9,) = x, y, yaw from odometry, arm joints by name), ``/goal_pose`` ->
+   ``set_goal_pose``, ``/goal_path`` -> ``set_goal_path``;
+2. the cut time of plan k is its ``plan_start`` when the bag's log times are on the planner's
+   clock (a :class:`~slq_mpc.bags.record.BagRecorder` on the planner node or a sim-time
+   recorder: ``|log_time - plan_start| < 5 s``), else the plan message's log time;
+3. warm start from the *previous recorded* plan (so differences do not accumulate), then
+   ``replan(plan_start)``;
+4. replayed and recorded plans are compared at the recorded plan's node times inside their
+   common window: nominal state ``x_nom``, feedforward ``u_ff`` and gains ``K``.
+
+A quantity passes when ``|a - b| <= atol + rtol * max|b|`` at every node and component
+(``max|b|`` over the recorded plan, so the relative part scales with the quantity).
+Defaults (:class:`Tolerances`): x_nom 1e-3 + 1e-3 (m, rad), u_ff 1e-3 + 1e-2 (m/s, rad/s),
+K 1e-2 + 5e-2 (1/s). The exit code is 1 if any plan fails (or none could be compared).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from slq_mpc.bags.bagfile import BagReader
+from slq_mpc.core.errors import BagError
+
+PLAN_TOPIC = '/slq_mpc/plan'
+INPUT_TOPICS = ('/odom', '/joint_states', '/goal_pose', '/goal_path')
+SAME_CLOCK_S = 5.0  # log time within this of plan_start -> log times are the planner clock
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Absolute + relative tolerances per compared quantity (see module doc)."""
+
+    x_atol: float = 1e-3
+    x_rtol: float = 1e-3
+    u_atol: float = 1e-3
+    u_rtol: float = 1e-2
+    K_atol: float = 1e-2
+    K_rtol: float = 5e-2
+
+
+@dataclass(frozen=True)
+class PlanComparison:
+    """One recorded plan vs its re-plan.
+
+    index: plan number in the bag; seq: its sequence number; t_start: plan start [s];
+    nodes: compared nodes; err_x / err_u / err_K: max |a-b| / (atol + rtol max|b|)
+    (pass <= 1); max_dx / max_du / max_dK: max absolute differences; note: why not compared.
+    """
+
+    index: int
+    seq: int
+    t_start: float
+    nodes: int = 0
+    err_x: float = float('nan')
+    err_u: float = float('nan')
+    err_K: float = float('nan')
+    max_dx: float = float('nan')
+    max_du: float = float('nan')
+    max_dK: float = float('nan')
+    note: str = ''
+
+    @property
+    def passed(self) -> bool:
+        return (not self.note) and max(self.err_x, self.err_u, self.err_K) <= 1.0
+
+
+@dataclass(frozen=True)
+class RegressionReport:
+    """All comparisons of a bag; ``passed`` when every plan was re-planned within tolerance."""
+
+    bag: str
+    tolerances: Tolerances
+    comparisons: tuple = field(default_factory=tuple)
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.comparisons) and all(c.passed for c in self.comparisons)
+
+    @property
+    def n_failed(self) -> int:
+        return sum(not c.passed for c in self.comparisons)
+
+    def __str__(self) -> str:
+        tol = self.tolerances
+        lines = [f'regression of {self.bag}: {len(self.comparisons)} plans, '
+                 f'{self.n_failed} failed -> {"PASS" if self.passed else "FAIL"}',
+                 f'tolerances: x {tol.x_atol:g}+{tol.x_rtol:g}*max|x|, u_ff {tol.u_atol:g}+'
+                 f'{tol.u_rtol:g}*max|u|, K {tol.K_atol:g}+{tol.K_rtol:g}*max|K|',
+                 f'{"#":>4} {"seq":>5} {"t_start":>10} {"nodes":>5} {"err_x":>8} {"err_u":>8} '
+                 f'{"err_K":>8} {"max|dx|":>9} {"max|du|":>9} {"max|dK|":>9}  result']
+        for c in self.comparisons:
+            res = 'ok' if c.passed else ('FAIL ' + c.note).strip()
+            lines.append(f'{c.index:>4} {c.seq:>5} {c.t_start:>10.3f} {c.nodes:>5} '
+                         f'{c.err_x:>8.3g} {c.err_u:>8.3g} {c.err_K:>8.3g} {c.max_dx:>9.3g} '
+                         f'{c.max_du:>9.3g} {c.max_dK:>9.3g}  {res}')
+        if not self.comparisons:
+            lines.append('no plans in the bag')
+        return '\n'.join(lines)
+
+
+def compare_policies(replayed: Any, recorded: Any, tol: Tolerances, index: int = 0,
+                     seq: int = 0) -> PlanComparison:
+    """Compare two :class:`~slq_mpc.core.policy.Policy` at the recorded nodes in their overlap."""
+    t0 = max(replayed.t_start, recorded.t_start)
+    t1 = min(replayed.t_end, recorded.t_end)
+    ts = recorded.times[(recorded.times >= t0 - 1e-12) & (recorded.times <= t1 + 1e-12)]
+    if ts.size < 2 or (replayed.nx, replayed.nu) != (recorded.nx, recorded.nu):
+        return PlanComparison(index, seq, recorded.t_start,
+                              note='no common window or different dimensions')
+    a_x = np.array([replayed.nominal(t)[0] for t in ts])
+    b_x = np.array([recorded.nominal(t)[0] for t in ts])
+    ga = [replayed.gains(t) for t in ts]
+    gb = [recorded.gains(t) for t in ts]
+    a_u, b_u = np.array([g[0] for g in ga]), np.array([g[0] for g in gb])
+    a_K, b_K = np.array([g[1] for g in ga]), np.array([g[1] for g in gb])
+
+    def err(a, b, atol, rtol):
+        d = np.abs(a - b)
+        return float(np.max(d / (atol + rtol * np.max(np.abs(b))))), float(np.max(d))
+
+    ex, dx = err(a_x, b_x, tol.x_atol, tol.x_rtol)
+    eu, du = err(a_u, b_u, tol.u_atol, tol.u_rtol)
+    eK, dK = err(a_K, b_K, tol.K_atol, tol.K_rtol)
+    return PlanComparison(index, seq, recorded.t_start, int(ts.size), ex, eu, eK, dx, du, dK)
+
+
+def _joint_names() -> list[str]:
+    from slq_mpc.config import load_yaml
+    cfg = load_yaml('if1')
+
+    def find(d):
+        if isinstance(d, dict):
+            j = d.get('joints')
+            if isinstance(j, list) and j and all(isinstance(e, dict) and 'name' in e for e in j):
+                return [str(e['name']) for e in j]
+            for v in d.values():
+                r = find(v)
+                if r:
+                    return r
+        return None
+
+    return find(cfg) or [f'joint_{i}' for i in range(1, 7)]
+
+
+def default_planner_factory(overrides: dict | None = None) -> Callable[[], Any]:
+    """A factory of planners as the planner node builds them (config/planner.yaml when it
+    exists, else :class:`PlannerSettings` defaults), with parameter ``overrides``."""
+    def make():
+        from slq_mpc.models.if1 import If1Params
+        from slq_mpc.planning import Planner, PlannerSettings
+        try:
+            from slq_mpc.config import node_params
+            params = node_params('planner', 'planner')
+        except FileNotFoundError:
+            params = {}
+        params.update(overrides or {})
+        return Planner(If1Params.from_config(), PlannerSettings.from_params(params))
+    return make
+
+
+def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = None,
+                   tol: Tolerances = Tolerances(), plan_topic: str = PLAN_TOPIC,
+                   joint_names: list[str] | None = None) -> RegressionReport:
+    """Re-plan every recorded plan of ``bag`` and compare (see module doc)."""
+    from slq_mpc.ros.conversions import (goal_path_from_msg, goal_pose_from_msg,
+                                         joint_positions_from_msg, odometry_from_msg,
+                                         plan_from_msg, time_to_sec)
+    planner = (planner_factory or default_planner_factory())()
+    names = joint_names or _joint_names()
+    with BagReader(bag) as reader:
+        if plan_topic not in reader.topics:
+            raise BagError(f'bag {bag}: no plan topic {plan_topic}; it has '
+                           f'{sorted(reader.topics)}')
+        topics = [t for t in INPUT_TOPICS if t in reader.topics] + [plan_topic]
+        events = list(reader.decoded(topics))
+    plans = []
+    for bm, msg in events:
+        if bm.topic == plan_topic:
+            try:
+                pm = plan_from_msg(msg)
+            except Exception as exc:  # noqa: BLE001 - PolicyError / ValueError
+                raise BagError(f'bag {bag}: {plan_topic} at {bm.log_time} ns: {exc}') from None
+            plans.append((bm, pm))
+    same_clock = bool(plans) and all(
+        abs(bm.log_time * 1e-9 - pm.policy.t_start) < SAME_CLOCK_S for bm, pm in plans)
+    inputs = [(bm, msg) for bm, msg in events if bm.topic != plan_topic]
+    comps = []
+    k_in = 0
+    odom = joints = None
+    prev = None
+    for index, (pbm, pm) in enumerate(plans):
+        t_plan = pm.policy.t_start
+        cut = t_plan if same_clock else pbm.log_time * 1e-9
+        while k_in < len(inputs) and inputs[k_in][0].log_time * 1e-9 <= cut:
+            bm, msg = inputs[k_in]
+            k_in += 1
+            t_msg = bm.log_time * 1e-9 if same_clock else None
+            try:
+                if bm.topic == '/odom':
+                    odom = (odometry_from_msg(msg), t_msg)
+                elif bm.topic == '/joint_states':
+                    joints = joint_positions_from_msg(msg, names)
+                elif bm.topic == '/goal_pose':
+                    g = goal_pose_from_msg(msg)
+                    planner.set_goal_path(t_msg if t_msg is not None
+                                          else time_to_sec(msg.header.stamp), g.waypoints)
+                elif bm.topic == '/goal_path':
+                    g = goal_path_from_msg(msg)
+                    planner.set_goal_path(t_msg if t_msg is not None
+                                          else time_to_sec(msg.header.stamp), g.waypoints)
+            except ValueError as exc:
+                raise BagError(f'bag {bag}: {bm.topic} at {bm.log_time} ns: {exc}') from None
+            if bm.topic in ('/odom', '/joint_states') and odom is not None \
+                    and joints is not None:
+                pose, t_o = odom
+                t_state = t_o if t_o is not None else pose.t
+                planner.set_state(t_state, np.concatenate([[pose.x, pose.y, pose.yaw],
+                                                           joints]))
+        if prev is not None:
+            planner.plan = prev  # warm start from the previous *recorded* plan
+        res = planner.replan(t_plan)
+        if res is None:
+            comps.append(PlanComparison(index, pm.seq, t_plan,
+                                        note=f'planner did not plan: {planner.skip_reason}'))
+        else:
+            comps.append(compare_policies(res.policy, pm.policy, tol, index, pm.seq))
+        prev = pm.policy
+    return RegressionReport(str(bag), tol, tuple(comps))
+
+
+def _parse_override(s: str) -> tuple[str, Any]:
+    import yaml
+    if '=' not in s:
+        raise argparse.ArgumentTypeError(f'--set expects NAME=VALUE, got {s!r}')
+    k, v = s.split('=', 1)
+    return k.strip(), yaml.safe_load(v)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='slq-mpc regress', description=__doc__.split('\n')[0])
+    p.add_argument('bag', help='bag directory recorded from a planner run')
+    p.add_argument('--plan-topic', default=PLAN_TOPIC)
+    p.add_argument('--set', dest='overrides', type=_parse_override, action='append',
+                   default=[], metavar='NAME=VALUE',
+                   help='override a planner parameter (config/planner.yaml name), YAML value')
+    for f in Tolerances.__dataclass_fields__:
+        p.add_argument(f'--{f.replace("_", "-")}', dest=f, type=float,
+                       default=getattr(Tolerances, f), help=f'tolerance {f}')
+    return p
+
+
+def main(argv: list[str]) -> int:
+    """Entry point of ``slq-mpc regress``; 0 pass, 1 regression, 2 bad input."""
+    args = _parser().parse_args(argv)
+    tol = Tolerances(**{f: getattr(args, f) for f in Tolerances.__dataclass_fields__})
+    try:
+        report = run_regression(args.bag, default_planner_factory(dict(args.overrides)), tol,
+                                args.plan_topic)
+    except BagError as exc:
+        print(f'slq-mpc regress: {exc}', file=sys.stderr)
+        return 2
+    print(report)
+    return 0 if report.passed else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1:]))
