@@ -8,6 +8,7 @@ BENCHES = {
     'scaling': 'slq_mpc.bench.scaling',
     'table1': 'slq_mpc.bench.table1',
     'peers': 'slq_mpc.bench.peers',
+    'replan': 'slq_mpc.bench.replan',
 }
 
 

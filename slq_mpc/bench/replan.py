@@ -1,0 +1,78 @@
+"""``slq-mpc bench replan``: warm-started receding-horizon replanning rate of the IF1 problem.
+
+The IF1 hold repositioning (9 states, 9 inputs, 15 s horizon, non-holonomic and
+end-effector-hold constraints) is solved cold once; then the robot follows the plan in
+simulated time with small state disturbances (seeded) and the planner replans every
+``period`` seconds, warm-started from the previous plan, as the planner node does. Reported:
+wall time per replan (median, p95), the rate it allows (1 / median), iterations per replan.
+The baseline in the same process is the cold solve.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from slq_mpc.bench.scaling import if1_hold_case
+from slq_mpc.core.slq import SlqSettings, SlqSolver
+
+
+def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
+        noise_m: float = 0.002, seed: int = 0) -> dict:
+    settings = SlqSettings.from_config(section='receding_horizon')
+    prob, x0, p = if1_hold_case()
+    solver = SlqSolver(prob, settings)
+    t_cold = time.perf_counter()
+    res = solver.solve(x0, 0.0, horizon_s, p=p)
+    cold_s = time.perf_counter() - t_cold
+    cold_iters = res.n_iterations
+    rng = np.random.default_rng(seed)
+    pol, t = res.policy, 0.0
+    walls, iters, statuses = [], [], {}
+    for _ in range(replans):
+        t += period_s
+        x = pol.nominal(t)[0] + rng.normal(0.0, noise_m, prob.nx)
+        w0 = time.perf_counter()
+        r = solver.solve(x, t, horizon_s, p=p, init_policy=pol)
+        walls.append(time.perf_counter() - w0)
+        iters.append(r.n_iterations)
+        statuses[r.status.value] = statuses.get(r.status.value, 0) + 1
+        pol = r.policy
+    walls = np.array(walls)
+    return {'problem': prob.name, 'horizon_s': horizon_s, 'replans': replans,
+            'period_s': period_s, 'nodes': int(len(pol.times)),
+            'cold_solve_s': cold_s, 'cold_iterations': cold_iters,
+            'replan_wall_median_s': float(np.median(walls)),
+            'replan_wall_p95_s': float(np.percentile(walls, 95)),
+            'replan_wall_max_s': float(walls.max()),
+            'replan_rate_hz_median': float(1.0 / np.median(walls)),
+            'replan_rate_hz_p5': float(1.0 / np.percentile(walls, 95)),
+            'iterations_median': float(np.median(iters)), 'iterations_max': int(max(iters)),
+            'status_counts': statuses,
+            'speedup_vs_cold': float(cold_s / np.median(walls))}
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog='slq-mpc bench replan', description=__doc__)
+    ap.add_argument('--json', type=Path, required=True)
+    ap.add_argument('--replans', type=int, default=300)
+    ap.add_argument('--seed', type=int, default=0)
+    args = ap.parse_args(argv)
+    r = run(args.replans, seed=args.seed)
+    print(f'{r["problem"]}: {r["nodes"]} nodes, horizon {r["horizon_s"]} s')
+    print(f'cold solve {r["cold_solve_s"] * 1e3:.1f} ms ({r["cold_iterations"]} iterations)')
+    print(f'warm replan: median {r["replan_wall_median_s"] * 1e3:.2f} ms, '
+          f'p95 {r["replan_wall_p95_s"] * 1e3:.2f} ms -> {r["replan_rate_hz_median"]:.0f} Hz '
+          f'median, {r["replan_rate_hz_p5"]:.0f} Hz at p95; iterations median '
+          f'{r["iterations_median"]:.0f}, max {r["iterations_max"]}; {r["status_counts"]}')
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(r, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1:]))

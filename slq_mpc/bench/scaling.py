@@ -1,0 +1,105 @@
+"""``slq-mpc bench scaling``: time per SLQ iteration and nodes against the horizon length.
+
+Problem: the IF1 repositioning with non-holonomic and end-effector-hold constraints
+(velocity form), receding-horizon solver settings. Each horizon is solved cold several
+times; the time per iteration is the median over all iterations of all runs. The log-log
+slope of time per iteration against the horizon shows the complexity (1 = linear).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from slq_mpc.core.slq import SlqSettings, SlqSolver
+from slq_mpc.models import if1
+
+HORIZONS_S = (5.0, 10.0, 15.0, 30.0, 60.0)
+X0 = np.array([0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, -0.5, 0.0])
+
+
+def if1_hold_case(params: if1.If1Params | None = None, goal_xy=(2.0, 0.5)):
+    """(problem, x0, p) of the IF1 hold repositioning used by the benchmarks."""
+    params = params or if1.If1Params.from_config()
+    prob = if1.if1_problem(params, ee_mode='hold', ee_form='velocity')
+    xg = X0.copy()
+    xg[:2] = goal_xy
+    p = if1.if1_parameters(xg, if1.ee_position(params, X0), params=params)
+    return prob, X0.copy(), p
+
+
+def run(horizons=HORIZONS_S, runs: int = 3, settings: SlqSettings | None = None) -> dict:
+    """Measure nodes and time per iteration for each horizon [s]."""
+    settings = settings or SlqSettings.from_config(section='receding_horizon')
+    settings = settings.replace(max_iterations=max(settings.max_iterations, 30))
+    prob, x0, p = if1_hold_case()
+    solver = SlqSolver(prob, settings)
+    solver.solve(x0, 0.0, horizons[0], p=p)  # warm the caches
+    nodes, tpi, iters, status = [], [], [], []
+    for T in horizons:
+        per_it, n_nodes = [], []
+        for _ in range(runs):
+            res = solver.solve(x0, 0.0, T, p=p)
+            per_it += [it.wall_s for it in res.iterations]
+            n_nodes += [it.nodes for it in res.iterations]
+        nodes.append(int(np.median(n_nodes)))
+        tpi.append(float(np.median(per_it)))
+        iters.append(res.n_iterations)
+        status.append(res.status.value)
+    slope = float(np.polyfit(np.log(horizons), np.log(tpi), 1)[0])
+    node_slope = float(np.polyfit(np.log(horizons), np.log(nodes), 1)[0])
+    return {'problem': prob.name, 'horizons_s': list(horizons), 'nodes': nodes,
+            'time_per_iteration_s': tpi, 'loglog_slope': slope, 'nodes_loglog_slope': node_slope,
+            'iterations': iters, 'status': status, 'runs': runs,
+            'settings': {'rtol_forward': settings.rtol_forward,
+                         'max_step_s': settings.max_step_s}}
+
+
+def plot(result: dict, path: Path) -> None:
+    """Log-log plot of time per iteration and nodes against the horizon."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    h = np.array(result['horizons_s'])
+    t = np.array(result['time_per_iteration_s']) * 1e3
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.loglog(h, t, 'o-', label=f'time / iteration (slope {result["loglog_slope"]:.2f})')
+    ax.loglog(h, t[0] * h / h[0], 'k:', label='linear reference')
+    ax.set_xlabel('horizon [s]')
+    ax.set_ylabel('time per iteration [ms]')
+    ax2 = ax.twinx()
+    ax2.loglog(h, result['nodes'], 's--', color='tab:orange', label='nodes')
+    ax2.set_ylabel('nodes')
+    ax.legend(loc='upper left', fontsize=8)
+    ax.grid(True, which='both', alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog='slq-mpc bench scaling', description=__doc__)
+    ap.add_argument('--json', type=Path, required=True, help='output JSON path')
+    ap.add_argument('--png', type=Path, help='optional log-log plot')
+    ap.add_argument('--runs', type=int, default=3)
+    args = ap.parse_args(argv)
+    res = run(runs=args.runs)
+    print(f'problem {res["problem"]}')
+    print(f'{"horizon [s]":>12} {"nodes":>7} {"ms/iter":>9} {"iters":>6}')
+    for h, n, t, k in zip(res['horizons_s'], res['nodes'], res['time_per_iteration_s'],
+                          res['iterations']):
+        print(f'{h:12.1f} {n:7d} {t * 1e3:9.3f} {k:6d}')
+    print(f'log-log slope of time per iteration: {res["loglog_slope"]:.3f} '
+          f'(nodes: {res["nodes_loglog_slope"]:.3f})')
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(res, indent=2))
+    if args.png:
+        plot(res, args.png)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1:]))
