@@ -24,7 +24,9 @@ setup(
         # On a real ROS 2 Jazzy install, rclpy and the messages come from /opt/ros.
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces',
                 'ros-jazzy-ament-index-python'],
-        'test': ['pytest', 'pytest-timeout', 'flake8', 'colcon-common-extensions'],
+        'test': ['pytest', 'pytest-timeout', 'flake8', 'colcon-common-extensions', 'catkin_pkg'],
+        # optional third peer of ``slq-mpc bench peers`` (skipped cleanly when missing)
+        'peers': ['crocoddyl'],
     },
     zip_safe=True,
     maintainer='slq_mpc developers',

@@ -1,0 +1,252 @@
+"""Inner-loop controller node (250 Hz): plan + odometry + joint states -> velocity commands.
+
+Node ``controller``; parameters in ``config/controller.yaml`` (see ``SPECS``).
+
+Subscriptions:
+  ``plan_topic`` (/slq_mpc/plan, std_msgs/Float64MultiArray, reliable + transient local, depth 1)
+  ``odom_topic`` (/odom, nav_msgs/Odometry, sensor-data QoS): base pose, world frame
+  ``joint_states_topic`` (/joint_states, sensor_msgs/JointState, sensor-data QoS)
+Publishers (depth 1, reliable):
+  ``track_command_topic`` (/track_controller/commands, Float64MultiArray): track speeds [m/s]
+  in ``track_order`` (default [left, right])
+  ``arm_command_topic`` (/arm_controller/commands, Float64MultiArray): joint speeds [rad/s]
+  in ``arm_command_joints`` order
+
+The control law, estimator and safety rules are in :mod:`slq_mpc.control`.
+Measurements are time-stamped with the node clock at receipt (``use_sim_time``
+aware), so staleness does not depend on the sender's stamps.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from slq_mpc.control import Controller, ControllerSettings, EstimatorSettings
+from slq_mpc.core.errors import PolicyError
+from slq_mpc.env import apply_ros_env_defaults
+from slq_mpc.ros import conversions as cv
+from slq_mpc.ros.params import ParamSpec, declare_all, help_text, ros_args, validator
+
+NODE_NAME = 'controller'
+DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
+
+SPECS = (
+    ParamSpec('control_rate_hz', 250.0, 'control loop rate [Hz]', 1.0, 2000.0),
+    ParamSpec('half_gauge_m', 0.0, 'half track gauge b of eq. (10) [m]; 0 -> from '
+              'config/if1.yaml', 0.0, 5.0),
+    ParamSpec('max_track_speed', 0.5, 'limit on |track speed| [m/s]', 0.01, 5.0),
+    ParamSpec('max_joint_speeds', [3.054, 3.054, 3.054, 4.363, 4.363, 6.283],
+              'limits on |qdot| of joints 1-6 [rad/s]', 0.01, 20.0, length=6),
+    ParamSpec('plan_timeout_s', 1.0, 'plan older than this (from its start time) -> zero '
+              'commands [s]', 0.01, 60.0),
+    ParamSpec('state_timeout_s', 0.5, 'base pose / joint state older than this -> zero '
+              'commands [s]', 0.01, 10.0),
+    ParamSpec('pos_process_noise', 1e-4, 'estimator: position variance growth [m^2/s]',
+              1e-12, 10.0),
+    ParamSpec('yaw_process_noise', 3e-5, 'estimator: yaw variance growth [rad^2/s]',
+              1e-12, 10.0),
+    ParamSpec('pos_meas_noise', 9e-6, 'estimator: position measurement variance [m^2]',
+              1e-12, 10.0),
+    ParamSpec('yaw_meas_noise', 9e-6, 'estimator: yaw measurement variance [rad^2]',
+              1e-12, 10.0),
+    ParamSpec('accepted_frames', ['world', 'odom', 'map'], 'odometry header frames accepted '
+              '(others are dropped with a logged reason)', read_only=True),
+    ParamSpec('joint_names', DEFAULT_JOINTS, 'names of arm joints 1-6 in /joint_states',
+              length=6, read_only=True),
+    ParamSpec('arm_command_joints', DEFAULT_JOINTS, 'order of joints in the arm command',
+              length=6, read_only=True),
+    ParamSpec('track_order', ['left', 'right'], 'order of tracks in the track command',
+              length=2, read_only=True),
+    ParamSpec('plan_topic', '/slq_mpc/plan', 'plan input topic', read_only=True),
+    ParamSpec('odom_topic', '/odom', 'odometry input topic', read_only=True),
+    ParamSpec('joint_states_topic', '/joint_states', 'joint state input topic',
+              read_only=True),
+    ParamSpec('track_command_topic', '/track_controller/commands', 'track command output',
+              read_only=True),
+    ParamSpec('arm_command_topic', '/arm_controller/commands', 'arm command output',
+              read_only=True),
+    ParamSpec('log_throttle_s', 1.0, 'minimum period of repeated zero-command logs [s]',
+              0.0, 60.0),
+    ParamSpec('executor', 'single', 'executor used by main()', read_only=True,
+              choices=('events', 'single')),
+)
+
+PLAN_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+COMMAND_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+
+
+def model_half_gauge() -> float:
+    """b [m] from config/if1.yaml (via the IF1 model parameters)."""
+    from slq_mpc.models.if1 import If1Params
+    return float(If1Params.from_config().b)
+
+
+def settings_from_params(v: dict, half_gauge: float) -> ControllerSettings:
+    """Build :class:`ControllerSettings` from parameter values."""
+    return ControllerSettings(
+        half_gauge_m=half_gauge,
+        max_track_speed=float(v['max_track_speed']),
+        max_joint_speeds=tuple(float(a) for a in v['max_joint_speeds']),
+        plan_timeout_s=float(v['plan_timeout_s']),
+        state_timeout_s=float(v['state_timeout_s']),
+        estimator=EstimatorSettings(
+            pos_process_noise=float(v['pos_process_noise']),
+            yaw_process_noise=float(v['yaw_process_noise']),
+            pos_meas_noise=float(v['pos_meas_noise']),
+            yaw_meas_noise=float(v['yaw_meas_noise'])))
+
+
+class ControllerNode(Node):
+    """Runs :class:`slq_mpc.control.Controller` on a timer (parameters: ``SPECS``)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self._v = declare_all(self, SPECS)
+        v = self._v
+        if set(v['arm_command_joints']) != set(v['joint_names']):
+            raise ValueError('arm_command_joints must be a permutation of joint_names')
+        if sorted(v['track_order']) != ['left', 'right']:
+            raise ValueError("track_order must contain 'left' and 'right'")
+        self._b_model = v['half_gauge_m'] if v['half_gauge_m'] > 0 else model_half_gauge()
+        self.controller = Controller(settings_from_params(v, self._b_model))
+        self._arm_perm = [v['joint_names'].index(n) for n in v['arm_command_joints']]
+        self._track_perm = [0 if s == 'left' else 1 for s in v['track_order']]
+        self.add_on_set_parameters_callback(validator(SPECS))
+        self.add_post_set_parameters_callback(self._on_params_set)
+
+        self.track_pub = self.create_publisher(Float64MultiArray, v['track_command_topic'],
+                                               COMMAND_QOS)
+        self.arm_pub = self.create_publisher(Float64MultiArray, v['arm_command_topic'],
+                                             COMMAND_QOS)
+        self._track_msg = cv.commands_to_msg([0.0, 0.0], list(v['track_order']))
+        self._arm_msg = cv.commands_to_msg([0.0] * 6, list(v['arm_command_joints']))
+        self.create_subscription(Float64MultiArray, v['plan_topic'], self._on_plan, PLAN_QOS)
+        self.create_subscription(Odometry, v['odom_topic'], self._on_odom,
+                                 qos_profile_sensor_data)
+        self.create_subscription(JointState, v['joint_states_topic'], self._on_joints,
+                                 qos_profile_sensor_data)
+        self._timer = self.create_timer(1.0 / v['control_rate_hz'], self._on_timer)
+        self._was_ok = None
+        self._last_log = -math.inf
+        self.plan_seq = -1
+        self.last_command = None
+        self.get_logger().info(
+            f'controller at {v["control_rate_hz"]} Hz, b={self._b_model} m, plan on '
+            f'{v["plan_topic"]}')
+
+    # ------------------------------------------------------------------ helpers
+    def now_s(self) -> float:
+        """Node clock time [s] (sim time when ``use_sim_time``)."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_params_set(self, params) -> None:
+        for p in params:
+            if p.name in self._v:
+                val = p.value
+                self._v[p.name] = val if isinstance(val, (str, float, int, bool)) else list(val)
+        v = self._v
+        b = v['half_gauge_m'] if v['half_gauge_m'] > 0 else self._b_model
+        self.controller.update_settings(settings_from_params(v, b))
+        if any(p.name == 'control_rate_hz' for p in params):
+            self.destroy_timer(self._timer)
+            self._timer = self.create_timer(1.0 / v['control_rate_hz'], self._on_timer)
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_plan(self, msg: Float64MultiArray) -> None:
+        try:
+            pm = cv.plan_from_msg(msg)
+            self.controller.set_plan(pm.policy)   # one reference swap
+        except (PolicyError, ValueError) as e:
+            self.get_logger().error(f'rejected plan: {e}')
+            return
+        self.plan_seq = pm.seq
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = cv.odometry_from_msg(msg)
+        except ValueError as e:
+            self.controller.rejected_inputs += 1
+            self.get_logger().warning(f'rejected odometry: {e}', throttle_duration_sec=1.0)
+            return
+        if pose.frame_id not in self._v['accepted_frames']:
+            self.get_logger().warning(f'rejected odometry in frame {pose.frame_id!r} (accepted: '
+                                      f'{self._v["accepted_frames"]})', throttle_duration_sec=1.0)
+            return
+        self.controller.on_base_pose(self.now_s(), pose.x, pose.y, pose.yaw)
+
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            q = cv.joint_positions_from_msg(msg, self._v['joint_names'])
+        except ValueError as e:
+            self.controller.rejected_inputs += 1
+            self.get_logger().warning(f'rejected joint state: {e}', throttle_duration_sec=1.0)
+            return
+        self.controller.on_joints(self.now_s(), q)
+
+    def _on_timer(self) -> None:
+        t = self.now_s()
+        cmd = self.controller.step(t)
+        self.last_command = cmd
+        self._track_msg.data[0] = float(cmd.tracks[self._track_perm[0]])
+        self._track_msg.data[1] = float(cmd.tracks[self._track_perm[1]])
+        for k, i in enumerate(self._arm_perm):
+            self._arm_msg.data[k] = float(cmd.joints[i])
+        self.track_pub.publish(self._track_msg)
+        self.arm_pub.publish(self._arm_msg)
+        if not cmd.ok:
+            throttle = self._v['log_throttle_s']
+            if self._was_ok is not False or t - self._last_log >= throttle or t < self._last_log:
+                self.get_logger().warning(f'zero commands: {cmd.reason}')
+                self._last_log = t
+        elif self._was_ok is False:
+            self.get_logger().info('commands resumed')
+        self._was_ok = cmd.ok
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the controller node; ``argv`` without the program name (ROS args allowed)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ('-h', '--help'):
+        print(help_text('slq-mpc controller', __doc__.splitlines()[0], SPECS))
+        return 0
+    apply_ros_env_defaults()
+    args, params_file = ros_args(argv, 'controller', 'slq_mpc_controller')
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        node.get_logger().info(f'parameters from {params_file}')
+        if node.get_parameter('executor').value == 'events':
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        # spin in bounded slices: EventsExecutor.spin() does not return after a
+        # signal-triggered shutdown (rclpy 7.1.x, seen here), spin_once does
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

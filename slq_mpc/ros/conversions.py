@@ -1,0 +1,354 @@
+"""Paired ROS message conversions (``*_to_msg`` / ``*_from_msg``) for slq_mpc.
+
+The plan travels as one atomic ``std_msgs/Float64MultiArray`` whose layout is
+described in ``docs/ros_interface.md``:
+
+* ``layout.dim[0..2]`` are *shape* entries: labels ``nodes``, ``nx``, ``nu``,
+  ``size`` = N, nx, nu, ``stride`` = 0.
+* ``layout.dim[3..]`` are *blocks*, in this order: ``plan_start`` (1), ``seq`` (1),
+  ``times`` (N), ``x_nom`` (N*nx), ``u_nom`` (N*nu), ``u_ff`` (N*nu), ``K`` (N*nu*nx);
+  ``size`` = number of doubles, ``stride`` = offset of the block in ``data``.
+  Blocks are contiguous, row-major (C order), ``data_offset`` = 0.
+* ``plan_start`` is the absolute plan start time [s] on the publishing node's
+  clock (ROS time or sim time); ``times`` are node times *relative* to it [s]
+  (so float64 keeps sub-microsecond resolution), ``times[0] == 0``.
+
+Every decoder validates at the boundary and raises
+:class:`~slq_mpc.core.errors.PolicyError` (plans) or ``ValueError`` (other
+messages) naming the bad field.
+"""
+from __future__ import annotations
+
+import array
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import Pose, PoseStamped, Quaternion
+from nav_msgs.msg import Odometry, Path
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from slq_mpc.core.errors import PolicyError
+from slq_mpc.core.policy import Policy
+
+PLAN_SHAPE_LABELS = ('nodes', 'nx', 'nu')
+PLAN_BLOCK_LABELS = ('plan_start', 'seq', 'times', 'x_nom', 'u_nom', 'u_ff', 'K')
+
+
+# --------------------------------------------------------------------------- time
+
+def time_to_sec(stamp: TimeMsg) -> float:
+    """``builtin_interfaces/Time`` -> seconds (float)."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def sec_to_time(t: float) -> TimeMsg:
+    """Seconds (float, >= 0) -> ``builtin_interfaces/Time`` (nanoseconds rounded)."""
+    if not math.isfinite(t) or t < 0:
+        raise ValueError(f'time stamp must be finite and >= 0, got {t}')
+    ns = int(round(t * 1e9))
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+# --------------------------------------------------------------------------- yaw
+
+def yaw_to_quaternion(yaw: float) -> Quaternion:
+    """Rotation about z by ``yaw`` [rad] as a unit quaternion."""
+    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+
+def quaternion_to_yaw(q: Quaternion) -> float:
+    """Yaw [rad, (-pi, pi]] of a quaternion (roll and pitch ignored); rejects non-finite/zero."""
+    v = (q.x, q.y, q.z, q.w)
+    if not all(math.isfinite(c) for c in v):
+        raise ValueError('orientation quaternion contains NaN/Inf')
+    if sum(c * c for c in v) < 1e-12:
+        raise ValueError('orientation quaternion has zero norm')
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# --------------------------------------------------------------------------- plan
+
+@dataclass(frozen=True)
+class PlanMessage:
+    """A decoded plan: the policy (absolute times [s]) and the planner's sequence number."""
+
+    policy: Policy
+    seq: int
+
+
+def _f64_array(a: np.ndarray) -> array.array:
+    out = array.array('d')
+    out.frombytes(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return out
+
+
+def plan_to_msg(policy: Policy, seq: int = 0) -> Float64MultiArray:
+    """Encode a :class:`Policy` as one labelled ``Float64MultiArray`` (layout in module doc)."""
+    n, nx, nu = len(policy.times), policy.nx, policy.nu
+    t0 = float(policy.times[0])
+    blocks = (
+        ('plan_start', np.array([t0])),
+        ('seq', np.array([float(seq)])),
+        ('times', policy.times - t0),
+        ('x_nom', policy.x_nom),
+        ('u_nom', policy.u_nom),
+        ('u_ff', policy.u_ff),
+        ('K', policy.K),
+    )
+    msg = Float64MultiArray()
+    dims = [MultiArrayDimension(label=lab, size=s, stride=0)
+            for lab, s in zip(PLAN_SHAPE_LABELS, (n, nx, nu))]
+    offset = 0
+    for label, a in blocks:
+        dims.append(MultiArrayDimension(label=label, size=int(a.size), stride=offset))
+        offset += int(a.size)
+    msg.layout.dim = dims
+    msg.layout.data_offset = 0
+    msg.data = _f64_array(np.concatenate([np.ravel(a) for _, a in blocks]))
+    return msg
+
+
+def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
+    """Decode and validate a plan message; raise :class:`PolicyError` naming the bad field."""
+    dims = list(msg.layout.dim)
+    want = len(PLAN_SHAPE_LABELS) + len(PLAN_BLOCK_LABELS)
+    if len(dims) != want:
+        raise PolicyError(f'plan layout.dim has {len(dims)} entries, expected {want}')
+    labels = tuple(d.label for d in dims)
+    if labels != PLAN_SHAPE_LABELS + PLAN_BLOCK_LABELS:
+        bad = next(i for i, (a, b) in enumerate(
+            zip(labels, PLAN_SHAPE_LABELS + PLAN_BLOCK_LABELS)) if a != b)
+        raise PolicyError(f'plan layout.dim[{bad}] label is {labels[bad]!r}, expected '
+                          f'{(PLAN_SHAPE_LABELS + PLAN_BLOCK_LABELS)[bad]!r}')
+    if msg.layout.data_offset != 0:
+        raise PolicyError(f'plan layout.data_offset must be 0, got {msg.layout.data_offset}')
+    n, nx, nu = (int(d.size) for d in dims[:3])
+    if n < 2 or nx < 1 or nu < 1:
+        raise PolicyError(f'plan shape nodes={n}, nx={nx}, nu={nu} is invalid '
+                          '(need nodes >= 2, nx >= 1, nu >= 1)')
+    expect = dict(plan_start=1, seq=1, times=n, x_nom=n * nx, u_nom=n * nu, u_ff=n * nu,
+                  K=n * nu * nx)
+    data = np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else np.zeros(0)
+    offset = 0
+    vals = {}
+    for d in dims[3:]:
+        if int(d.size) != expect[d.label]:
+            raise PolicyError(f'plan block {d.label!r} has size {d.size}, '
+                              f'expected {expect[d.label]}')
+        if int(d.stride) != offset:
+            raise PolicyError(f'plan block {d.label!r} starts at {d.stride}, expected {offset}')
+        vals[d.label] = data[offset:offset + d.size]
+        offset += int(d.size)
+    if data.size != offset:
+        raise PolicyError(f'plan data has {data.size} values, layout describes {offset}')
+    for label, v in vals.items():
+        if not np.all(np.isfinite(v)):
+            raise PolicyError(f'plan block {label!r} contains NaN/Inf')
+    rel = vals['times']
+    if rel[0] != 0.0:
+        raise PolicyError(f'plan block \'times\' must start at 0 (relative), got {rel[0]}')
+    if np.any(np.diff(rel) <= 0):
+        raise PolicyError('plan block \'times\' is not strictly increasing')
+    seq = vals['seq'][0]
+    if seq != int(seq) or seq < 0:
+        raise PolicyError(f'plan block \'seq\' must be a non-negative integer, got {seq}')
+    policy = Policy(vals['plan_start'][0] + rel,
+                    vals['x_nom'].reshape(n, nx).copy(),
+                    vals['u_nom'].reshape(n, nu).copy(),
+                    vals['u_ff'].reshape(n, nu).copy(),
+                    vals['K'].reshape(n, nu, nx).copy())
+    return PlanMessage(policy=policy, seq=int(seq))
+
+
+# --------------------------------------------------------------------------- odometry
+
+@dataclass(frozen=True)
+class BasePose:
+    """A planar base pose: time [s], frame id, x, y [m], yaw [rad] (of ``child_frame_id``)."""
+
+    t: float
+    frame_id: str
+    x: float
+    y: float
+    yaw: float
+
+
+def odometry_to_msg(pose: BasePose, child_frame_id: str = 'base_link',
+                    twist: tuple[float, float, float] | None = None) -> Odometry:
+    """Planar pose (and optional body twist ``(vx, vy, wz)`` [m/s, rad/s]) -> Odometry."""
+    msg = Odometry()
+    msg.header.stamp = sec_to_time(pose.t)
+    msg.header.frame_id = pose.frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = float(pose.x)
+    msg.pose.pose.position.y = float(pose.y)
+    msg.pose.pose.orientation = yaw_to_quaternion(pose.yaw)
+    if twist is not None:
+        msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(twist[0]), float(twist[1])
+        msg.twist.twist.angular.z = float(twist[2])
+    return msg
+
+
+def odometry_from_msg(msg: Odometry) -> BasePose:
+    """Odometry -> :class:`BasePose`; ``ValueError`` on non-finite position or orientation."""
+    p = msg.pose.pose.position
+    if not (math.isfinite(p.x) and math.isfinite(p.y)):
+        raise ValueError('odometry pose.position contains NaN/Inf')
+    yaw = quaternion_to_yaw(msg.pose.pose.orientation)
+    return BasePose(t=time_to_sec(msg.header.stamp), frame_id=msg.header.frame_id,
+                    x=float(p.x), y=float(p.y), yaw=yaw)
+
+
+# --------------------------------------------------------------------------- joints
+
+def joint_state_to_msg(t: float, names: list[str], positions: np.ndarray,
+                       velocities: np.ndarray | None = None) -> JointState:
+    """Joint positions [rad] (and velocities [rad/s]) in ``names`` order -> JointState."""
+    msg = JointState()
+    msg.header.stamp = sec_to_time(t)
+    msg.name = list(names)
+    msg.position = [float(v) for v in positions]
+    if velocities is not None:
+        msg.velocity = [float(v) for v in velocities]
+    return msg
+
+
+def joint_positions_from_msg(msg: JointState, names: list[str]) -> np.ndarray:
+    """Positions [rad] of ``names`` (in that order) from a JointState, mapped by name.
+
+    ``ValueError`` names a missing joint, a name/position length mismatch or a
+    non-finite value.
+    """
+    if len(msg.position) != len(msg.name):
+        raise ValueError(f'joint_states has {len(msg.name)} names but '
+                         f'{len(msg.position)} positions')
+    index = {n: i for i, n in enumerate(msg.name)}
+    out = np.empty(len(names))
+    for k, n in enumerate(names):
+        if n not in index:
+            raise ValueError(f'joint_states lacks joint {n!r}')
+        v = float(msg.position[index[n]])
+        if not math.isfinite(v):
+            raise ValueError(f'joint_states position of {n!r} is NaN/Inf')
+        out[k] = v
+    return out
+
+
+# --------------------------------------------------------------------------- goals
+
+@dataclass(frozen=True)
+class Goal:
+    """A planar goal: frame id and waypoints (M, 3) of [x, y, yaw] [m, m, rad]."""
+
+    frame_id: str
+    waypoints: np.ndarray
+
+
+def goal_pose_to_msg(t: float, frame_id: str, x: float, y: float, yaw: float) -> PoseStamped:
+    """Planar goal -> PoseStamped."""
+    msg = PoseStamped()
+    msg.header.stamp = sec_to_time(t)
+    msg.header.frame_id = frame_id
+    msg.pose = _pose(x, y, yaw)
+    return msg
+
+
+def goal_pose_from_msg(msg: PoseStamped) -> Goal:
+    """PoseStamped -> one-waypoint :class:`Goal`; ``ValueError`` on non-finite values."""
+    return Goal(frame_id=msg.header.frame_id, waypoints=_pose_xyyaw(msg.pose, 'goal_pose')[None])
+
+
+def _pose(x: float, y: float, yaw: float) -> Pose:
+    p = Pose()
+    p.position.x, p.position.y = float(x), float(y)
+    p.orientation = yaw_to_quaternion(yaw)
+    return p
+
+
+def _pose_xyyaw(pose: Pose, what: str) -> np.ndarray:
+    if not (math.isfinite(pose.position.x) and math.isfinite(pose.position.y)):
+        raise ValueError(f'{what} position contains NaN/Inf')
+    return np.array([pose.position.x, pose.position.y, quaternion_to_yaw(pose.orientation)])
+
+
+def goal_path_to_msg(t: float, frame_id: str, waypoints: np.ndarray) -> Path:
+    """Waypoints (M, 3) [x, y, yaw] -> nav_msgs/Path (all poses stamped ``t``)."""
+    msg = Path()
+    msg.header.stamp = sec_to_time(t)
+    msg.header.frame_id = frame_id
+    for x, y, yaw in np.asarray(waypoints, float).reshape(-1, 3):
+        ps = PoseStamped()
+        ps.header.stamp = sec_to_time(t)
+        ps.header.frame_id = frame_id
+        ps.pose = _pose(x, y, yaw)
+        msg.poses.append(ps)
+    return msg
+
+
+def goal_path_from_msg(msg: Path) -> Goal:
+    """nav_msgs/Path -> :class:`Goal`; ``ValueError`` if empty, non-finite, or mixed frames.
+
+    A pose with an empty frame id inherits the path's frame.
+    """
+    if not msg.poses:
+        raise ValueError('goal_path has no poses')
+    frame = msg.header.frame_id
+    for i, ps in enumerate(msg.poses):
+        if ps.header.frame_id and ps.header.frame_id != frame:
+            raise ValueError(f'goal_path pose {i} is in frame {ps.header.frame_id!r}, '
+                             f'path in {frame!r}')
+    wps = np.array([_pose_xyyaw(ps.pose, f'goal_path pose {i}')
+                    for i, ps in enumerate(msg.poses)])
+    return Goal(frame_id=frame, waypoints=wps)
+
+
+def planned_path_to_msg(policy: Policy, frame_id: str, max_poses: int = 200) -> Path:
+    """The nominal base path (x, y, theta = x_nom[:, 0:3]) of a plan as nav_msgs/Path.
+
+    Each pose is stamped with its absolute node time; at most ``max_poses``
+    evenly strided nodes (first and last always included).
+    """
+    n = len(policy.times)
+    idx = np.unique(np.linspace(0, n - 1, min(n, max(2, max_poses))).round().astype(int))
+    msg = Path()
+    msg.header.stamp = sec_to_time(max(0.0, policy.t_start))
+    msg.header.frame_id = frame_id
+    for i in idx:
+        ps = PoseStamped()
+        ps.header.stamp = sec_to_time(max(0.0, float(policy.times[i])))
+        ps.header.frame_id = frame_id
+        x, y, th = policy.x_nom[i, :3]
+        ps.pose = _pose(x, y, th)
+        msg.poses.append(ps)
+    return msg
+
+
+# --------------------------------------------------------------------------- commands
+
+def commands_to_msg(values: np.ndarray, labels: list[str]) -> Float64MultiArray:
+    """Command vector -> ``Float64MultiArray`` with one labelled dimension (ros2_control style)."""
+    v = np.asarray(values, float).reshape(-1)
+    if v.size != len(labels):
+        raise ValueError(f'{v.size} command values for {len(labels)} labels')
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=','.join(labels), size=v.size, stride=v.size)]
+    msg.data = _f64_array(v)
+    return msg
+
+
+def commands_from_msg(msg: Float64MultiArray, n: int) -> np.ndarray:
+    """``Float64MultiArray`` -> (n,) command vector; ``ValueError`` on size or NaN/Inf."""
+    v = np.array(msg.data, dtype=float)
+    if v.size != n:
+        raise ValueError(f'command message has {v.size} values, expected {n}')
+    if not np.all(np.isfinite(v)):
+        raise ValueError('command message contains NaN/Inf')
+    return v

@@ -1,0 +1,348 @@
+"""Outer-loop planner node: odometry + joint states + goal -> Constrained SLQ plans.
+
+Node ``planner``; parameters in ``config/planner.yaml`` (see ``SPECS``); the
+planning logic is :class:`slq_mpc.planning.Planner`.
+
+Subscriptions:
+  ``odom_topic`` (/odom, nav_msgs/Odometry, sensor-data QoS): base pose, world frame
+  ``joint_states_topic`` (/joint_states, sensor_msgs/JointState, sensor-data QoS),
+  mapped by ``joint_names``
+  ``goal_pose_topic`` (/goal_pose, geometry_msgs/PoseStamped, volatile reliable)
+  ``goal_path_topic`` (/goal_path, nav_msgs/Path, volatile reliable)
+  Goals and odometry in a frame not in ``accepted_frames`` are rejected with a logged reason.
+Publishers:
+  ``plan_topic`` (/slq_mpc/plan, std_msgs/Float64MultiArray, reliable + transient local,
+  depth 1): the plan, layout in docs/ros_interface.md
+  ``planned_path_topic`` (/slq_mpc/planned_path, nav_msgs/Path): nominal base path
+  /diagnostics (diagnostic_msgs/DiagnosticArray): solve statistics at ``diagnostics_rate_hz``
+
+The solves run on a worker thread, back to back but at most ``replan_rate_hz``
+(wall-clock rate limit); plans are stamped with the node clock (``use_sim_time``
+aware). A state older than ``state_timeout_s`` (node clock, at receipt) stops replanning.
+"""
+from __future__ import annotations
+
+import collections
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from slq_mpc.env import apply_ros_env_defaults
+from slq_mpc.models.if1 import If1Params
+from slq_mpc.planning import Planner, PlannerSettings
+from slq_mpc.ros import conversions as cv
+from slq_mpc.ros.params import ParamSpec, declare_all, help_text, ros_args, validator
+
+NODE_NAME = 'planner'
+DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
+
+PLAN_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+GOAL_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
+    """Parameter specs; weight defaults come from config/if1.yaml (paper Sec. IV-C)."""
+    return (
+        ParamSpec('replan_rate_hz', 100.0, 'upper bound of the replanning rate [Hz]',
+                  0.1, 1000.0),
+        ParamSpec('horizon_s', float(model.horizon_s), 'fixed horizon length [s]', 0.5, 120.0),
+        ParamSpec('ee_mode', 'hold', "end effector: 'hold' (keep its position at goal "
+                  "arrival) or 'free'", choices=('hold', 'free')),
+        ParamSpec('ee_form', 'velocity', 'end-effector constraint form',
+                  choices=('velocity', 'position')),
+        ParamSpec('R_diag', [float(a) for a in model.R_diag], 'input weights of eq. (5), '
+                  '(9,) [xdot, ydot, thetadot, qdot1..6]', 1e-6, 1e6, length=9),
+        ParamSpec('Qf_diag', [float(a) for a in model.Qf_diag], 'terminal weights of eq. (5), '
+                  '(9,) [x, y, theta, q1..6]', 0.0, 1e6, length=9),
+        ParamSpec('ee_hold_gain', float(model.k_ee), 'end-effector hold gain k_ee [1/s]',
+                  0.0, 100.0),
+        ParamSpec('max_iterations_initial', 8, 'SLQ iterations after a new goal', 1, 100),
+        ParamSpec('max_iterations_warm', 3, 'SLQ iterations when warm-started', 1, 100),
+        ParamSpec('waypoint_tolerance_m', 0.15, 'goal path: advance when the base is this '
+                  'close to the active waypoint [m]', 0.001, 10.0),
+        ParamSpec('state_timeout_s', 0.5, 'no replanning with an older state [s]', 0.01, 10.0),
+        ParamSpec('solver_section', 'receding_horizon', 'section of config/solver.yaml with '
+                  'the SLQ settings'),
+        ParamSpec('accepted_frames', ['world', 'odom', 'map'], 'frames accepted for goals '
+                  'and odometry', read_only=True),
+        ParamSpec('plan_frame', 'world', 'frame id of the planned path', read_only=True),
+        ParamSpec('joint_names', DEFAULT_JOINTS, 'names of arm joints 1-6 in /joint_states',
+                  length=6, read_only=True),
+        ParamSpec('odom_topic', '/odom', 'odometry input', read_only=True),
+        ParamSpec('joint_states_topic', '/joint_states', 'joint state input', read_only=True),
+        ParamSpec('goal_pose_topic', '/goal_pose', 'goal pose input', read_only=True),
+        ParamSpec('goal_path_topic', '/goal_path', 'goal path input', read_only=True),
+        ParamSpec('plan_topic', '/slq_mpc/plan', 'plan output', read_only=True),
+        ParamSpec('planned_path_topic', '/slq_mpc/planned_path', 'planned base path output',
+                  read_only=True),
+        ParamSpec('planned_path_max_poses', 200, 'poses in the planned path', 2, 100000),
+        ParamSpec('diagnostics_rate_hz', 2.0, 'rate of /diagnostics [Hz]', 0.1, 100.0),
+    )
+
+
+SOLVER_PARAMS = ('horizon_s', 'ee_mode', 'ee_form', 'R_diag', 'Qf_diag', 'ee_hold_gain',
+                 'max_iterations_initial', 'max_iterations_warm', 'waypoint_tolerance_m',
+                 'state_timeout_s', 'solver_section')
+
+
+class PlannerNode(Node):
+    """Runs :class:`slq_mpc.planning.Planner` on a worker thread (parameters: ``_specs``)."""
+
+    def __init__(self, model: If1Params | None = None, start_worker: bool = True, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self.model = model or If1Params.from_config()
+        self.specs = _specs(self.model)
+        self._v = declare_all(self, self.specs)
+        v = self._v
+        self.planner = Planner(self.model, PlannerSettings.from_params(v))
+        self.add_on_set_parameters_callback(validator(self.specs))
+        self.add_post_set_parameters_callback(self._on_params_set)
+
+        self._lock = threading.Lock()
+        self._pose = None            # (t, BasePose)
+        self._q = None               # (t, (6,))
+        self._goal = None            # (t, Goal) not yet handed to the planner
+        self._settings_dirty = False
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self.seq = 0
+        self.stats = {}
+        self._solve_ends = collections.deque(maxlen=200)
+
+        self.plan_pub = self.create_publisher(Float64MultiArray, v['plan_topic'], PLAN_QOS)
+        self.path_pub = self.create_publisher(Path, v['planned_path_topic'], PLAN_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Odometry, v['odom_topic'], self._on_odom,
+                                 qos_profile_sensor_data)
+        self.create_subscription(JointState, v['joint_states_topic'], self._on_joints,
+                                 qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, v['goal_pose_topic'], self._on_goal_pose,
+                                 GOAL_QOS)
+        self.create_subscription(Path, v['goal_path_topic'], self._on_goal_path, GOAL_QOS)
+        self._diag_timer = self.create_timer(1.0 / v['diagnostics_rate_hz'],
+                                             self._publish_diagnostics)
+        self._worker = threading.Thread(target=self._run, name='slq_planner', daemon=True)
+        if start_worker:
+            self._worker.start()
+        self.get_logger().info(
+            f'planner ready: horizon {v["horizon_s"]} s, ee_mode {v["ee_mode"]}, '
+            f'up to {v["replan_rate_hz"]} Hz, plan on {v["plan_topic"]}')
+
+    def now_s(self) -> float:
+        """Node clock time [s] (sim time when ``use_sim_time``)."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # ------------------------------------------------------------------ parameters
+    def _on_params_set(self, params) -> None:
+        with self._lock:
+            for p in params:
+                if p.name in self._v:
+                    val = p.value
+                    self._v[p.name] = val if isinstance(val, (str, float, int, bool)) \
+                        else list(val)
+            if any(p.name in SOLVER_PARAMS for p in params):
+                self._settings_dirty = True
+        if any(p.name == 'diagnostics_rate_hz' for p in params):
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = self.create_timer(1.0 / self._v['diagnostics_rate_hz'],
+                                                 self._publish_diagnostics)
+        self._wake.set()
+
+    # ------------------------------------------------------------------ callbacks
+    def _frame_ok(self, frame: str, what: str) -> bool:
+        if frame in self._v['accepted_frames']:
+            return True
+        self.get_logger().error(f'rejected {what}: frame {frame!r} is not one of '
+                                f'{self._v["accepted_frames"]}', throttle_duration_sec=1.0)
+        return False
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = cv.odometry_from_msg(msg)
+        except ValueError as e:
+            self.get_logger().warning(f'rejected odometry: {e}', throttle_duration_sec=1.0)
+            return
+        if self._frame_ok(pose.frame_id, 'odometry'):
+            with self._lock:
+                self._pose = (self.now_s(), pose)
+            self._wake.set()
+
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            q = cv.joint_positions_from_msg(msg, self._v['joint_names'])
+        except ValueError as e:
+            self.get_logger().warning(f'rejected joint state: {e}', throttle_duration_sec=1.0)
+            return
+        with self._lock:
+            self._q = (self.now_s(), q)
+        self._wake.set()
+
+    def _on_goal_pose(self, msg: PoseStamped) -> None:
+        try:
+            goal = cv.goal_pose_from_msg(msg)
+        except ValueError as e:
+            self.get_logger().error(f'rejected goal pose: {e}')
+            return
+        self._accept_goal(goal, 'goal pose')
+
+    def _on_goal_path(self, msg: Path) -> None:
+        try:
+            goal = cv.goal_path_from_msg(msg)
+        except ValueError as e:
+            self.get_logger().error(f'rejected goal path: {e}')
+            return
+        self._accept_goal(goal, 'goal path')
+
+    def _accept_goal(self, goal: cv.Goal, what: str) -> None:
+        if not self._frame_ok(goal.frame_id, what):
+            return
+        with self._lock:
+            self._goal = (self.now_s(), goal)
+        self.get_logger().info(f'new {what} in {goal.frame_id!r}: '
+                               f'{np.array2string(goal.waypoints, precision=3)}')
+        self._wake.set()
+
+    # ------------------------------------------------------------------ worker
+    def _sync_inputs(self) -> None:
+        """Hand the latest inputs to the planner (worker thread, under the lock)."""
+        with self._lock:
+            pose, q, goal = self._pose, self._q, self._goal
+            self._goal = None
+            dirty, self._settings_dirty = self._settings_dirty, False
+            v = dict(self._v)
+        if dirty:
+            t0 = time.perf_counter()
+            self.planner.update_settings(PlannerSettings.from_params(v))
+            self.get_logger().info(f'planner settings updated ({time.perf_counter() - t0:.2f} s)')
+        if pose is not None and q is not None:
+            t = max(pose[0], q[0])
+            self.planner.set_state(t, np.concatenate([[pose[1].x, pose[1].y, pose[1].yaw],
+                                                      q[1]]))
+        if goal is not None:
+            self.planner.set_goal_path(goal[0], goal[1].waypoints)
+
+    def _run(self) -> None:
+        last_start = -1e9
+        while not self._stop.is_set():
+            period = 1.0 / self._v['replan_rate_hz']
+            wait = last_start + period - time.monotonic()
+            if wait > 0:
+                self._stop.wait(wait)
+                continue
+            try:
+                self._sync_inputs()
+                if self.planner.waypoints is None or self.planner.state is None:
+                    self._wake.wait(0.1)
+                    self._wake.clear()
+                    continue
+                last_start = time.monotonic()
+                res = self.planner.replan(self.now_s())
+            except Exception as e:  # noqa: BLE001 - keep the worker alive, report it
+                self.get_logger().error(f'replanning failed: {type(e).__name__}: {e}',
+                                        throttle_duration_sec=1.0)
+                self._stop.wait(0.1)
+                continue
+            if res is None:
+                self.get_logger().warning(f'not replanning: {self.planner.skip_reason}',
+                                          throttle_duration_sec=1.0)
+                self._wake.wait(0.1)
+                self._wake.clear()
+                continue
+            self._solve_ends.append(time.monotonic())
+            accepted = self.planner.plan is res.policy
+            if accepted:
+                self.seq += 1
+                self.plan_pub.publish(cv.plan_to_msg(res.policy, self.seq))
+                self.path_pub.publish(cv.planned_path_to_msg(
+                    res.policy, self._v['plan_frame'], self._v['planned_path_max_poses']))
+            else:
+                self.get_logger().error(self.planner.skip_reason, throttle_duration_sec=1.0)
+            self.stats = dict(
+                status=res.status.value, reason=res.reason, iterations=res.n_iterations,
+                solve_time_ms=1e3 * res.wall_time_s, ise_g1=res.ise_g1, ise_g2=res.ise_g2,
+                cost=res.cost, nodes=len(res.policy.times), seq=self.seq, accepted=accepted,
+                waypoint=self.planner.active, solves=self.planner.n_solves)
+
+    def replan_rate(self) -> float:
+        """Measured replanning rate over the last second of solves [Hz]."""
+        ends = list(self._solve_ends)
+        if len(ends) < 2:
+            return 0.0
+        now = time.monotonic()
+        recent = [e for e in ends if now - e <= 1.0]
+        if len(recent) < 2:
+            return 0.0
+        return (len(recent) - 1) / (recent[-1] - recent[0])
+
+    def _publish_diagnostics(self) -> None:
+        st = dict(self.stats)
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        s = DiagnosticStatus(name='slq_mpc/planner', hardware_id='slq_mpc')
+        if not st:
+            s.level, s.message = DiagnosticStatus.WARN, \
+                f'no plan yet: {self.planner.skip_reason}'
+        else:
+            ok = st['accepted'] and st['status'] == 'converged'
+            s.level = DiagnosticStatus.OK if ok else (
+                DiagnosticStatus.WARN if st['accepted'] else DiagnosticStatus.ERROR)
+            s.message = f'{st["status"]}: {st["reason"]}'
+            st['replan_rate_hz'] = self.replan_rate()
+            s.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
+                        for k, v in st.items() if k != 'reason']
+        msg.status = [s]
+        self.diag_pub.publish(msg)
+
+    def destroy_node(self) -> None:
+        """Stop the worker thread, then destroy the node."""
+        self._stop.set()
+        self._wake.set()
+        if self._worker.is_alive():
+            self._worker.join(timeout=5.0)
+        super().destroy_node()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the planner node; ``argv`` without the program name (ROS args allowed)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ('-h', '--help'):
+        print(help_text('slq-mpc planner', __doc__.splitlines()[0],
+                        _specs(If1Params.from_config())))
+        return 0
+    apply_ros_env_defaults()
+    args, params_file = ros_args(argv, 'planner', 'slq_mpc_planner')
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlannerNode()
+        node.get_logger().info(f'parameters from {params_file}')
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

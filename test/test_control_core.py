@@ -1,0 +1,122 @@
+"""ROS-free inner-loop controller core (slq_mpc.control)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from slq_mpc.control import (BaseEstimator, Controller, ControllerSettings, EstimatorSettings,
+                             track_speeds)
+from slq_mpc.core.policy import Policy
+from slq_mpc.models.if1 import If1Params, base_velocity_from_tracks, nonholonomic_residual
+
+
+def _const_plan(t0, t1, u_ff, K=None, theta_nom=0.0):
+    u_ff = np.asarray(u_ff, float)
+    x_nom = np.zeros((2, 9))
+    x_nom[:, 2] = theta_nom
+    K = np.zeros((2, 9, 9)) if K is None else np.asarray(K, float)
+    return Policy(np.array([t0, t1]), x_nom, np.tile(u_ff, (2, 1)), np.tile(u_ff, (2, 1)), K)
+
+
+def _ready(ctrl, t, pose=(0.0, 0.0, 0.0), q=np.zeros(6)):
+    ctrl.on_base_pose(t, *pose)
+    ctrl.on_joints(t, q)
+
+
+def test_control_track_speeds_invert_the_model_kinematics():
+    params = If1Params.from_config().with_(d=0.0)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        th, vl, vr = rng.uniform(-np.pi, np.pi), *rng.uniform(-0.5, 0.5, 2)
+        u = base_velocity_from_tracks(params, th, vl, vr)
+        np.testing.assert_allclose(track_speeds(th, u, params.b), (vl, vr), atol=1e-12)
+
+
+def test_control_limits_scale_the_whole_input():
+    params = If1Params.from_config()
+    s = ControllerSettings(half_gauge_m=params.b, max_track_speed=0.2)
+    ctrl = Controller(s)
+    th = 0.7
+    # a constraint-compliant base velocity (d = 0): 0.6 m/s forward, 0.3 rad/s
+    u_raw = np.zeros(9)
+    u_raw[:3] = [0.6 * math.cos(th), 0.6 * math.sin(th), 0.3]
+    u_raw[3:] = 0.1
+    ctrl.set_plan(_const_plan(0.0, 10.0, u_raw, theta_nom=th))
+    _ready(ctrl, 1.0, (0.0, 0.0, th))
+    cmd = ctrl.step(1.0)
+    assert cmd.ok
+    # hand: v_r = 0.6 + 0.475 * 0.3 = 0.7425 is the largest speed -> scale 0.2 / 0.7425
+    scale = 0.2 / (0.6 + params.b * 0.3)
+    assert cmd.scale == pytest.approx(scale, rel=1e-12)
+    np.testing.assert_allclose(cmd.tracks, [scale * (0.6 - params.b * 0.3), 0.2], atol=1e-12)
+    np.testing.assert_allclose(cmd.joints, scale * 0.1, atol=1e-12)
+    assert abs(nonholonomic_residual(params.with_(d=0.0), cmd.x, cmd.u)) < 1e-12
+
+
+def test_control_safety_reasons():
+    ctrl = Controller(ControllerSettings(plan_timeout_s=1.0, state_timeout_s=0.5))
+    assert ctrl.step(0.0).reason == 'no base pose received'
+    ctrl.on_base_pose(0.0, 0.0, 0.0, 0.0)
+    assert ctrl.step(0.0).reason == 'no joint state received'
+    ctrl.on_joints(0.0, np.zeros(6))
+    assert ctrl.step(0.0).reason == 'no plan received'
+    ctrl.set_plan(_const_plan(5.0, 8.0, np.full(9, 0.01)))
+    c = ctrl.step(0.1)
+    assert not c.ok and 'future' in c.reason
+    ctrl.set_plan(_const_plan(0.0, 0.2, np.full(9, 0.01)))
+    assert ctrl.step(0.1).ok
+    c = ctrl.step(0.3)
+    assert not c.ok and 'horizon' in c.reason
+    ctrl.set_plan(_const_plan(0.0, 10.0, np.full(9, 0.01)))
+    _ready(ctrl, 1.2)
+    c = ctrl.step(1.2)
+    assert not c.ok and 'plan is 1.200 s old' in c.reason
+    assert np.all(c.tracks == 0) and np.all(c.joints == 0) and np.all(c.u == 0)
+    # non-finite inputs are rejected and leave the last good values in place
+    assert not ctrl.on_joints(1.2, [0, 0, np.nan, 0, 0, 0])
+    assert not ctrl.on_base_pose(1.2, np.inf, 0.0, 0.0)
+    assert ctrl.rejected_inputs == 2
+    assert np.all(np.isfinite(ctrl.estimator.pose))
+    assert not ctrl.step(float('nan')).ok
+
+
+def test_control_heading_is_unwrapped_to_the_plan_branch():
+    K = np.zeros((2, 9, 9))
+    K[:, 2, 2] = -1.0
+    u_ff = np.zeros(9)
+    u_ff[2] = 3.1                    # u_theta = 3.1 - theta: zero at the nominal heading
+    ctrl = Controller()
+    ctrl.set_plan(_const_plan(0.0, 10.0, u_ff, K, theta_nom=3.1))
+    _ready(ctrl, 0.5, (0.0, 0.0, -3.1))     # the same heading as 2 pi - 3.1 = 3.1832
+    c = ctrl.step(0.5)
+    assert c.ok
+    assert c.x[2] == pytest.approx(2 * math.pi - 3.1, abs=1e-12)
+    assert c.u[2] == pytest.approx(3.1 - (2 * math.pi - 3.1), abs=1e-12)
+
+
+def test_control_estimator_fuses_noisy_pose_with_dead_reckoning():
+    rng = np.random.default_rng(7)
+    sigma = 0.003
+    est = BaseEstimator(EstimatorSettings(pos_meas_noise=sigma ** 2))
+    v = np.array([0.15, -0.05, 0.1])          # true world-frame velocity
+    cmd = v * 1.1                              # dead reckoning is 10 % off
+    dt, t = 1.0 / 250.0, 0.0
+    errs, raw = [], []
+    for k in range(250 * 20):
+        t = k * dt
+        truth = v * t
+        if k:
+            est.predict(dt, cmd)
+        if k % 12 == 0:                        # ~20 Hz
+            z = truth + rng.normal(0, [sigma, sigma, 0.003])
+            est.correct(t, *z)
+            if t > 2.0:
+                raw.append(z[:2] - truth[:2])
+        if t > 2.0:
+            errs.append(est.pose[:2] - truth[:2])
+    rms_est = np.sqrt(np.mean(np.square(errs)))
+    rms_raw = np.sqrt(np.mean(np.square(raw)))
+    assert rms_raw == pytest.approx(sigma, rel=0.15)
+    assert rms_est < 0.8 * rms_raw, (rms_est, rms_raw)

@@ -1,0 +1,245 @@
+"""Controller node over real rclpy/DDS, driven by /clock (use_sim_time) for exact times.
+
+Domains 10-13.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ros_support import Spinner, clock_msg, ros_context
+from slq_mpc.config import config_path
+from slq_mpc.core.policy import Policy
+from slq_mpc.ros import conversions as cv
+from slq_mpc.ros.controller_node import PLAN_QOS, ControllerNode
+
+pytestmark = pytest.mark.ros
+
+JOINTS = [f'joint_{i}' for i in range(1, 7)]
+T0 = 100.0
+
+
+def synthetic_plan() -> Policy:
+    """Two nodes at T0 and T0 + 2 s with distinct, hand-checkable u_ff and K."""
+    times = np.array([T0, T0 + 2.0])
+    x_nom = np.zeros((2, 9))
+    x_nom[:, 2] = 0.3
+    u_nom = np.zeros((2, 9))
+    u_ff = np.zeros((2, 9))
+    u_ff[0, :3] = [0.10, 0.02, 0.05]
+    u_ff[1, :3] = [0.20, 0.06, -0.05]
+    u_ff[0, 3:] = [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
+    u_ff[1, 3:] = [0.03, 0.02, 0.01, 0.00, -0.01, -0.02]
+    K = np.zeros((2, 9, 9))
+    K[0, 0, 0] = -0.5
+    K[1, 0, 0] = -1.5
+    K[0, 2, 2] = -0.2
+    K[1, 2, 2] = -0.4
+    K[0, 3, 3] = -1.0
+    K[1, 3, 3] = -3.0
+    return Policy(times, x_nom, u_nom, u_ff, K)
+
+
+class Harness(Node):
+    """Publishes /clock, plan, odom and joint states; records the commands."""
+
+    def __init__(self, ctx):
+        super().__init__('controller_test_harness', context=ctx)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.plan_pub = self.create_publisher(Float64MultiArray, '/slq_mpc/plan', PLAN_QOS)
+        self.odom_pub = self.create_publisher(Odometry, '/odom', 10)
+        self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
+        self.tracks, self.arm = [], []
+        q1 = QoSProfile(depth=10)
+        self.create_subscription(Float64MultiArray, '/track_controller/commands',
+                                 lambda m: self.tracks.append(np.array(m.data)), q1)
+        self.create_subscription(Float64MultiArray, '/arm_controller/commands',
+                                 lambda m: self.arm.append(np.array(m.data)), q1)
+
+    def send_state(self, t, pose, q):
+        self.odom_pub.publish(cv.odometry_to_msg(cv.BasePose(t, 'world', *pose)))
+        self.js_pub.publish(cv.joint_state_to_msg(t, JOINTS, q))
+
+
+def _setup(ctx, **overrides):
+    params = [Parameter('use_sim_time', value=True)]
+    params += [Parameter(k, value=v) for k, v in overrides.items()]
+    ctrl = ControllerNode(context=ctx, parameter_overrides=params)
+    h = Harness(ctx)
+    sp = Spinner(ctx, ctrl, h)
+    _wrap_step(ctrl)
+    assert sp.until(lambda: h.clock_pub.get_subscription_count() > 0
+                    and h.odom_pub.get_subscription_count() > 0
+                    and h.js_pub.get_subscription_count() > 0
+                    and h.plan_pub.get_subscription_count() > 0
+                    and ctrl.track_pub.get_subscription_count() > 0
+                    and ctrl.arm_pub.get_subscription_count() > 0, 10.0)
+    return ctrl, h, sp
+
+
+def _wrap_step(ctrl):
+    """Record the time of each controller step (the node's own step stays untouched)."""
+    orig = ctrl.controller.step
+    ctrl._stepped = None
+
+    def step(t):
+        cmd = orig(t)
+        ctrl._stepped = t
+        return cmd
+
+    ctrl.controller.step = step
+
+
+def _tick(sp, h, ctrl, t):
+    """Set the clock to t and spin until the controller stepped at t and its output arrived.
+
+    With use_sim_time the clock is frozen between /clock messages, so exactly one step
+    happens at t.
+    """
+    n_tracks, n_arm = len(h.tracks), len(h.arm)
+    h.clock_pub.publish(clock_msg(t))
+    ok = sp.until(lambda: ctrl._stepped is not None and abs(ctrl._stepped - t) < 1e-9
+                  and len(h.tracks) > n_tracks and len(h.arm) > n_arm, 5.0)
+    assert ok, f'controller did not step at t={t}'
+
+
+def _send_state(sp, h, ctrl, t, pose, q):
+    """Publish a base pose and joint state and spin until the controller took both."""
+    h.send_state(t, pose, q)
+    c = ctrl.controller
+    assert sp.until(lambda: c.estimator.t_meas is not None and abs(c.estimator.t_meas - t)
+                    < 1e-9 and c._t_q is not None and abs(c._t_q - t) < 1e-9, 5.0)
+
+
+@pytest.fixture
+def params_file_args():
+    return ['test', '--ros-args', '--params-file', str(config_path('controller'))]
+
+
+def test_control_node_interpolated_command(params_file_args):
+    plan = synthetic_plan()
+    pose = (0.4, -0.2, 0.3 + 0.1)          # yaw 0.1 rad off the nominal heading
+    q = np.array([0.2, 0.1, 0.0, 0.0, 0.0, 0.0])
+    with ros_context(10, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx)
+        try:
+            _tick(sp, h, ctrl, T0 + 0.5)
+            h.plan_pub.publish(cv.plan_to_msg(plan, seq=3))
+            assert sp.until(lambda: ctrl.plan_seq == 3, 5.0)
+            _send_state(sp, h, ctrl, T0 + 0.5, pose, q)
+            _tick(sp, h, ctrl, T0 + 0.75)
+            assert ctrl.last_command.ok, ctrl.last_command.reason
+            # hand computation: w = 0.75 / 2 = 0.375 between the nodes at T0 and T0 + 2
+            w = 0.375
+            x = np.array([0.4, -0.2, 0.4, 0.2, 0.1, 0, 0, 0, 0])
+            xd = (1 - w) * 0.10 + w * 0.20 + ((1 - w) * -0.5 + w * -1.5) * x[0]
+            yd = (1 - w) * 0.02 + w * 0.06
+            td = (1 - w) * 0.05 + w * -0.05 + ((1 - w) * -0.2 + w * -0.4) * x[2]
+            qd1 = (1 - w) * 0.01 + w * 0.03 + ((1 - w) * -1.0 + w * -3.0) * x[3]
+            qd_rest = [(1 - w) * a + w * b for a, b in
+                       zip([0.02, 0.03, 0.04, 0.05, 0.06], [0.02, 0.01, 0.0, -0.01, -0.02])]
+            th = 0.4
+            v_fwd = xd * math.cos(th) + yd * math.sin(th)
+            b = 0.475                          # config/if1.yaml base.half_gauge_b
+            expect_tracks = [v_fwd - b * td, v_fwd + b * td]   # [left, right]
+            np.testing.assert_allclose(h.tracks[-1], expect_tracks, atol=1e-9)
+            np.testing.assert_allclose(h.arm[-1], [qd1] + qd_rest, atol=1e-9)
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def test_control_node_stale_plan_gives_zero(params_file_args):
+    plan = synthetic_plan()
+    q = np.zeros(6)
+    with ros_context(11, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx, plan_timeout_s=0.5)
+        try:
+            _tick(sp, h, ctrl, T0 + 0.1)
+            h.plan_pub.publish(cv.plan_to_msg(plan, seq=1))
+            assert sp.until(lambda: ctrl.plan_seq == 1, 5.0)
+            _send_state(sp, h, ctrl, T0 + 0.1, (0.0, 0.0, 0.3), q)
+            _tick(sp, h, ctrl, T0 + 0.2)
+            assert ctrl.last_command.ok
+            assert np.max(np.abs(h.tracks[-1])) > 0.05     # moving while the plan is fresh
+            # the plan becomes 0.6 s old (> 0.5 s), still inside its 2 s horizon; state fresh
+            _tick(sp, h, ctrl, T0 + 0.6)
+            _send_state(sp, h, ctrl, T0 + 0.6, (0.0, 0.0, 0.3), q)
+            _tick(sp, h, ctrl, T0 + 0.61)
+            assert not ctrl.last_command.ok
+            assert 'plan is' in ctrl.last_command.reason and 'old' in ctrl.last_command.reason
+            np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
+            np.testing.assert_array_equal(h.arm[-1], np.zeros(6))
+            # a plan past its horizon (ended at T0 + 2) is refused too
+            _tick(sp, h, ctrl, T0 + 2.1)
+            assert not ctrl.last_command.ok
+            np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def test_control_node_missing_state_gives_zero(params_file_args):
+    plan = synthetic_plan()
+    with ros_context(12, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx)
+        try:
+            _tick(sp, h, ctrl, T0 + 0.1)
+            h.plan_pub.publish(cv.plan_to_msg(plan, seq=1))
+            # only joint states, never a base pose
+            h.js_pub.publish(cv.joint_state_to_msg(T0 + 0.1, JOINTS, np.zeros(6)))
+            assert sp.until(lambda: ctrl.plan_seq == 1 and ctrl.controller._q is not None, 5.0)
+            _tick(sp, h, ctrl, T0 + 0.2)
+            assert not ctrl.last_command.ok
+            assert 'no base pose' in ctrl.last_command.reason
+            np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
+            np.testing.assert_array_equal(h.arm[-1], np.zeros(6))
+            # a pose arrives -> commands; then the state goes stale (> 0.5 s) -> zero again
+            _send_state(sp, h, ctrl, T0 + 0.2, (0.0, 0.0, 0.3), np.zeros(6))
+            _tick(sp, h, ctrl, T0 + 0.25)
+            assert ctrl.last_command.ok
+            assert np.max(np.abs(h.tracks[-1])) > 0.05
+            _tick(sp, h, ctrl, T0 + 0.9)
+            assert not ctrl.last_command.ok and 'base pose is' in ctrl.last_command.reason
+            np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
+            # a NaN pose is rejected and never reaches the estimate or a command
+            bad = cv.odometry_to_msg(cv.BasePose(T0 + 0.9, 'world', 0.0, 0.0, 0.3))
+            bad.pose.pose.position.x = float('nan')
+            n_rej = ctrl.controller.rejected_inputs
+            h.odom_pub.publish(bad)
+            assert sp.until(lambda: ctrl.controller.rejected_inputs > n_rej, 5.0)
+            assert np.all(np.isfinite(ctrl.controller.estimator.pose))
+            _tick(sp, h, ctrl, T0 + 0.95)
+            assert not ctrl.last_command.ok
+            np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def test_control_node_rejects_bad_parameter(params_file_args):
+    with ros_context(13, params_file_args) as ctx:
+        ctrl = ControllerNode(context=ctx)
+        try:
+            assert ctrl.get_parameter('control_rate_hz').value == 250.0   # from the yaml
+            res = ctrl.set_parameters([Parameter('max_track_speed', value=-1.0)])[0]
+            assert not res.successful
+            res = ctrl.set_parameters([Parameter('max_joint_speeds', value=[1.0] * 5)])[0]
+            assert not res.successful and '6' in res.reason
+            res = ctrl.set_parameters([Parameter('max_track_speed', value=0.3)])[0]
+            assert res.successful
+            assert ctrl.controller.settings.max_track_speed == 0.3
+        finally:
+            ctrl.destroy_node()

@@ -1,0 +1,129 @@
+"""Planner node over real rclpy/DDS: odometry + joint states + goal -> a valid plan.
+
+Domains 16-17.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ros_support import Spinner, ros_context
+from slq_mpc.config import config_path, load_yaml
+from slq_mpc.ros import conversions as cv
+from slq_mpc.ros.planner_node import GOAL_QOS, PLAN_QOS, PlannerNode
+
+pytestmark = pytest.mark.ros
+
+JOINTS = [f'joint_{i}' for i in range(1, 7)]
+Q0 = np.array([0.0, 0.3, -0.3, 0.0, 0.8, 0.0])
+
+
+class Harness(Node):
+    def __init__(self, ctx):
+        super().__init__('planner_test_harness', context=ctx)
+        self.odom_pub = self.create_publisher(Odometry, '/odom', 10)
+        self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
+        self.goal_pub = self.create_publisher(PoseStamped, '/goal_pose', GOAL_QOS)
+        self.path_goal_pub = self.create_publisher(Path, '/goal_path', GOAL_QOS)
+        self.plans, self.paths, self.diags = [], [], []
+        self.create_subscription(Float64MultiArray, '/slq_mpc/plan',
+                                 lambda m: self.plans.append(m), PLAN_QOS)
+        self.create_subscription(Path, '/slq_mpc/planned_path',
+                                 lambda m: self.paths.append(m), PLAN_QOS)
+        self.create_subscription(DiagnosticArray, '/diagnostics',
+                                 lambda m: self.diags.append(m), 10)
+
+    def send_state(self, t, pose, q):
+        self.odom_pub.publish(cv.odometry_to_msg(cv.BasePose(t, 'world', *pose)))
+        self.js_pub.publish(cv.joint_state_to_msg(t, JOINTS, q))
+
+
+def _nonholonomic_residual(x_nom: np.ndarray, u_nom: np.ndarray, d: float) -> np.ndarray:
+    """ydot cos(theta) - xdot sin(theta) - thetadot d, per node, plain numpy."""
+    th = x_nom[:, 2]
+    return u_nom[:, 1] * np.cos(th) - u_nom[:, 0] * np.sin(th) - u_nom[:, 2] * d
+
+
+def test_planning_node_publishes_valid_plan():
+    args = ['test', '--ros-args', '--params-file', str(config_path('planner'))]
+    d = float(load_yaml('if1')['base']['cor_offset_d'])
+    pose0 = (0.2, -0.1, 0.3)
+    with ros_context(16, args) as ctx:
+        planner = PlannerNode(context=ctx)
+        h = Harness(ctx)
+        sp = Spinner(ctx, planner, h)
+        try:
+            assert sp.until(lambda: h.goal_pub.get_subscription_count() > 0
+                            and h.odom_pub.get_subscription_count() > 0
+                            and h.js_pub.get_subscription_count() > 0
+                            and planner.plan_pub.get_subscription_count() > 0, 10.0)
+            t = planner.now_s()
+            h.send_state(t, pose0, Q0)
+            # a goal in an unknown frame is rejected: no goal, no plan
+            h.goal_pub.publish(cv.goal_pose_to_msg(t, 'camera_link', 1.5, 0.5, 0.0))
+            sp.for_(0.5)
+            assert planner.planner.waypoints is None and not h.plans
+            # a goal in the world frame is planned for
+            h.send_state(planner.now_s(), pose0, Q0)
+            h.goal_pub.publish(cv.goal_pose_to_msg(t, 'world', 1.5, 0.5, 0.0))
+            assert sp.until(lambda: len(h.plans) >= 3 and h.paths, 30.0)
+            # keep the state fresh for a few replans
+            for _ in range(5):
+                h.send_state(planner.now_s(), pose0, Q0)
+                sp.for_(0.05)
+            assert sp.until(lambda: h.diags and any(
+                kv.key == 'iterations' for kv in h.diags[-1].status[0].values), 5.0)
+        finally:
+            sp.shutdown()
+            planner.destroy_node()
+            h.destroy_node()
+
+    pm = cv.plan_from_msg(h.plans[0])
+    pol = pm.policy
+    assert pm.seq == 1
+    assert pol.t_end - pol.t_start == pytest.approx(15.0, abs=1e-6)   # fixed horizon
+    np.testing.assert_allclose(pol.x_nom[0, :3], pose0, atol=1e-6)
+    np.testing.assert_allclose(pol.x_nom[0, 3:], Q0, atol=1e-6)
+    res = _nonholonomic_residual(pol.x_nom, pol.u_nom, d)
+    assert np.max(np.abs(res)) < 1e-3, np.max(np.abs(res))
+    # the base actually moves toward the goal (1.5, 0.5)
+    gap0 = np.hypot(1.5 - pose0[0], 0.5 - pose0[1])
+    gap_end = np.hypot(1.5 - pol.x_nom[-1, 0], 0.5 - pol.x_nom[-1, 1])
+    assert gap_end < 0.5 * gap0
+    # later plans are warm-started and keep the sequence
+    seqs = [cv.plan_from_msg(m).seq for m in h.plans]
+    assert seqs == sorted(seqs) and seqs[-1] >= 3
+    # the planned path is the nominal base path of a published plan
+    last_path = h.paths[-1]
+    assert last_path.header.frame_id == 'world' and len(last_path.poses) >= 2
+    # diagnostics carry the solve statistics
+    kv = {k.key: k.value for k in h.diags[-1].status[0].values}
+    for key in ('iterations', 'solve_time_ms', 'ise_g1', 'ise_g2', 'replan_rate_hz'):
+        assert key in kv
+    assert float(kv['solve_time_ms']) > 0
+
+
+def test_planning_node_rejects_bad_parameters():
+    args = ['test', '--ros-args', '--params-file', str(config_path('planner'))]
+    from rclpy.parameter import Parameter
+    with ros_context(17, args) as ctx:
+        planner = PlannerNode(context=ctx, start_worker=False)
+        try:
+            assert planner.get_parameter('replan_rate_hz').value == 100.0
+            np.testing.assert_array_equal(planner.get_parameter('R_diag').value,
+                                          load_yaml('if1')['planner']['R_diag'])
+            bad = [Parameter('R_diag', value=[1.0] * 8), Parameter('ee_mode', value='wild'),
+                   Parameter('replan_rate_hz', value=0.0)]
+            for p in bad:
+                assert not planner.set_parameters([p])[0].successful, p.name
+            assert planner.set_parameters([Parameter('replan_rate_hz', value=50.0)])[0]\
+                .successful
+            assert planner._v['replan_rate_hz'] == 50.0
+        finally:
+            planner.destroy_node()
