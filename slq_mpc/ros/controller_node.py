@@ -20,8 +20,13 @@ from __future__ import annotations
 
 import math
 import sys
+import time
+from collections import deque
+
+import numpy as np
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -139,6 +144,10 @@ class ControllerNode(Node):
         self.create_subscription(JointState, v['joint_states_topic'], self._on_joints,
                                  qos_profile_sensor_data)
         self._timer = self.create_timer(1.0 / v['control_rate_hz'], self._on_timer)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._periods = deque(maxlen=2500)   # wall-clock control periods [s], last ~10 s
+        self._t_wall_last = None
+        self._ticks = 0
         self._was_ok = None
         self._last_log = -math.inf
         self.plan_seq = -1
@@ -196,9 +205,39 @@ class ControllerNode(Node):
             return
         self.controller.on_joints(self.now_s(), q)
 
+    def timing_stats(self) -> dict:
+        """Wall-clock control period statistics over the last ~10 s [ms]."""
+        if len(self._periods) < 2:
+            return {}
+        p = 1e3 * np.asarray(self._periods)
+        nominal = 1e3 / self._v['control_rate_hz']
+        return {'period_p50_ms': float(np.percentile(p, 50)),
+                'period_p99_ms': float(np.percentile(p, 99)),
+                'period_max_ms': float(p.max()),
+                'missed_deadlines': int(np.sum(p > 2.0 * nominal)), 'samples': int(p.size)}
+
+    def _publish_diagnostics(self, cmd) -> None:
+        st = DiagnosticStatus(name='slq_mpc/controller', hardware_id='slq_mpc')
+        st.level = DiagnosticStatus.OK if cmd.ok else DiagnosticStatus.WARN
+        st.message = 'ok' if cmd.ok else f'zero commands: {cmd.reason}'
+        values = dict(self.timing_stats(), plan_seq=self.plan_seq,
+                      rejected_inputs=self.controller.rejected_inputs, limit_scale=cmd.scale)
+        st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
+                     for k, v in values.items()]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
     def _on_timer(self) -> None:
+        w = time.perf_counter()
+        if self._t_wall_last is not None:
+            self._periods.append(w - self._t_wall_last)
+        self._t_wall_last = w
+        self._ticks += 1
         t = self.now_s()
         cmd = self.controller.step(t)
+        if self._ticks % max(1, int(self._v['control_rate_hz'])) == 0:
+            self._publish_diagnostics(cmd)
         self.last_command = cmd
         self._track_msg.data[0] = float(cmd.tracks[self._track_perm[0]])
         self._track_msg.data[1] = float(cmd.tracks[self._track_perm[1]])
