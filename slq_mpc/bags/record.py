@@ -1,6 +1,6 @@
 """Record topics to a rosbag2 MCAP bag: :class:`BagRecorder` and ``slq-mpc record``.
 
-``slq-mpc record -o DIR [--topics /a /b ...] [--all] [--duration S]``
+``slq-mpc record -o DIR [--topics /a /b ...] [--all] [--duration S] [--every TOPIC:N ...]``
 
 Like ``ros2 bag record``: topic types come from the ROS graph, subscriptions are raw (the CDR
 bytes go to the bag untouched), their QoS is adapted to the publishers' offers (reliable /
@@ -8,7 +8,8 @@ transient local only if every publisher offers it) and the offers are stored in 
 Topics that appear later are picked up by a graph poll. ``log_time`` is the node clock at
 reception (sim time with ``use_sim_time``), ``publish_time`` the DDS source timestamp when the
 RMW reports one. Ctrl-C, SIGTERM or ``--duration`` end the recording; the bag is always
-closed into a valid file.
+closed into a valid file. ``--every /slq_mpc/plan:50`` keeps every 50th message of a topic
+(the plan is ~130 kB at up to 100 Hz; the regression needs a sample of plans, not all).
 """
 from __future__ import annotations
 
@@ -36,14 +37,19 @@ class BagRecorder:
     node: the node that owns the subscriptions (its executor delivers the messages);
     output: a bag directory path (a new :class:`BagWriter`) or an open :class:`BagWriter`;
     topics: topic names to record; all_topics: record every non-hidden topic;
-    poll_period: graph poll period [s] for topics / publishers that appear later.
+    poll_period: graph poll period [s] for topics / publishers that appear later;
+    every: {topic: N} keeps the 1st, (N+1)th, ... message of that topic (decimation).
     Call :meth:`close` to stop and finish the bag (returns the bag directory).
     """
 
     def __init__(self, node: Any, output: str | os.PathLike | BagWriter,
                  topics: Iterable[str] = (), all_topics: bool = False,
-                 poll_period: float = 0.2, depth: int = DEFAULT_DEPTH):
+                 poll_period: float = 0.2, depth: int = DEFAULT_DEPTH,
+                 every: dict[str, int] | None = None):
         self.node = node
+        self.every = {node.resolve_topic_name(k): int(v) for k, v in (every or {}).items()}
+        if any(v < 1 for v in self.every.values()):
+            raise BagError(f'BagRecorder: decimation factors must be >= 1, got {self.every}')
         self.writer = output if isinstance(output, BagWriter) else BagWriter(output)
         self._owns_writer = not isinstance(output, BagWriter)
         self.topics = [node.resolve_topic_name(t) for t in topics]
@@ -103,9 +109,13 @@ class BagRecorder:
         qos.durability = (DurabilityPolicy.TRANSIENT_LOCAL if dur and all(d == 1 for d in dur)
                           else DurabilityPolicy.VOLATILE)
         writer, clock = self.writer, self.node.get_clock()
+        keep_every, seen = self.every.get(name, 1), [0]
 
         def on_message(data: bytes, info: Any) -> None:
             if writer.closed:
+                return
+            seen[0] += 1
+            if (seen[0] - 1) % keep_every:
                 return
             src = info.get('source_timestamp') if isinstance(info, dict) else None
             now = clock.now().nanoseconds
@@ -137,7 +147,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--topics', nargs='+', default=[], help='topics to record')
     p.add_argument('--all', action='store_true', help='record every (non-hidden) topic')
     p.add_argument('--duration', type=float, default=None, help='stop after S seconds')
+    p.add_argument('--every', nargs='+', default=[], metavar='TOPIC:N',
+                   help='keep only every Nth message of TOPIC')
     return p
+
+
+def parse_every(items: list[str]) -> dict[str, int]:
+    """``['/t:5', ...]`` -> ``{'/t': 5}``; raises BagError on a malformed item."""
+    out = {}
+    for it in items:
+        topic, sep, n = it.rpartition(':')
+        if not sep or not topic or not n.isdigit() or int(n) < 1:
+            raise BagError(f'--every expects TOPIC:N with N >= 1, got {it!r}')
+        out[topic] = int(n)
+    return out
 
 
 def main(argv: list[str]) -> int:
@@ -152,13 +175,14 @@ def main(argv: list[str]) -> int:
     from slq_mpc.env import apply_ros_env_defaults
     apply_ros_env_defaults()
     try:
+        every = parse_every(args.every)
         writer = BagWriter(args.output)
     except BagError as exc:
         print(f'slq-mpc record: {exc}', file=sys.stderr)
         return 1
     rclpy.init(args=['slq_mpc_recorder', *ros_args])
     node = rclpy.create_node('slq_mpc_recorder')
-    recorder = BagRecorder(node, writer, args.topics, args.all)
+    recorder = BagRecorder(node, writer, args.topics, args.all, every=every)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     t_end = None if args.duration is None else time.monotonic() + args.duration
