@@ -32,7 +32,14 @@ RECORD_TOPICS = ('/odom', '/joint_states', '/goal_pose', '/goal_path', '/slq_mpc
                  '/slq_mpc/planned_path', '/diagnostics', '/track_controller/commands',
                  '/arm_controller/commands', '/sim/ground_truth/odom',
                  '/sim/ground_truth/ee_point')
-PLAN_EVERY = 25            # keep every 25th plan in the bag (~4 Hz at 100 Hz replanning)
+# plans are ~130 kB at up to 100 Hz: keep 2 consecutive of every 50 (warm-start pairs for
+# the regression, see slq_mpc/bags/regress.py)
+RECORD_EVERY = ('/slq_mpc/plan:50:2',)
+# small reference bags (bags/A, bags/B, bags/C): inputs, goals and sampled plan pairs
+REFERENCE_TOPICS = ('/odom', '/joint_states', '/goal_pose', '/goal_path', '/slq_mpc/plan',
+                    '/diagnostics')
+REFERENCE_EVERY = ('/slq_mpc/plan:100:2', '/joint_states:10')
+REFERENCE_DURATION_S = 8.0
 TARGET_POSITION_M = 0.01   # final base position error target (paper's robot: < 2 cm)
 TARGET_EE_MINMAX_MM = 20.0  # end-effector min-max target over the runs (paper: 76.4 mm)
 
@@ -154,8 +161,13 @@ def _goal_message(exp: Experiment, pubs: dict, t: float):
 
 
 def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
+             topics=RECORD_TOPICS, every=RECORD_EVERY, max_duration_s: float | None = None,
              ready_timeout_s: float = 120.0) -> dict:
-    """One closed-loop run with the node processes; returns its summary row."""
+    """One closed-loop run with the node processes; returns its summary row.
+
+    Ends when the base settled at the goal, after the experiment's timeout, or after
+    ``max_duration_s`` of simulated time from the goal when given.
+    """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
@@ -175,9 +187,8 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
     try:
         for name, args in _node_args(exp, exp.seed, rtf).items():
             kids.start(name, args)
-        kids.start('recorder', ['record', '-o', str(bag), '--topics', *RECORD_TOPICS,
-                                '--every', f'/slq_mpc/plan:{PLAN_EVERY}',
-                                '--ros-args', '-p', 'use_sim_time:=true'])
+        kids.start('recorder', ['record', '-o', str(bag), '--topics', *topics,
+                                '--every', *every, '--ros-args', '-p', 'use_sim_time:=true'])
         node, now, pubs = _make_node(ctx, log)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
@@ -187,7 +198,7 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
         log.t_goal = now()
         print(f'[{exp.name}/seed {exp.seed}] goal sent at t = {log.t_goal:.2f} s: '
               f'{exp.description}', flush=True)
-        status = _monitor(exp, node, ex, kids, log, now)
+        status = _monitor(exp, node, ex, kids, log, now, max_duration_s)
     finally:
         kids.stop(['recorder'])
         kids.stop()
@@ -209,18 +220,22 @@ def _wait_ready(node, ex, kids: Children, pubs: dict, timeout_s: float) -> None:
         goal_subs = node.count_subscribers('/goal_pose') >= 2 and \
             node.count_subscribers('/goal_path') >= 2   # planner + recorder
         cmds = node.count_publishers('/track_controller/commands') >= 1
-        if clock_ok and goal_subs and cmds:
+        # the recorder (and the controller) listen to the plans before the first one
+        rec = node.count_subscribers('/slq_mpc/plan') >= 2 and \
+            node.count_subscribers('/odom') >= 3
+        if clock_ok and goal_subs and cmds and rec:
             for _ in range(20):   # let the recorder's graph poll catch up
                 ex.spin_once(timeout_sec=0.05)
             return
         if time.monotonic() - last_msg > 5.0:
             print(f'  waiting for nodes: clock {clock_ok}, goal subscribers {goal_subs}, '
-                  f'controller {cmds}', flush=True)
+                  f'controller {cmds}, recorder {rec}', flush=True)
             last_msg = time.monotonic()
     raise RuntimeError(f'nodes not ready after {timeout_s:.0f} s; logs in {kids.run_dir}')
 
 
-def _monitor(exp: Experiment, node, ex, kids: Children, log: RunLog, now) -> str:
+def _monitor(exp: Experiment, node, ex, kids: Children, log: RunLog, now,
+             max_duration_s: float | None = None) -> str:
     since, last_print = None, -1e9
     while True:
         ex.spin_once(timeout_sec=0.02)
@@ -237,6 +252,8 @@ def _monitor(exp: Experiment, node, ex, kids: Children, log: RunLog, now) -> str
             return 'settled'
         if t - log.t_goal > exp.timeout_s:
             return 'timeout'
+        if max_duration_s is not None and t - log.t_goal > max_duration_s:
+            return 'time_limit'
         if t - last_print >= 5.0:
             last_print = t
             goal = exp.waypoints[-1]
@@ -381,8 +398,14 @@ def main(argv: list[str]) -> int:
     ap.add_argument('--rtf', type=float, default=1.0, help='simulator real-time factor')
     ap.add_argument('--domain-id', type=int,
                     default=int(os.environ.get('ROS_DOMAIN_ID', '0') or 0))
+    ap.add_argument('--max-duration', type=float, default=None,
+                    help='end each run this many simulated seconds after the goal')
+    ap.add_argument('--reference-bags', type=Path, default=None, metavar='DIR',
+                    help='regenerate the small reference bags DIR/A, DIR/B, DIR/C instead')
     args = ap.parse_args(argv)
     apply_ros_env_defaults()
+    if args.reference_bags is not None:
+        return reference_bags(args.reference_bags, args.rtf, args.domain_id)
     out = args.out or args.json.parent
     out.mkdir(parents=True, exist_ok=True)
     _prebuild()
@@ -392,7 +415,8 @@ def main(argv: list[str]) -> int:
         print(f'== experiment {exp.name}, run {i + 1}/{args.runs} (seed {exp.seed}) ==',
               flush=True)
         run_dir = out / f'{exp.name}_seed{exp.seed}'
-        row = run_once(exp, run_dir, args.rtf, args.domain_id)
+        row = run_once(exp, run_dir, args.rtf, args.domain_id,
+                       max_duration_s=args.max_duration)
         plot_overhead(row, exp, run_dir / 'overhead.png')
         row['overhead_png'] = str(run_dir / 'overhead.png')
         rows.append(row)
@@ -410,7 +434,34 @@ def main(argv: list[str]) -> int:
                            'ee_minmax_mm': TARGET_EE_MINMAX_MM}}
     args.json.write_text(json.dumps(summary, indent=2))
     print(f'\nsummary: {args.json}\naggregate: {summary["aggregate"]}')
-    return 0 if all(r['status'] == 'settled' and r['bag_valid'] for r in clean) else 1
+    ok = ('settled', 'time_limit') if args.max_duration is not None else ('settled',)
+    return 0 if all(r['status'] in ok and r['bag_valid'] for r in clean) else 1
+
+
+def reference_bags(dest: Path, rtf: float, domain_id: int) -> int:
+    """Record the small reference bags of experiments A, B, C (seed 0) into ``dest``."""
+    import tempfile
+
+    from slq_mpc.bags.regress import run_regression
+    _prebuild()
+    dest.mkdir(parents=True, exist_ok=True)
+    ok = True
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in EXPERIMENTS:
+            exp = experiment(name, 0)
+            print(f'== reference bag {name}: {exp.description} ==', flush=True)
+            row = run_once(exp, Path(tmp) / name, rtf, domain_id, REFERENCE_TOPICS,
+                           REFERENCE_EVERY, max_duration_s=REFERENCE_DURATION_S)
+            target = dest / name
+            if target.exists():
+                shutil.rmtree(target)
+            shutil.copytree(row['bag'], target)
+            rep = run_regression(target)
+            print(f'  {target}: bag {"valid" if row["bag_valid"] else "INVALID"}, '
+                  f'regression {rep.compared} plans compared, '
+                  f'{"PASS" if rep.passed else "FAIL"}', flush=True)
+            ok = ok and row['bag_valid'] and rep.passed
+    return 0 if ok else 1
 
 
 def _prebuild() -> None:

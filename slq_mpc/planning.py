@@ -54,6 +54,8 @@ class PlannerSettings:
     max_iterations_initial / max_iterations_warm: SLQ iteration caps (cold / warm start)
     waypoint_tolerance_m: goal-path advance radius [m]
     state_timeout_s: no replanning with a state older than this [s]
+    max_goal_distance_m: goals (every waypoint) farther than this from the base are rejected,
+        and no plan is made while the active waypoint is farther (e.g. after a pose jump) [m]
     solver: other SLQ settings (max_iterations is overridden per solve)
     """
 
@@ -67,6 +69,7 @@ class PlannerSettings:
     max_iterations_warm: int = 3
     waypoint_tolerance_m: float = 0.15
     state_timeout_s: float = 0.5
+    max_goal_distance_m: float = 20.0
     solver: SlqSettings = field(default_factory=SlqSettings)
 
     def __post_init__(self):
@@ -82,6 +85,9 @@ class PlannerSettings:
                 raise ValueError(f'{nm} must have {NX} entries, got {len(v)}')
         if not self.waypoint_tolerance_m > 0:
             raise ValueError('waypoint_tolerance_m must be > 0')
+        if not (self.max_goal_distance_m > 0 and math.isfinite(self.max_goal_distance_m)):
+            raise ValueError(f'max_goal_distance_m must be finite and > 0, '
+                             f'got {self.max_goal_distance_m}')
 
     @staticmethod
     def from_params(v: dict) -> 'PlannerSettings':
@@ -110,6 +116,7 @@ class PlannerSettings:
             max_iterations_warm=int(v.get('max_iterations_warm', 3)),
             waypoint_tolerance_m=float(v.get('waypoint_tolerance_m', 0.15)),
             state_timeout_s=float(v.get('state_timeout_s', 0.5)),
+            max_goal_distance_m=float(v.get('max_goal_distance_m', 20.0)),
             solver=solver)
 
 
@@ -191,19 +198,58 @@ class Planner:
         """A single goal pose (world frame) [m, m, rad]."""
         self.set_goal_path(t, np.array([[x, y, yaw]], float))
 
+    def check_goal(self, waypoints: np.ndarray, base_xy: np.ndarray | None = None) -> str:
+        """'' if the goal path (M, 3) [x, y, yaw] is acceptable, else the reason.
+
+        Needs >= 1 finite waypoint, each within ``max_goal_distance_m`` of ``base_xy`` (2,)
+        [m] (default: the current state; not checked without one).
+        """
+        try:
+            wps = np.asarray(waypoints, float).reshape(-1, 3)
+        except (TypeError, ValueError):
+            return 'goal waypoints must be an (M, 3) array of [x, y, yaw]'
+        if wps.shape[0] == 0:
+            return 'goal path has no waypoints'
+        if not np.all(np.isfinite(wps)):
+            k = int(np.argmax(~np.all(np.isfinite(wps), axis=1)))
+            return f'goal waypoint {k} contains NaN/Inf'
+        if base_xy is None and self.state is not None:
+            base_xy = self.state[:2]
+        if base_xy is not None:
+            d = np.hypot(wps[:, 0] - base_xy[0], wps[:, 1] - base_xy[1])
+            k = int(np.argmax(d))
+            if d[k] > self.settings.max_goal_distance_m:
+                return (f'goal waypoint {k} is {d[k]:.1f} m from the base (> '
+                        f'max_goal_distance_m={self.settings.max_goal_distance_m})')
+        return ''
+
     def set_goal_path(self, t: float, waypoints: np.ndarray) -> None:
-        """A goal path (M, 3) of [x, y, yaw] (world frame); replaces any previous goal."""
+        """A goal path (M, 3) of [x, y, yaw] (world frame); replaces any previous goal.
+
+        ``ValueError`` (the previous goal stays) if :meth:`check_goal` rejects it.
+        """
+        why = self.check_goal(waypoints)
+        if why:
+            raise ValueError(f'goal rejected: {why}')
         wps = np.asarray(waypoints, float).reshape(-1, 3).copy()
-        if wps.shape[0] == 0 or not np.all(np.isfinite(wps)):
-            raise ValueError('goal path must have >= 1 finite waypoint')
         ref = self.state[2] if self.state is not None else 0.0
         for k in range(len(wps)):
             wps[k, 2] = unwrap_heading(ref, wps[k, 2])
             ref = wps[k, 2]
         self.waypoints, self.active = wps, 0
-        self.ee_hold = ee_position(self.params, self.state) if self.state is not None else None
+        # the hold point is the end-effector position at the first solve after this goal,
+        # from the state that solve starts at (milliseconds after the goal arrived); so it is
+        # reproducible from the recorded plan's x_nom[0] (bag regression)
+        self.ee_hold = None
         self._cold = True
         self.goal_time = float(t)
+
+    def reset_time(self) -> None:
+        """Forget every time-dependent value (the clock jumped backwards): the plan, the
+        state and its time; the next solve is a cold start. The goal and hold point stay."""
+        self.plan, self.state, self.t_state = None, None, None
+        self._cold = True
+        self.skip_reason = 'no state (clock reset)'
 
     def clear_goal(self) -> None:
         """Stop planning (the last plan stays in :attr:`plan`)."""
@@ -246,6 +292,11 @@ class Planner:
             return None
         if self.waypoints is None:
             self.skip_reason = 'no goal'
+            return None
+        gap = float(np.hypot(*(self.state[:2] - self.waypoints[self.active, :2])))
+        if gap > s.max_goal_distance_m:
+            self.skip_reason = (f'active waypoint is {gap:.1f} m from the base (> '
+                                f'max_goal_distance_m={s.max_goal_distance_m})')
             return None
         if self.ee_hold is None:
             self.ee_hold = ee_position(self.params, self.state)

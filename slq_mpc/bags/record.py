@@ -8,8 +8,9 @@ transient local only if every publisher offers it) and the offers are stored in 
 Topics that appear later are picked up by a graph poll. ``log_time`` is the node clock at
 reception (sim time with ``use_sim_time``), ``publish_time`` the DDS source timestamp when the
 RMW reports one. Ctrl-C, SIGTERM or ``--duration`` end the recording; the bag is always
-closed into a valid file. ``--every /slq_mpc/plan:50`` keeps every 50th message of a topic
-(the plan is ~130 kB at up to 100 Hz; the regression needs a sample of plans, not all).
+closed into a valid file. ``--every /slq_mpc/plan:50:2`` keeps the first 2 of every 50
+messages of a topic (the plan is ~130 kB at up to 100 Hz; the regression needs a sample of
+consecutive plan pairs, not all).
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ class BagRecorder:
     output: a bag directory path (a new :class:`BagWriter`) or an open :class:`BagWriter`;
     topics: topic names to record; all_topics: record every non-hidden topic;
     poll_period: graph poll period [s] for topics / publishers that appear later;
-    every: {topic: N} keeps the 1st, (N+1)th, ... message of that topic (decimation).
+    every: {topic: N or (N, K)} keeps the first K (default 1) of every N messages of a topic.
     Call :meth:`close` to stop and finish the bag (returns the bag directory).
     """
 
@@ -47,9 +48,10 @@ class BagRecorder:
                  poll_period: float = 0.2, depth: int = DEFAULT_DEPTH,
                  every: dict[str, int] | None = None):
         self.node = node
-        self.every = {node.resolve_topic_name(k): int(v) for k, v in (every or {}).items()}
-        if any(v < 1 for v in self.every.values()):
-            raise BagError(f'BagRecorder: decimation factors must be >= 1, got {self.every}')
+        self.every = {node.resolve_topic_name(k): (v if isinstance(v, tuple) else (int(v), 1))
+                      for k, v in (every or {}).items()}
+        if any(not 1 <= k <= n for n, k in self.every.values()):
+            raise BagError(f'BagRecorder: decimation needs 1 <= K <= N, got {self.every}')
         self.writer = output if isinstance(output, BagWriter) else BagWriter(output)
         self._owns_writer = not isinstance(output, BagWriter)
         self.topics = [node.resolve_topic_name(t) for t in topics]
@@ -109,13 +111,13 @@ class BagRecorder:
         qos.durability = (DurabilityPolicy.TRANSIENT_LOCAL if dur and all(d == 1 for d in dur)
                           else DurabilityPolicy.VOLATILE)
         writer, clock = self.writer, self.node.get_clock()
-        keep_every, seen = self.every.get(name, 1), [0]
+        (keep_n, keep_k), seen = self.every.get(name, (1, 1)), [0]
 
         def on_message(data: bytes, info: Any) -> None:
             if writer.closed:
                 return
             seen[0] += 1
-            if (seen[0] - 1) % keep_every:
+            if (seen[0] - 1) % keep_n >= keep_k:
                 return
             src = info.get('source_timestamp') if isinstance(info, dict) else None
             now = clock.now().nanoseconds
@@ -147,19 +149,23 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--topics', nargs='+', default=[], help='topics to record')
     p.add_argument('--all', action='store_true', help='record every (non-hidden) topic')
     p.add_argument('--duration', type=float, default=None, help='stop after S seconds')
-    p.add_argument('--every', nargs='+', default=[], metavar='TOPIC:N',
-                   help='keep only every Nth message of TOPIC')
+    p.add_argument('--every', nargs='+', default=[], metavar='TOPIC:N[:K]',
+                   help='keep only the first K (default 1) of every N messages of TOPIC')
     return p
 
 
-def parse_every(items: list[str]) -> dict[str, int]:
-    """``['/t:5', ...]`` -> ``{'/t': 5}``; raises BagError on a malformed item."""
+def parse_every(items: list[str]) -> dict[str, tuple[int, int]]:
+    """``['/t:5', '/p:50:2']`` -> ``{'/t': (5, 1), '/p': (50, 2)}``; BagError if malformed."""
     out = {}
     for it in items:
-        topic, sep, n = it.rpartition(':')
-        if not sep or not topic or not n.isdigit() or int(n) < 1:
-            raise BagError(f'--every expects TOPIC:N with N >= 1, got {it!r}')
-        out[topic] = int(n)
+        parts = it.split(':')
+        nums = parts[1:]
+        if len(parts) not in (2, 3) or not parts[0] or not all(v.isdigit() for v in nums):
+            raise BagError(f'--every expects TOPIC:N[:K], got {it!r}')
+        n, k = int(nums[0]), int(nums[1]) if len(nums) == 2 else 1
+        if not 1 <= k <= n:
+            raise BagError(f'--every needs 1 <= K <= N, got {it!r}')
+        out[parts[0]] = (n, k)
     return out
 
 

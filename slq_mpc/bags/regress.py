@@ -9,10 +9,18 @@ is given the inputs the planner node had when that solve started and re-plans:
    ``set_goal_pose``, ``/goal_path`` -> ``set_goal_path``;
 2. the cut time of plan k is its ``plan_start`` when the bag's log times are on the planner's
    clock (a :class:`~slq_mpc.bags.record.BagRecorder` on the planner node or a sim-time
-   recorder: ``|log_time - plan_start| < 5 s``), else the plan message's log time;
-3. warm start from the *previous recorded* plan (so differences do not accumulate), then
-   ``replan(plan_start)``;
-4. replayed and recorded plans are compared at the recorded plan's node times inside their
+   recorder: ``|log_time - plan_start| < 5 s``), else the plan message's log time; a goal
+   counts from its header stamp (its send time) when that lies up to 1 s before its log time
+   (a loaded recorder logs late; the planner's first solve after a goal is always later
+   than the goal's arrival);
+3. the solve's start state is the recorded plan's first nominal state ``x_nom[0]`` (exactly
+   the state the node solved from, whichever odometry sample that was);
+4. warm start: a plan whose predecessor (``seq - 1``) is in the bag is re-planned from that
+   predecessor, as the node did (record consecutive plan pairs: ``--every /slq_mpc/plan:N:2``);
+   the first plan after a goal is a cold start (when no plan between them went unrecorded);
+   any other plan is skipped (not compared), because its warm start is unknown. An
+   unchanged planner then reproduces the recorded plans to rounding error;
+5. replayed and recorded plans are compared at the recorded plan's node times inside their
    common window: nominal state ``x_nom``, feedforward ``u_ff`` and gains ``K``.
 
 A quantity passes when ``|a - b| <= atol + rtol * max|b|`` at every node and component
@@ -36,6 +44,19 @@ from slq_mpc.core.errors import BagError
 PLAN_TOPIC = '/slq_mpc/plan'
 INPUT_TOPICS = ('/odom', '/joint_states', '/goal_pose', '/goal_path')
 SAME_CLOCK_S = 5.0  # log time within this of plan_start -> log times are the planner clock
+GOAL_TOPICS = ('/goal_pose', '/goal_path')
+GOAL_STAMP_WINDOW_S = 1.0  # a goal's stamp this close before its log time is its send time
+
+
+def _effective_time(bm: Any, msg: Any) -> float:
+    """When an input reached the planner, at the latest [s]: its log time; for goals the
+    header stamp (the send time) when that is plausible, since a loaded recorder logs late."""
+    t = bm.log_time * 1e-9
+    if bm.topic in GOAL_TOPICS:
+        st = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if 0.0 < st <= t and t - st < GOAL_STAMP_WINDOW_S:
+            return st
+    return t
 
 
 @dataclass(frozen=True)
@@ -70,9 +91,12 @@ class PlanComparison:
     max_du: float = float('nan')
     max_dK: float = float('nan')
     note: str = ''
+    skipped: bool = False   #: not compared (warm start unknown); neither passed nor failed
 
     @property
     def passed(self) -> bool:
+        if self.skipped:
+            return True
         return (not self.note) and max(self.err_x, self.err_u, self.err_K) <= 1.0
 
 
@@ -85,8 +109,12 @@ class RegressionReport:
     comparisons: tuple = field(default_factory=tuple)
 
     @property
+    def compared(self) -> int:
+        return sum(not c.skipped for c in self.comparisons)
+
+    @property
     def passed(self) -> bool:
-        return bool(self.comparisons) and all(c.passed for c in self.comparisons)
+        return self.compared > 0 and all(c.passed for c in self.comparisons)
 
     @property
     def n_failed(self) -> int:
@@ -94,13 +122,16 @@ class RegressionReport:
 
     def __str__(self) -> str:
         tol = self.tolerances
-        lines = [f'regression of {self.bag}: {len(self.comparisons)} plans, '
-                 f'{self.n_failed} failed -> {"PASS" if self.passed else "FAIL"}',
+        lines = [f'regression of {self.bag}: {len(self.comparisons)} plans, {self.compared} '
+                 f'compared, {self.n_failed} failed -> {"PASS" if self.passed else "FAIL"}',
                  f'tolerances: x {tol.x_atol:g}+{tol.x_rtol:g}*max|x|, u_ff {tol.u_atol:g}+'
                  f'{tol.u_rtol:g}*max|u|, K {tol.K_atol:g}+{tol.K_rtol:g}*max|K|',
                  f'{"#":>4} {"seq":>5} {"t_start":>10} {"nodes":>5} {"err_x":>8} {"err_u":>8} '
                  f'{"err_K":>8} {"max|dx|":>9} {"max|du|":>9} {"max|dK|":>9}  result']
         for c in self.comparisons:
+            if c.skipped:
+                lines.append(f'{c.index:>4} {c.seq:>5} {c.t_start:>10.3f}  skipped: {c.note}')
+                continue
             res = 'ok' if c.passed else ('FAIL ' + c.note).strip()
             lines.append(f'{c.index:>4} {c.seq:>5} {c.t_start:>10.3f} {c.nodes:>5} '
                          f'{c.err_x:>8.3g} {c.err_u:>8.3g} {c.err_K:>8.3g} {c.max_dx:>9.3g} '
@@ -199,11 +230,12 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = 
     comps = []
     k_in = 0
     odom = joints = None
-    prev = None
+    by_seq = {pm.seq: pm.policy for _, pm in plans}
+    last_seq = None
     for index, (pbm, pm) in enumerate(plans):
         t_plan = pm.policy.t_start
         cut = t_plan if same_clock else pbm.log_time * 1e-9
-        while k_in < len(inputs) and inputs[k_in][0].log_time * 1e-9 <= cut:
+        while k_in < len(inputs) and _effective_time(*inputs[k_in]) <= cut:
             bm, msg = inputs[k_in]
             k_in += 1
             t_msg = bm.log_time * 1e-9 if same_clock else None
@@ -228,15 +260,24 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = 
                 t_state = t_o if t_o is not None else pose.t
                 planner.set_state(t_state, np.concatenate([[pose.x, pose.y, pose.yaw],
                                                            joints]))
-        if prev is not None:
-            planner.plan = prev  # warm start from the previous *recorded* plan
+        pred = by_seq.get(pm.seq - 1)
+        # a goal arrived since the last replayed plan and no plan went unrecorded since:
+        # this is the node's cold start after that goal
+        cold = planner._cold and (last_seq == pm.seq - 1 or (last_seq is None and pm.seq <= 1))
+        last_seq = pm.seq
+        if not cold:
+            if pred is None:
+                comps.append(PlanComparison(index, pm.seq, t_plan, skipped=True,
+                                            note=f'predecessor plan {pm.seq - 1} not recorded'))
+                continue
+            planner.plan, planner._cold = pred, False   # the node's own warm start
+        planner.set_state(t_plan, pm.policy.x_nom[0])   # the state the node solved from
         res = planner.replan(t_plan)
         if res is None:
             comps.append(PlanComparison(index, pm.seq, t_plan,
                                         note=f'planner did not plan: {planner.skip_reason}'))
         else:
             comps.append(compare_policies(res.policy, pm.policy, tol, index, pm.seq))
-        prev = pm.policy
     return RegressionReport(str(bag), tol, tuple(comps))
 
 

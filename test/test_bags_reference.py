@@ -1,0 +1,35 @@
+"""The reference bags in bags/ (experiments A, B, C, recorded from the real nodes with
+``slq-mpc demo --reference-bags bags``): valid rosbag2 MCAP, and the planner regression
+reproduces their plans; a deliberately changed weight is caught."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+from slq_mpc.bags.regress import default_planner_factory, run_regression  # noqa: E402
+from slq_mpc.bags.validate import validate_bag  # noqa: E402
+
+BAGS = Path(__file__).resolve().parents[1] / 'bags'
+
+
+@pytest.mark.parametrize('name', ['A', 'B', 'C'])
+def test_bags_reference_valid_and_regression_passes(name):
+    bag = BAGS / name
+    assert validate_bag(bag).ok, str(validate_bag(bag))
+    rep = run_regression(bag)
+    assert rep.compared >= 3, str(rep)
+    assert rep.passed, str(rep)
+    # unchanged planner: the recorded plans are reproduced to rounding error
+    assert max(c.max_dx for c in rep.comparisons if not c.skipped) < 1e-9
+
+
+@pytest.mark.parametrize('name', ['B'])
+def test_bags_reference_regression_catches_changed_weight(name):
+    from slq_mpc.models.if1 import If1Params
+    R = np.asarray(If1Params.from_config().R_diag, float)
+    changed = default_planner_factory({'R_diag': [float(v) for v in R * 1.5]})
+    rep = run_regression(BAGS / name, changed)
+    assert not rep.passed
+    assert rep.n_failed >= rep.compared - 1, str(rep)
