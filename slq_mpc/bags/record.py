@@ -186,14 +186,22 @@ def main(argv: list[str]) -> int:
     except BagError as exc:
         print(f'slq-mpc record: {exc}', file=sys.stderr)
         return 1
-    rclpy.init(args=['slq_mpc_recorder', *ros_args])
+    # SIGINT / SIGTERM only set a flag: an exception raised inside a write callback could
+    # leave the bag's counters one message ahead of its data
+    import signal
+    from rclpy.signals import SignalHandlerOptions
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(True))
+    rclpy.init(args=['slq_mpc_recorder', *ros_args],
+               signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('slq_mpc_recorder')
     recorder = BagRecorder(node, writer, args.topics, args.all, every=every)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     t_end = None if args.duration is None else time.monotonic() + args.duration
     try:
-        while rclpy.ok() and (t_end is None or time.monotonic() < t_end):
+        while not stop and rclpy.ok() and (t_end is None or time.monotonic() < t_end):
             executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
