@@ -9,12 +9,23 @@ controller:
     max_joint_speeds: [3.0543, 3.0543, 3.0543, 4.3633, 4.3633, 6.2832]
     plan_timeout_s: 1.0             # [s] plan start older than this -> zero commands
     state_timeout_s: 0.5            # [s] no base pose / joint state for this long -> zero
-    # base-pose Kalman filter (per axis): process noise per s of dead reckoning,
-    # measurement noise per 20 Hz pose (2-3 mm, ~0.17 deg white noise)
-    pos_process_noise: 1.0e-4       # [m^2/s]
-    yaw_process_noise: 3.0e-5       # [rad^2/s]
-    pos_meas_noise: 9.0e-6          # [m^2]
-    yaw_meas_noise: 9.0e-6          # [rad^2]
+    # base-pose estimator (docs/estimator.md): per axis (x, y, yaw) a Kalman filter on
+    # [position, velocity scale error k, CoR offset c (x, y) / yaw-rate bias (yaw)], dead
+    # reckoning from the commands, 20 Hz poses gated against jumps. Tuned on experiment B
+    # seeds 0-2 (checked on A 0, C 0).
+    pos_process_noise: 1.0e-8       # [m^2/s] position random walk
+    yaw_process_noise: 1.0e-8       # [rad^2/s] yaw random walk
+    pos_meas_noise: 6.25e-6         # [m^2] one 20 Hz pose (2.5 mm white noise)
+    yaw_meas_noise: 6.8e-6          # [rad^2] (2.6 mrad = 0.15 deg)
+    scale_init_std: 0.3             # [-] prior std of k (track slip, ICR expansion)
+    scale_process_noise: 1.0e-7     # [1/s] random walk of k
+    cor_init_std: 0.1               # [m] prior std of c (sideways drift per yaw rate)
+    cor_process_noise: 1.0e-5       # [m^2/s] random walk of c (CoR moves with the arm)
+    yaw_bias_process_noise: 0.0     # [rad^2/s^3] yaw-rate bias random walk (0 = off)
+    command_lag_s: 0.05             # [s] actuated velocity lags the command (track drives)
+    gate_sigma: 2.5                 # [sigma] poses beyond this are rejected (jumps); 0 = off
+    huber_sigma: 1.0                # [sigma] in-gate poses beyond this are down-weighted
+    max_reject_s: 3.0               # [s] rejected this long -> offset taken as real, absorbed
     accepted_frames: [world, odom, map]
     joint_names: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]
     arm_command_joints: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]
@@ -27,3 +38,15 @@ controller:
     log_throttle_s: 1.0             # [s]
     executor: single                # single (SingleThreadedExecutor) | events (rclpy.experimental
                                     # .EventsExecutor; not checked with use_sim_time)
+    # input gates (docs/safety.md): odometry / joint states are rejected when their header
+    # stamp is older than stamp_timeout_s, more than stamp_future_tolerance_s ahead, or not
+    # newer than the last accepted one; poses implying more than max_pose_speed_mps /
+    # max_yaw_rate_rps (+ slack) since the last accepted pose are rejected
+    stamp_timeout_s: 0.5            # [s]
+    stamp_future_tolerance_s: 1.0   # [s]
+    max_pose_speed_mps: 2.0         # [m/s] (IF1 drives <= 0.5 m/s; fiducial jumps 1-3 cm)
+    max_yaw_rate_rps: 3.0           # [rad/s]
+    pose_jump_slack_m: 0.1          # [m]
+    pose_jump_slack_rad: 0.1        # [rad]
+    pose_reinit_s: 2.0              # [s] no plausible pose for this long -> accept (relocalise)
+    max_tracking_error_m: 1.0       # [m] estimate this far from the plan -> zero commands

@@ -24,3 +24,15 @@ planner:
     planned_path_topic: /slq_mpc/planned_path
     planned_path_max_poses: 200
     diagnostics_rate_hz: 2.0        # [Hz]
+    max_goal_distance_m: 20.0       # [m] goals farther from the base are rejected
+    # input gates (docs/safety.md): odometry / joint states are rejected when their header
+    # stamp is older than stamp_timeout_s, more than stamp_future_tolerance_s ahead, or not
+    # newer than the last accepted one; poses implying more than max_pose_speed_mps /
+    # max_yaw_rate_rps (+ slack) since the last accepted pose are rejected
+    stamp_timeout_s: 0.5            # [s]
+    stamp_future_tolerance_s: 1.0   # [s]
+    max_pose_speed_mps: 2.0         # [m/s] (IF1 drives <= 0.5 m/s; fiducial jumps 1-3 cm)
+    max_yaw_rate_rps: 3.0           # [rad/s]
+    pose_jump_slack_m: 0.1          # [m]
+    pose_jump_slack_rad: 0.1        # [rad]
+    pose_reinit_s: 2.0              # [s] no plausible pose for this long -> accept (relocalise)

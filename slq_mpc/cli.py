@@ -19,6 +19,7 @@ SUBCOMMANDS = {
     'record': ('slq_mpc.bags.record', 'record topics to a rosbag2 MCAP bag'),
     'replay': ('slq_mpc.bags.replay', 'replay a bag with its original timing'),
     'regress': ('slq_mpc.bags.regress', 'replay a bag through the planner and compare plans'),
+    'soak': ('slq_mpc.soak', 'long closed-loop run of the nodes: memory, deaths, deadlines'),
 }
 
 

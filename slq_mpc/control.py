@@ -8,9 +8,10 @@ State and input layout (IF1, Sec. IV-A of the paper), world frame::
 Each control step (250 Hz):
 
 1. The base estimate is predicted with the last *sent* command (dead
-   reckoning, world-frame velocities integrated over the step) and corrected by
-   every new base pose measurement (20 Hz, noisy) with a per-axis scalar Kalman
-   filter (:class:`BaseEstimator`). Arm joints are taken from the encoders.
+   reckoning, world-frame velocities integrated over the step, with learned slip)
+   and corrected by every new base pose measurement (20 Hz, noisy, gated against
+   jumps) with a small Kalman filter per axis (:class:`BaseEstimator`,
+   docs/estimator.md). Arm joints are taken from the encoders.
 2. ``u = u_ff(t) + K(t) x`` with linear interpolation between plan nodes
    (:meth:`Policy.__call__`); the estimated heading is unwrapped to the branch
    of the plan's nominal heading at ``t`` first.
@@ -56,72 +57,193 @@ def track_speeds(theta: float, u_base: np.ndarray, half_gauge: float) -> tuple[f
 
 @dataclass(frozen=True)
 class EstimatorSettings:
-    """Per-axis scalar Kalman filter of the base pose.
+    """Base-pose filter settings (per axis x, y [m] and yaw [rad]; docs/estimator.md).
 
-    pos_process_noise: growth of the position variance per second of dead reckoning [m^2/s]
-    yaw_process_noise: same for yaw [rad^2/s]
-    pos_meas_noise:    variance of one position measurement [m^2]
-    yaw_meas_noise:    variance of one yaw measurement [rad^2]
-    gate_sigma:        robust-update threshold [sigma]; <= 0 disables it
+    Each axis is a 3-state linear Kalman filter ``[p, k, c]``: position, scale error of the
+    commanded velocity [-] and, for x and y, the lateral velocity per yaw rate c [m] (a
+    centre-of-rotation offset), for yaw an additive yaw-rate bias [rad/s].
+
+    pos_process_noise:      position random-walk density [m^2/s]
+    yaw_process_noise:      yaw random-walk density [rad^2/s]
+    pos_meas_noise:         variance of one position measurement [m^2]
+    yaw_meas_noise:         variance of one yaw measurement [rad^2]
+    scale_init_std:         prior std of the velocity scale error k (slip) [-]
+    scale_process_noise:    random-walk density of k [1/s]
+    cor_init_std:           prior std of the CoR offset c [m]
+    cor_process_noise:      random-walk density of c [m^2/s]
+    yaw_bias_process_noise: random-walk density of the yaw-rate bias [rad^2/s^3]
+    command_lag_s:          first-order lag of the actuated velocity behind the command [s]
+    gate_sigma:             a pose whose position (2-D) or yaw innovation exceeds this many
+                            sigma is rejected as a jump; <= 0 disables gating [sigma]
+    huber_sigma:            poses within the gate but beyond this many sigma are
+                            down-weighted (measurement variance x (d / huber_sigma)^2, per
+                            axis); <= 0 disables it [sigma]
+    max_reject_s:           after this long of consecutive rejections the offset is taken as
+                            real: the variances are inflated and it is absorbed [s]
     """
 
-    pos_process_noise: float = 1e-4
-    yaw_process_noise: float = 3e-5
-    pos_meas_noise: float = 9e-6
-    yaw_meas_noise: float = 9e-6
-    gate_sigma: float = 3.0     #: innovations beyond this many sigma are down-weighted
-    #: (measurement variance scaled by (d / gate)^2): robust to cm-level pose jumps
+    pos_process_noise: float = 1e-8
+    yaw_process_noise: float = 1e-8
+    pos_meas_noise: float = 6.25e-6
+    yaw_meas_noise: float = 6.8e-6
+    scale_init_std: float = 0.3
+    scale_process_noise: float = 1e-7
+    cor_init_std: float = 0.1
+    cor_process_noise: float = 1e-5
+    yaw_bias_process_noise: float = 0.0
+    command_lag_s: float = 0.05
+    gate_sigma: float = 2.5
+    huber_sigma: float = 1.0
+    max_reject_s: float = 3.0
+
+    def __post_init__(self):
+        for nm in self.__dataclass_fields__:
+            v = getattr(self, nm)
+            if not math.isfinite(v) or (v < 0 and nm not in ('gate_sigma', 'huber_sigma')):
+                raise ValueError(f'estimator.{nm} must be finite and >= 0, got {v!r}')
+        if not (self.pos_meas_noise > 0 and self.yaw_meas_noise > 0):
+            raise ValueError('estimator measurement variances must be > 0')
 
 
 class BaseEstimator:
-    """Fuses 20 Hz noisy base poses with dead reckoning from commanded velocities.
+    """Fuses 20 Hz noisy base poses with dead reckoning from the commanded velocities.
 
-    Independent scalar Kalman filters on x, y and yaw (random-walk process model
-    driven by the commanded world-frame velocity): ``predict(dt, u_base)`` adds
-    ``u_base * dt`` and grows the variance by ``q * dt``; ``correct(z)`` blends
-    with gain ``P / (P + r)``, where ``r`` is inflated by ``(d / gate_sigma)^2`` for an
-    innovation of ``d`` sigma beyond the gate (a Huber-like robust update: centimetre
-    jumps of the fiducial estimate are mostly ignored, a real offset is still absorbed).
-    The first measurement initialises the estimate.
-    The yaw estimate is kept continuous (not wrapped). Deterministic, no clock.
+    Per axis ``i`` (x, y, yaw; world frame, independent linear filters) the state is
+    ``s_i = [p_i, k_i, c_i]`` with covariance ``P_i`` (3x3). ``predict(dt, u)`` lags the
+    command, ``v += (u - v) (1 - exp(-dt / command_lag_s))``, then::
+
+        p_i += ((1 + k_i) v_i + h_i c_i) dt,   F_i = [[1, v_i dt, h_i dt], [0, 1, 0], [0, 0, 1]]
+        P_i  = F_i P_i F_i^T + diag(q_p, q_k, q_c) dt
+
+    with ``h = (-sin(yaw) w, cos(yaw) w, 1)`` and ``w = (1 + k_yaw) v_yaw`` the estimated yaw
+    rate: ``k`` learns a systematic speed loss (track slip, ICR expansion in yaw), ``c_x``,
+    ``c_y`` the sideways drift of the base point while turning (CoR offset) and ``c_yaw`` a
+    yaw-rate bias, so the position random walk ``q_p`` can be small. ``correct(t, x, y,
+    yaw)`` is a scalar update per axis (``H = [1, 0, 0]``) after a gate on the whole pose:
+    if the 2-D position or the yaw Mahalanobis distance of the innovation exceeds
+    ``gate_sigma``, the pose is rejected (a fiducial jump corrupts all three). After
+    ``max_reject_s`` of consecutive rejections the offset is taken as real: each axis'
+    position variance grows by its squared innovation and the pose is fused. Inside the
+    gate, an axis whose innovation exceeds ``huber_sigma`` sigma has its measurement
+    variance scaled by ``(d / huber_sigma)^2`` (bounded pull). The first pose
+    initialises the estimate. Yaw is kept continuous (not wrapped). Deterministic, no clock.
+
+    Attributes: ``pose`` (3,) or None; ``var`` (3,) position variances; ``cov`` (3, 3, 3)
+    covariances of ``[p, k, c]`` per axis; ``scale`` (3,) k [-]; ``aux`` (3,) c [m, m,
+    rad/s]; ``t_meas`` time of the last finite pose received (fused or gated) [s];
+    ``t_fused`` of the last fused one; ``n_gated``, ``n_forced`` counters of rejected poses
+    and of offsets absorbed after ``max_reject_s``.
     """
+
+    # rows of self._c: the 6 distinct covariance entries, each (3,) over the axes
+    _PP, _PK, _PB, _KK, _KB, _BB = range(6)
 
     def __init__(self, settings: EstimatorSettings = EstimatorSettings()):
         self.settings = settings
         self.pose: np.ndarray | None = None        # (3,) x, y [m], yaw [rad] (continuous)
-        self.var = np.zeros(3)                     # variances [m^2, m^2, rad^2]
-        self.t_meas: float | None = None           # time of the last accepted measurement [s]
+        self.scale = np.zeros(3)
+        self.aux = np.zeros(3)
+        self._c = np.zeros((6, 3))
+        self.v_act = np.zeros(3)                   # (3,) lagged command [m/s, m/s, rad/s]
+        self.t_meas: float | None = None
+        self.t_fused: float | None = None
+        self._t_reject: float | None = None        # start of the current rejection run [s]
+        self.n_gated = 0
+        self.n_forced = 0
+
+    @property
+    def var(self) -> np.ndarray:
+        """(3,) position / yaw variances [m^2, m^2, rad^2]."""
+        return self._c[self._PP].copy()
+
+    @property
+    def cov(self) -> np.ndarray:
+        """(3, 3, 3) covariance of ``[p, k, c]`` per axis (x, y, yaw)."""
+        c = self._c
+        return np.stack([np.array([[c[0, i], c[1, i], c[2, i]], [c[1, i], c[3, i], c[4, i]],
+                                   [c[2, i], c[4, i], c[5, i]]]) for i in range(3)])
+
+    @staticmethod
+    def _sigmas(nu: np.ndarray, var: np.ndarray) -> float:
+        """Larger of the 2-D position and the yaw Mahalanobis distance of ``nu`` (3,)."""
+        return max(math.sqrt(nu[0] ** 2 / var[0] + nu[1] ** 2 / var[1]),
+                   abs(nu[2]) / math.sqrt(var[2]))
 
     def predict(self, dt: float, u_base: np.ndarray) -> None:
-        """Dead-reckon ``dt`` [s] with world-frame velocities ``u_base`` (3,)."""
-        if self.pose is None or dt <= 0.0:
+        """Dead-reckon ``dt`` [s] with the commanded world-frame velocities ``u_base`` (3,)."""
+        if self.pose is None or not dt > 0.0:
             return
-        u = np.asarray(u_base, float)[:3]
-        if not np.all(np.isfinite(u)):
+        u = [float(w) for w in u_base[:3]]
+        if not all(math.isfinite(w) for w in u):
             return
         s = self.settings
-        self.pose = self.pose + u * dt
-        self.var = self.var + dt * np.array(
-            [s.pos_process_noise, s.pos_process_noise, s.yaw_process_noise])
+        a = 1.0 if s.command_lag_s <= 0.0 else -math.expm1(-dt / s.command_lag_s)
+        qp = (s.pos_process_noise, s.pos_process_noise, s.yaw_process_noise)
+        qc = (s.cor_process_noise, s.cor_process_noise, s.yaw_bias_process_noise)
+        qk = s.scale_process_noise
+        pose, v_act, c = self.pose.tolist(), self.v_act.tolist(), self._c.tolist()
+        v_act = [w + a * (ui - w) for w, ui in zip(v_act, u)]
+        w = (1.0 + float(self.scale[2])) * v_act[2]          # estimated yaw rate [rad/s]
+        h = (-math.sin(pose[2]) * w, math.cos(pose[2]) * w, 1.0)
+        for i in range(3):        # scalar loop: ~10x faster than numpy on (3,) arrays
+            v = v_act[i]
+            pose[i] += ((1.0 + self.scale[i]) * v + h[i] * self.aux[i]) * dt
+            # P <- F P F^T + Q dt with F = I + f e0 e1^T + g e0 e2^T, entry by entry
+            f, g = v * dt, h[i] * dt
+            pp, pk, pb, kk, kb, bb = (row[i] for row in c)
+            c[0][i] = (pp + 2.0 * (f * pk + g * pb + f * g * kb) + f * f * kk
+                       + g * g * bb + dt * qp[i])
+            c[1][i] = pk + f * kk + g * kb
+            c[2][i] = pb + f * kb + g * bb
+            c[3][i] = kk + dt * qk
+            c[5][i] = bb + dt * qc[i]
+        self.pose, self.v_act, self._c = np.array(pose), np.array(v_act), np.array(c)
 
     def correct(self, t: float, x: float, y: float, yaw: float) -> bool:
-        """Fuse a pose measurement taken at ``t`` [s]; False (ignored) if non-finite."""
+        """Fuse (or gate) a pose measured at ``t`` [s]; False (ignored) if non-finite."""
         z = np.array([x, y, yaw], float)
         if not (np.all(np.isfinite(z)) and math.isfinite(t)):
             return False
         s = self.settings
         r = np.array([s.pos_meas_noise, s.pos_meas_noise, s.yaw_meas_noise])
-        if self.pose is None:
-            self.pose, self.var = z, r.copy()
-        else:
-            z[2] = self.pose[2] + wrap_angle(z[2] - self.pose[2])
-            if s.gate_sigma > 0:
-                d = np.abs(z - self.pose) / np.sqrt(self.var + r)
-                r = r * np.maximum(1.0, (d / s.gate_sigma) ** 2)
-            gain = self.var / (self.var + r)
-            self.pose = self.pose + gain * (z - self.pose)
-            self.var = (1.0 - gain) * self.var
         self.t_meas = float(t)
+        if self.pose is None:
+            self.pose = z
+            self.scale, self.aux, self.v_act = np.zeros(3), np.zeros(3), np.zeros(3)
+            self._c = np.zeros((6, 3))
+            self._c[self._PP] = r
+            self._c[self._KK] = s.scale_init_std ** 2
+            self._c[self._BB] = (s.cor_init_std ** 2, s.cor_init_std ** 2, 0.0)
+            self.t_fused = float(t)
+            return True
+        z[2] = self.pose[2] + wrap_angle(z[2] - self.pose[2])
+        nu = z - self.pose
+        c = self._c
+        if s.gate_sigma > 0.0:
+            if self._sigmas(nu, c[0] + r) <= s.gate_sigma:
+                self._t_reject = None
+            else:
+                if self._t_reject is None:
+                    self._t_reject = float(t)
+                if t - self._t_reject < s.max_reject_s:
+                    self.n_gated += 1
+                    return True
+                c[0] = c[0] + nu ** 2      # persistent: take the offset as real, absorb it
+                self.n_forced += 1
+                self._t_reject = None
+        pp, pk, pb, kk, kb, bb = c
+        if s.huber_sigma > 0.0:
+            d = np.abs(nu) / np.sqrt(pp + r)
+            r = r * np.maximum(1.0, (d / s.huber_sigma) ** 2)
+        S = pp + r
+        g = np.stack([pp, pk, pb]) / S                    # (3 states, 3 axes) gains
+        self.pose = self.pose + g[0] * nu
+        self.scale = self.scale + g[1] * nu
+        self.aux = self.aux + g[2] * nu
+        # P <- P - g (H P): entry (i, j) loses g_i P_0j
+        self._c = np.stack([pp - g[0] * pp, pk - g[0] * pk, pb - g[0] * pb,
+                            kk - g[1] * pk, kb - g[1] * pb, bb - g[2] * pb])
+        self.t_fused = float(t)
         return True
 
 
@@ -136,6 +258,7 @@ class ControllerSettings:
     state_timeout_s:     base pose / joint state older than this -> no estimate [s]
     future_tolerance_s:  a plan starting more than this after ``t`` is rejected [s]
     estimator:           base-pose filter settings
+    max_tracking_error_m: base estimate this far from the plan's nominal position -> zero [m]
     """
 
     half_gauge_m: float = 0.475
@@ -146,6 +269,8 @@ class ControllerSettings:
     state_timeout_s: float = 0.5
     future_tolerance_s: float = 0.5
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    #: base estimate farther than this from the plan's nominal position -> zero [m]
+    max_tracking_error_m: float = 1.0
 
     def __post_init__(self):
         if not (self.half_gauge_m > 0 and math.isfinite(self.half_gauge_m)):
@@ -155,7 +280,8 @@ class ControllerSettings:
         if len(self.max_joint_speeds) != N_ARM or min(self.max_joint_speeds) <= 0:
             raise ValueError(f'max_joint_speeds must be {N_ARM} positive values, '
                              f'got {self.max_joint_speeds}')
-        for nm in ('plan_timeout_s', 'state_timeout_s', 'future_tolerance_s'):
+        for nm in ('plan_timeout_s', 'state_timeout_s', 'future_tolerance_s',
+                   'max_tracking_error_m'):
             if not getattr(self, nm) > 0:
                 raise ValueError(f'{nm} must be > 0, got {getattr(self, nm)}')
 
@@ -196,6 +322,18 @@ class Controller:
         self._t_last: float | None = None
         self._u_last = np.zeros(N_BASE + N_ARM)
         self.rejected_inputs = 0
+        self.clock_resets = 0       #: backwards clock jumps seen by :meth:`step`
+
+    def reset(self) -> None:
+        """Forget every time-dependent input: plan, base estimate, joint state, last time.
+
+        Used when the clock jumps backwards: the stored stamps and the plan are then in the
+        "future" and must not be used; commands stay zero until new inputs arrive.
+        """
+        self.estimator = BaseEstimator(self.settings.estimator)
+        self._plan = None
+        self._q, self._t_q, self._t_last = None, None, None
+        self._u_last = np.zeros(N_BASE + N_ARM)
 
     # ----------------------------------------------------------------- inputs
     def update_settings(self, settings: ControllerSettings) -> None:
@@ -204,10 +342,22 @@ class Controller:
         self.estimator.settings = settings.estimator
 
     def set_plan(self, policy: Policy) -> None:
-        """Swap in a new plan (must be IF1-shaped: nx == nu == 9)."""
+        """Swap in a new plan (must be IF1-shaped: nx == nu == 9).
+
+        ``ValueError`` (the current plan is kept) for a wrong shape or a plan that starts
+        before the current one (out of order), unless the current one is itself unusable
+        because it starts more than ``future_tolerance_s`` after the last step.
+        """
         if policy.nx != N_BASE + N_ARM or policy.nu != N_BASE + N_ARM:
             raise ValueError(f'plan has nx={policy.nx}, nu={policy.nu}; the IF1 controller '
                              f'needs {N_BASE + N_ARM} each')
+        cur = self._plan
+        cur_usable = cur is not None and (
+            self._t_last is None
+            or cur.t_start - self._t_last <= self.settings.future_tolerance_s)
+        if cur_usable and policy.t_start < cur.t_start:
+            raise ValueError(f'plan_start {policy.t_start:.3f} s is before the current plan\'s '
+                             f'{cur.t_start:.3f} s (out of order)')
         self._plan = policy
 
     @property
@@ -240,6 +390,13 @@ class Controller:
         s = self.settings
         if not math.isfinite(t):
             return self._zero('non-finite controller time')
+        if self._t_last is not None and t < self._t_last:
+            jump = self._t_last - t
+            self.reset()
+            self.clock_resets += 1
+            self._t_last = t
+            return self._zero(f'clock jumped backwards by {jump:.3f} s: plan, base estimate '
+                              'and joint state discarded')
         if self._t_last is not None:
             self.estimator.predict(t - self._t_last, self._u_last[:N_BASE])
         self._t_last = t
@@ -265,6 +422,10 @@ class Controller:
         if plan.t_start - t > s.future_tolerance_s:
             return self._zero(f'plan starts {plan.t_start - t:.3f} s in the future')
         x_nom, _ = plan.nominal(t)
+        err = math.hypot(float(est.pose[0] - x_nom[0]), float(est.pose[1] - x_nom[1]))
+        if not err <= s.max_tracking_error_m:
+            return self._zero(f'base estimate is {err:.3f} m from the plan '
+                              f'(> max_tracking_error_m={s.max_tracking_error_m})')
         theta = float(x_nom[2]) + wrap_angle(float(est.pose[2]) - float(x_nom[2]))
         x = np.concatenate([[est.pose[0], est.pose[1], theta], self._q])
         u = plan(t, x)
@@ -282,3 +443,127 @@ class Controller:
             return self._zero('non-finite command', x)
         self._u_last = u
         return Command(tracks, joints, u, x, True, '', scale)
+
+
+# --------------------------------------------------------------------------- input gates
+@dataclass(frozen=True)
+class GateSettings:
+    """Checks on one measurement stream (odometry or joint states) before it is used.
+
+    stamp_timeout_s:    a header stamp older than ``now - stamp_timeout_s`` is stale [s]
+    future_tolerance_s: a header stamp newer than ``now + future_tolerance_s`` is rejected [s]
+    max_speed_mps:      largest base speed implied by two consecutive accepted poses [m/s]
+    max_yaw_rate_rps:   largest yaw rate implied by two consecutive accepted poses [rad/s]
+    jump_slack_m:       allowance on top of ``max_speed_mps * dt`` (noise, fiducial jumps) [m]
+    jump_slack_rad:     same for the heading [rad]
+    reinit_after_s:     once the last accepted pose is this old (header stamps), the next pose
+                        is accepted as a re-initialisation (relocalisation) [s]; <= 0: never
+    """
+
+    stamp_timeout_s: float = 0.5
+    future_tolerance_s: float = 1.0
+    max_speed_mps: float = 2.0
+    max_yaw_rate_rps: float = 3.0
+    jump_slack_m: float = 0.1
+    jump_slack_rad: float = 0.1
+    reinit_after_s: float = 2.0
+
+    def __post_init__(self):
+        for nm in ('stamp_timeout_s', 'future_tolerance_s', 'max_speed_mps',
+                   'max_yaw_rate_rps'):
+            v = getattr(self, nm)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f'{nm} must be finite and > 0, got {v}')
+        for nm in ('jump_slack_m', 'jump_slack_rad'):
+            if not getattr(self, nm) >= 0:
+                raise ValueError(f'{nm} must be >= 0, got {getattr(self, nm)}')
+
+
+class InputGate:
+    """Stamp-order, staleness and plausibility gate of one measurement stream (no clock).
+
+    :meth:`check` takes the receiver's time ``now`` [s] and the message's header stamp [s]
+    (same clock: sim time with ``use_sim_time``) and, for poses, ``(x, y, yaw)``. A message
+    is rejected when its stamp is not newer than the last accepted one (out of order or
+    duplicate), older than ``stamp_timeout_s``, more than ``future_tolerance_s`` ahead, or
+    (poses) when the motion from the last accepted pose implies more than ``max_speed_mps``
+    / ``max_yaw_rate_rps`` (plus the slack). Rejections change nothing; :meth:`reset` (clock
+    jumped backwards) forgets the history.
+    """
+
+    def __init__(self, settings: GateSettings = GateSettings()):
+        self.settings = settings
+        self.rejected = 0
+        self.reinitialised = 0
+        self.note = ''              #: set on an accepted re-initialisation, else ''
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last accepted stamp and pose."""
+        self.last_stamp: float | None = None
+        self.last_pose: tuple[float, float, float] | None = None
+
+    def check(self, now: float, stamp: float,
+              pose: tuple[float, float, float] | None = None) -> str:
+        """'' if accepted (then remembered), else the reason for the rejection."""
+        why = self._why(now, stamp, pose)
+        if why:
+            self.rejected += 1
+            return why
+        self.last_stamp = float(stamp)
+        if pose is not None:
+            self.last_pose = tuple(float(v) for v in pose)
+        return ''
+
+    def _why(self, now: float, stamp: float, pose) -> str:
+        s = self.settings
+        self.note = ''
+        if not (math.isfinite(now) and math.isfinite(stamp)):
+            return f'non-finite header stamp {stamp} (now {now})'
+        age = now - stamp
+        if age > s.stamp_timeout_s:
+            return f'header stamp is {age:.3f} s old (> stamp_timeout_s={s.stamp_timeout_s})'
+        if -age > s.future_tolerance_s:
+            return (f'header stamp is {-age:.3f} s in the future '
+                    f'(> future_tolerance_s={s.future_tolerance_s})')
+        last = self.last_stamp
+        if last is not None and stamp <= last:
+            return (f'header stamp {stamp:.3f} s is not newer than the last accepted '
+                    f'{last:.3f} s (out of order or duplicate)')
+        if pose is None or self.last_pose is None:
+            return ''
+        if not all(math.isfinite(v) for v in pose):
+            return 'pose contains NaN/Inf'
+        dt = stamp - last
+        if s.reinit_after_s > 0 and dt >= s.reinit_after_s:
+            self.reinitialised += 1
+            self.note = (f'pose re-initialised: no plausible pose for {dt:.3f} s '
+                         f'(>= reinit_after_s={s.reinit_after_s})')
+            return ''
+        lx, ly, lyaw = self.last_pose
+        d = math.hypot(pose[0] - lx, pose[1] - ly)
+        if d > s.max_speed_mps * dt + s.jump_slack_m:
+            return (f'implausible pose jump of {d:.3f} m in {dt:.3f} s (limit max_speed_mps='
+                    f'{s.max_speed_mps} m/s * dt + jump_slack_m={s.jump_slack_m} m)')
+        dyaw = abs(wrap_angle(pose[2] - lyaw))
+        if dyaw > s.max_yaw_rate_rps * dt + s.jump_slack_rad:
+            return (f'implausible heading jump of {dyaw:.3f} rad in {dt:.3f} s (limit '
+                    f'max_yaw_rate_rps={s.max_yaw_rate_rps} rad/s * dt + jump_slack_rad='
+                    f'{s.jump_slack_rad} rad)')
+        return ''
+
+
+class ClockWatch:
+    """Detects a clock that runs backwards (e.g. a restarted simulator's /clock)."""
+
+    def __init__(self):
+        self.last: float | None = None
+        self.jumps = 0
+
+    def update(self, t: float) -> float:
+        """Record ``t`` [s]; return the size of a backwards jump [s], or 0.0."""
+        last, self.last = self.last, float(t)
+        if last is not None and t < last:
+            self.jumps += 1
+            return last - t
+        return 0.0

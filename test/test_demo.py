@@ -1,5 +1,6 @@
 """``slq-mpc demo`` end to end: simulator, controller, planner and recorder as separate ROS 2
-processes on their own domain; experiment A runs to completion (slow: ~1.5 min)."""
+processes on their own domain; experiment B (seed 0: 2.46 m) runs to completion (slow:
+~1.5 min)."""
 import json
 import os
 import subprocess
@@ -15,10 +16,10 @@ REQUIRED = ('final_position_error_m', 'final_heading_error_rad', 'ee_minmax_mm',
 
 
 @pytest.mark.slow
-def test_demo_experiment_A_settles_with_valid_bag(tmp_path):
-    out = tmp_path / 'demo_A.json'
+def test_demo_experiment_B_settles_with_valid_bag(tmp_path):
+    out = tmp_path / 'demo_B.json'
     env = dict(os.environ, ROS_DOMAIN_ID='31', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    res = subprocess.run([sys.executable, '-m', 'slq_mpc.cli', 'demo', '--experiment', 'A',
+    res = subprocess.run([sys.executable, '-m', 'slq_mpc.cli', 'demo', '--experiment', 'B',
                           '--runs', '1', '--json', str(out)], env=env, capture_output=True,
                          text=True, timeout=600)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
@@ -32,6 +33,6 @@ def test_demo_experiment_A_settles_with_valid_bag(tmp_path):
     assert run['final_position_error_m'] < 0.01
     assert run['final_heading_error_rad'] < 0.01
     assert run['replans'] > 100 and run['replan_hz_median'] > 10.0
-    assert max(run['ee_minmax_mm']) < 50.0    # held (target < 20 mm is measured in the docs)
-    assert (tmp_path / 'A_seed0' / 'overhead.png').stat().st_size > 10_000
+    assert max(run['ee_minmax_mm']) < 40.0    # held (target < 20 mm is measured in the docs)
+    assert (tmp_path / 'B_seed0' / 'overhead.png').stat().st_size > 10_000
     assert os.path.exists(summary['ee_stats_png'])

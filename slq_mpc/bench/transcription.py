@@ -1,13 +1,26 @@
 """Direct transcription of an :class:`OcpProblem` into an NLP (reference and peer solvers).
 
-Trapezoidal collocation on a uniform grid of ``n`` intervals with inputs at the
-nodes (piecewise linear, like the SLQ policy): second-order accurate, so a fine
-grid gives an independent reference solution. Soft limits are already part of
-``L``; g1 is imposed at every node, g2 at every node after the first.
-Solved with CasADi + IPOPT or FATROP.
+Two transcriptions on a uniform grid of ``n`` intervals:
+
+* :func:`transcribe` / :func:`solve_nlp`: trapezoidal collocation with inputs at the
+  nodes (piecewise linear, like the SLQ policy): second-order accurate, so a fine grid
+  gives an independent reference solution. g1 is imposed at every node, g2 at every node
+  after the first. Solved with CasADi + IPOPT (FATROP rejects its structure: the
+  collocation defect couples u_{k+1} into stage k).
+* :func:`transcribe_ms` / :class:`NlpPeer`: RK4 multiple shooting with piecewise-constant
+  inputs, ``x_{k+1} = F(x_k, u_k)`` with the running cost integrated by the same RK4
+  step; g1 imposed at the start of every interval, g2 at every node after the first.
+  Variables and constraints are ordered stage-wise ``[x0 u0 x1 u1 ... xN]`` /
+  ``[gap0 path0 gap1 path1 ... pathN]``, which FATROP's structure detection accepts.
+
+Soft limits are already part of ``L``.
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import glob
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -98,3 +111,149 @@ def solve_nlp(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int = 400, p
     t, x, u = unpack(sol['x'])
     return NlpSolution(t, x, u, float(sol['f']), int(st.get('iter_count', -1)), wall,
                        bool(st.get('success', False)), solver)
+
+
+# ----------------------------------------------------------------------------- multiple shooting
+def rk4_stage(prob: OcpProblem, dt: float, substeps: int = 1) -> ca.Function:
+    """Discrete stage ``F(x, u, t, p) -> (x_next (nx,), q (1,))``: RK4 over ``dt`` [s] in
+    ``substeps`` steps with u held constant; q = integral of L over the interval."""
+    x, u, t, p = (ca.SX.sym('x', prob.nx), ca.SX.sym('u', prob.nu), ca.SX.sym('t'),
+                  ca.SX.sym('p', prob.np_))
+    h = dt / substeps
+
+    def rhs(xx, tt):
+        return prob.dynamics(xx, u, p), prob.running_cost(xx, u, tt, p)
+
+    xk, q, tk = x, ca.SX(0), t
+    for _ in range(substeps):
+        k1, l1 = rhs(xk, tk)
+        k2, l2 = rhs(xk + h / 2 * k1, tk + h / 2)
+        k3, l3 = rhs(xk + h / 2 * k2, tk + h / 2)
+        k4, l4 = rhs(xk + h * k3, tk + h)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        q = q + h / 6 * (l1 + 2 * l2 + 2 * l3 + l4)
+        tk = tk + h
+    return ca.Function('F', [x, u, t, p], [xk, q], ['x', 'u', 't', 'p'], ['xf', 'q'])
+
+
+def transcribe_ms(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=None,
+                  substeps: int = 1):
+    """RK4 multiple shooting; returns (w, g, J, lbg, ubg, unpack), all stage-wise ordered.
+
+    One symbol ``w = [x0 u0 x1 u1 ... xN]`` is sliced by reshapes and the stage functions
+    are mapped over the grid, so the expression graph (and JIT code) does not grow with
+    ``n``. Constraints: ``[gap0, x0 - x_init, g1_0, (gap_k, g1_k, g2_k) k=1..n-1, g2_n]``.
+    ``unpack(w)`` gives t (n+1,), x (n+1, nx), u (n, nu) with u[k] held on [t_k, t_{k+1}).
+    """
+    if n < 2:
+        raise ValueError('multiple shooting needs n >= 2 intervals')
+    p = ca.DM(prob.check_p(p))
+    nx, nu = prob.nx, prob.nu
+    nz = nx + nu
+    dt = horizon_s / n
+    w = ca.MX.sym('w', n * nz + nx)
+    Z = ca.reshape(w[:n * nz], nz, n)
+    X, U = Z[:nx, :], Z[nx:, :]
+    Xnext = ca.horzcat(X[:, 1:], w[n * nz:])
+    tn = t0 + dt * np.arange(n + 1)
+    P = ca.repmat(p, 1, n)
+    Xn, Q = rk4_stage(prob, dt, substeps).map(n)(X, U, ca.DM(tn[:-1]).T, P)
+    gap = Xnext - Xn
+    G1 = prob.g1.map(n)(X, U, ca.DM(tn[:-1]).T, P) if prob.n1 else ca.MX(0, n)
+    G2 = prob.g2.map(n)(Xnext, ca.DM(tn[1:]).T, P) if prob.n2 else ca.MX(0, n)
+    J = ca.sum2(Q) + prob.terminal_cost(w[n * nz:], p)
+    # stage k >= 1: [gap_k; g1_k; g2(x_k)] where g2(x_k) = G2[:, k-1]
+    rest = ca.vertcat(gap[:, 1:], G1[:, 1:], G2[:, :-1])
+    g = ca.vertcat(gap[:, 0], X[:, 0] - ca.DM(np.asarray(x0, float)), G1[:, 0],
+                   ca.vec(rest), G2[:, -1])
+
+    def unpack(wv):
+        wv = np.asarray(wv).reshape(-1)
+        xu = wv[:n * nz].reshape(n, nz)
+        x = np.vstack([xu[:, :nx], wv[n * nz:].reshape(1, nx)])
+        return tn.copy(), x, xu[:, nx:]
+
+    zeros = np.zeros(g.shape[0])
+    return w, g, J, zeros, zeros.copy(), unpack
+
+
+def _solver_options(solver: str, n_g: int, tol: float, jit: bool, expand: bool) -> dict:
+    if solver == 'ipopt':
+        opts = {'ipopt.print_level': 0, 'print_time': False, 'ipopt.tol': tol,
+                'ipopt.max_iter': 1000, 'ipopt.sb': 'yes'}
+    elif solver == 'fatrop':
+        opts = {'print_time': False, 'structure_detection': 'auto', 'fatrop.print_level': 0,
+                'fatrop.tol': tol, 'fatrop.max_iter': 1000, 'equality': [True] * n_g}
+    else:
+        raise ValueError(f'unknown NLP solver {solver!r}')
+    if expand:
+        opts['expand'] = True
+    if jit:
+        opts.update({'jit': True, 'compiler': 'shell', 'jit_name': 'nlp',
+                     'jit_options': {'flags': ['-O2'], 'verbose': False}})
+    return opts
+
+
+@contextlib.contextmanager
+def _in_private_dir(enabled: bool):
+    """CasADi's shell JIT writes its C source into the current directory: build inside a
+    private temp directory so nothing lands in the working tree."""
+    if not enabled:
+        yield None
+        return
+    old = os.getcwd()
+    tmp = tempfile.mkdtemp(prefix='slq_mpc_jit_')
+    os.chdir(tmp)
+    try:
+        yield tmp
+    finally:
+        os.chdir(old)
+
+
+class NlpPeer:
+    """A transcribed OCP with its NLP solver built once (build time measured separately).
+
+    transcription: 'ms' (RK4 multiple shooting, IPOPT or FATROP) or 'trap' (trapezoidal
+    collocation, IPOPT only). ``jit`` compiles the NLP functions with the system compiler
+    (``build_s`` includes it); ``expand`` turns the MX graph into SX first.
+    """
+
+    def __init__(self, prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=None,
+                 solver: str = 'ipopt', transcription: str = 'ms', tol: float = 1e-6,
+                 jit: bool = False, expand: bool = False, substeps: int = 1,
+                 options: dict | None = None):
+        t_build = time.perf_counter()
+        if transcription == 'ms':
+            w, g, J, lbg, ubg, unpack = transcribe_ms(prob, x0, t0, horizon_s, n, p, substeps)
+            nw_node = None
+        elif transcription == 'trap':
+            w, g, J, lbg, ubg, unpack = transcribe(prob, x0, t0, horizon_s, n, p)
+            nw_node = n + 1
+        else:
+            raise ValueError(f'unknown transcription {transcription!r}')
+        opts = _solver_options(solver, g.shape[0], tol, jit, expand)
+        opts.update(options or {})
+        with _in_private_dir(jit) as tmp:
+            self.solver_fn = ca.nlpsol(f'{solver}_{transcription}', solver,
+                                       {'x': w, 'f': J, 'g': g}, opts)
+        if tmp is not None:   # the C source is compiled; CasADi removes .o/.so on unload
+            for src in glob.glob(os.path.join(tmp, '*.c')):
+                os.remove(src)
+        self.build_s = time.perf_counter() - t_build
+        self.prob, self.n, self.solver, self.transcription = prob, n, solver, transcription
+        self._lbg, self._ubg, self._unpack = lbg, ubg, unpack
+        x0 = np.asarray(x0, float)
+        if nw_node is None:   # x = x0, u = 0: the zero policy's trajectory
+            self.w0 = np.concatenate([np.tile(np.concatenate([x0, np.zeros(prob.nu)]), n), x0])
+        else:
+            self.w0 = np.tile(np.concatenate([x0, np.zeros(prob.nu)]), nw_node)
+
+    def solve(self, w0: np.ndarray | None = None) -> NlpSolution:
+        """Solve from ``w0`` (default x = x0, u = 0); wall time excludes the build."""
+        t_start = time.perf_counter()
+        sol = self.solver_fn(x0=self.w0 if w0 is None else w0, lbg=self._lbg, ubg=self._ubg)
+        wall = time.perf_counter() - t_start
+        st = self.solver_fn.stats()
+        t, x, u = self._unpack(sol['x'])
+        return NlpSolution(t, x, u, float(sol['f']), int(st.get('iter_count', -1)), wall,
+                           bool(st.get('success', False)), self.solver)

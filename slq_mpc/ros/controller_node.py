@@ -18,7 +18,9 @@ aware), so staleness does not depend on the sender's stamps.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 import sys
 import time
 from collections import deque
@@ -35,7 +37,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slq_mpc.control import Controller, ControllerSettings, EstimatorSettings
+from slq_mpc.control import (ClockWatch, Controller, ControllerSettings, EstimatorSettings,
+                             GateSettings, InputGate)
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.ros import conversions as cv
@@ -43,6 +46,12 @@ from slq_mpc.ros.params import ParamSpec, declare_all, help_text, ros_args, vali
 
 NODE_NAME = 'controller'
 DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
+
+_EST = EstimatorSettings()
+_EST_PARAMS = ('pos_process_noise', 'yaw_process_noise', 'pos_meas_noise', 'yaw_meas_noise',
+               'scale_init_std', 'scale_process_noise', 'cor_init_std', 'cor_process_noise',
+               'yaw_bias_process_noise', 'command_lag_s', 'gate_sigma', 'huber_sigma',
+               'max_reject_s')
 
 SPECS = (
     ParamSpec('control_rate_hz', 250.0, 'control loop rate [Hz]', 1.0, 2000.0),
@@ -55,14 +64,37 @@ SPECS = (
               'commands [s]', 0.01, 60.0),
     ParamSpec('state_timeout_s', 0.5, 'base pose / joint state older than this -> zero '
               'commands [s]', 0.01, 10.0),
-    ParamSpec('pos_process_noise', 1e-4, 'estimator: position variance growth [m^2/s]',
-              1e-12, 10.0),
-    ParamSpec('yaw_process_noise', 3e-5, 'estimator: yaw variance growth [rad^2/s]',
-              1e-12, 10.0),
-    ParamSpec('pos_meas_noise', 9e-6, 'estimator: position measurement variance [m^2]',
-              1e-12, 10.0),
-    ParamSpec('yaw_meas_noise', 9e-6, 'estimator: yaw measurement variance [rad^2]',
-              1e-12, 10.0),
+    # estimator (docs/estimator.md); defaults are EstimatorSettings' (one truth)
+    ParamSpec('pos_process_noise', _EST.pos_process_noise,
+              'estimator: position random-walk density [m^2/s]', 1e-12, 10.0),
+    ParamSpec('yaw_process_noise', _EST.yaw_process_noise,
+              'estimator: yaw random-walk density [rad^2/s]', 1e-12, 10.0),
+    ParamSpec('pos_meas_noise', _EST.pos_meas_noise,
+              'estimator: position measurement variance [m^2]', 1e-12, 10.0),
+    ParamSpec('yaw_meas_noise', _EST.yaw_meas_noise,
+              'estimator: yaw measurement variance [rad^2]', 1e-12, 10.0),
+    ParamSpec('scale_init_std', _EST.scale_init_std,
+              'estimator: prior std of the velocity scale error (slip) [-]', 0.0, 10.0),
+    ParamSpec('scale_process_noise', _EST.scale_process_noise,
+              'estimator: random-walk density of the velocity scale error [1/s]', 0.0, 10.0),
+    ParamSpec('cor_init_std', _EST.cor_init_std,
+              'estimator: prior std of the CoR offset (sideways m per rad turned) [m]',
+              0.0, 10.0),
+    ParamSpec('cor_process_noise', _EST.cor_process_noise,
+              'estimator: random-walk density of the CoR offset [m^2/s]', 0.0, 10.0),
+    ParamSpec('yaw_bias_process_noise', _EST.yaw_bias_process_noise,
+              'estimator: random-walk density of the yaw-rate bias [rad^2/s^3]', 0.0, 10.0),
+    ParamSpec('command_lag_s', _EST.command_lag_s,
+              'estimator: lag of the actuated velocity behind the command [s]', 0.0, 10.0),
+    ParamSpec('gate_sigma', _EST.gate_sigma,
+              'estimator: poses beyond this many sigma are rejected as jumps; 0 = off',
+              0.0, 100.0),
+    ParamSpec('huber_sigma', _EST.huber_sigma,
+              'estimator: in-gate poses beyond this many sigma are down-weighted; 0 = off',
+              0.0, 100.0),
+    ParamSpec('max_reject_s', _EST.max_reject_s,
+              'estimator: rejections longer than this -> the offset is absorbed [s]',
+              0.0, 60.0),
     ParamSpec('accepted_frames', ['world', 'odom', 'map'], 'odometry header frames accepted '
               '(others are dropped with a logged reason)', read_only=True),
     ParamSpec('joint_names', DEFAULT_JOINTS, 'names of arm joints 1-6 in /joint_states',
@@ -93,6 +125,45 @@ COMMAND_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.VOLATILE)
 
 
+#: input gate parameters, shared with the planner node (see docs/safety.md)
+GATE_SPECS = (
+    ParamSpec('stamp_timeout_s', 0.5, 'odometry / joint states whose header stamp is older '
+              'than this (node clock) are rejected [s]', 0.001, 60.0),
+    ParamSpec('stamp_future_tolerance_s', 1.0, 'header stamps more than this ahead of the '
+              'node clock are rejected [s]', 0.001, 60.0),
+    ParamSpec('max_pose_speed_mps', 2.0, 'plausibility gate: largest base speed implied by '
+              'two consecutive odometry poses [m/s]', 0.01, 100.0),
+    ParamSpec('max_yaw_rate_rps', 3.0, 'plausibility gate: largest implied yaw rate [rad/s]',
+              0.01, 100.0),
+    ParamSpec('pose_jump_slack_m', 0.1, 'plausibility gate: allowance on top of speed * dt '
+              '[m]', 0.0, 100.0),
+    ParamSpec('pose_jump_slack_rad', 0.1, 'plausibility gate: heading allowance [rad]',
+              0.0, 10.0),
+    ParamSpec('pose_reinit_s', 2.0, 'accept a pose as a re-initialisation once no plausible '
+              'pose came for this long [s]; 0 = never', 0.0, 3600.0),
+)
+
+
+def gate_settings(v: dict) -> GateSettings:
+    """:class:`GateSettings` from the ``GATE_SPECS`` parameter values."""
+    return GateSettings(
+        stamp_timeout_s=float(v['stamp_timeout_s']),
+        future_tolerance_s=float(v['stamp_future_tolerance_s']),
+        max_speed_mps=float(v['max_pose_speed_mps']),
+        max_yaw_rate_rps=float(v['max_yaw_rate_rps']),
+        jump_slack_m=float(v['pose_jump_slack_m']),
+        jump_slack_rad=float(v['pose_jump_slack_rad']),
+        reinit_after_s=float(v['pose_reinit_s']))
+
+
+#: safety parameters (docs/safety.md): the input gates and the tracking-error stop
+SAFETY_SPECS = GATE_SPECS + (
+    ParamSpec('max_tracking_error_m', 1.0, 'base estimate farther than this from the '
+              "plan's nominal position -> zero commands [m]", 0.01, 100.0),
+)
+SPECS = SPECS + SAFETY_SPECS
+
+
 def model_half_gauge() -> float:
     """b [m] from config/if1.yaml (via the IF1 model parameters)."""
     from slq_mpc.models.if1 import If1Params
@@ -107,11 +178,7 @@ def settings_from_params(v: dict, half_gauge: float) -> ControllerSettings:
         max_joint_speeds=tuple(float(a) for a in v['max_joint_speeds']),
         plan_timeout_s=float(v['plan_timeout_s']),
         state_timeout_s=float(v['state_timeout_s']),
-        estimator=EstimatorSettings(
-            pos_process_noise=float(v['pos_process_noise']),
-            yaw_process_noise=float(v['yaw_process_noise']),
-            pos_meas_noise=float(v['pos_meas_noise']),
-            yaw_meas_noise=float(v['yaw_meas_noise'])))
+        estimator=EstimatorSettings(**{k: float(v[k]) for k in _EST_PARAMS}))
 
 
 class ControllerNode(Node):
@@ -126,7 +193,10 @@ class ControllerNode(Node):
         if sorted(v['track_order']) != ['left', 'right']:
             raise ValueError("track_order must contain 'left' and 'right'")
         self._b_model = v['half_gauge_m'] if v['half_gauge_m'] > 0 else model_half_gauge()
-        self.controller = Controller(settings_from_params(v, self._b_model))
+        self.controller = Controller(self._safety(settings_from_params(v, self._b_model)))
+        self._odom_gate = InputGate(gate_settings(v))
+        self._js_gate = InputGate(gate_settings(v))
+        self._clock_watch = ClockWatch()
         self._arm_perm = [v['joint_names'].index(n) for n in v['arm_command_joints']]
         self._track_perm = [0 if s == 'left' else 1 for s in v['track_order']]
         self.add_on_set_parameters_callback(validator(SPECS))
@@ -151,6 +221,8 @@ class ControllerNode(Node):
         self._was_ok = None
         self._last_log = -math.inf
         self.plan_seq = -1
+        self.rejected_plans = 0
+        self._reject_log: dict = {}
         self.last_command = None
         self.get_logger().info(
             f'controller at {v["control_rate_hz"]} Hz, b={self._b_model} m, plan on '
@@ -168,18 +240,52 @@ class ControllerNode(Node):
                 self._v[p.name] = val if isinstance(val, (str, float, int, bool)) else list(val)
         v = self._v
         b = v['half_gauge_m'] if v['half_gauge_m'] > 0 else self._b_model
-        self.controller.update_settings(settings_from_params(v, b))
+        self.controller.update_settings(self._safety(settings_from_params(v, b)))
+        self._odom_gate.settings = self._js_gate.settings = gate_settings(v)
         if any(p.name == 'control_rate_hz' for p in params):
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / v['control_rate_hz'], self._on_timer)
 
+    def _safety(self, settings: ControllerSettings) -> ControllerSettings:
+        """``settings`` with the safety parameters (``SAFETY_SPECS``) applied."""
+        return dataclasses.replace(
+            settings, max_tracking_error_m=float(self._v['max_tracking_error_m']))
+
+    def _clock_now(self) -> float:
+        """Node clock [s]; a backwards jump resets the controller and the input gates."""
+        t = self.now_s()
+        jump = self._clock_watch.update(t)
+        if jump > 0.0:
+            self.controller.reset()
+            self.controller.clock_resets += 1
+            self._odom_gate.reset()
+            self._js_gate.reset()
+            self.get_logger().error(
+                f'clock jumped backwards by {jump:.3f} s (now {t:.3f} s): plan, base estimate '
+                'and joint state discarded; zero commands until fresh inputs arrive')
+        return t
+
+    def _reject_input(self, what: str, why: str) -> None:
+        self.controller.rejected_inputs += 1
+        # throttled per kind of reason (numbers stripped), so that one fault cannot hide
+        # the log of another
+        key = (what, re.sub(r'[-+.\de]+', '#', why))
+        now = time.monotonic()
+        if now - self._reject_log.get(key, -math.inf) >= 1.0:
+            self._reject_log[key] = now
+            self.get_logger().warning(f'rejected {what}: {why}')
+
     # ------------------------------------------------------------------ callbacks
     def _on_plan(self, msg: Float64MultiArray) -> None:
+        self._clock_now()
         try:
             pm = cv.plan_from_msg(msg)
             self.controller.set_plan(pm.policy)   # one reference swap
         except (PolicyError, ValueError) as e:
-            self.get_logger().error(f'rejected plan: {e}')
+            self.rejected_plans += 1
+            self.get_logger().error(f'rejected plan: {e}; '
+                                    + ('keeping the current plan' if self.controller.plan
+                                       is not None else 'no plan'))
             return
         self.plan_seq = pm.seq
 
@@ -187,23 +293,34 @@ class ControllerNode(Node):
         try:
             pose = cv.odometry_from_msg(msg)
         except ValueError as e:
-            self.controller.rejected_inputs += 1
-            self.get_logger().warning(f'rejected odometry: {e}', throttle_duration_sec=1.0)
+            self._reject_input('odometry', str(e))
             return
         if pose.frame_id not in self._v['accepted_frames']:
-            self.get_logger().warning(f'rejected odometry in frame {pose.frame_id!r} (accepted: '
-                                      f'{self._v["accepted_frames"]})', throttle_duration_sec=1.0)
+            self._reject_input('odometry', f'frame {pose.frame_id!r} is not one of '
+                               f'{self._v["accepted_frames"]}')
             return
-        self.controller.on_base_pose(self.now_s(), pose.x, pose.y, pose.yaw)
+        t = self._clock_now()
+        why = self._odom_gate.check(t, pose.t, (pose.x, pose.y, pose.yaw))
+        if why:
+            self._reject_input('odometry', why)
+            return
+        if self._odom_gate.note:
+            self.get_logger().warning(f'odometry: {self._odom_gate.note}')
+        self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw)
 
     def _on_joints(self, msg: JointState) -> None:
         try:
             q = cv.joint_positions_from_msg(msg, self._v['joint_names'])
+            stamp = cv.joint_state_stamp(msg)
         except ValueError as e:
-            self.controller.rejected_inputs += 1
-            self.get_logger().warning(f'rejected joint state: {e}', throttle_duration_sec=1.0)
+            self._reject_input('joint state', str(e))
             return
-        self.controller.on_joints(self.now_s(), q)
+        t = self._clock_now()
+        why = self._js_gate.check(t, stamp)
+        if why:
+            self._reject_input('joint state', why)
+            return
+        self.controller.on_joints(t, q)
 
     def timing_stats(self) -> dict:
         """Wall-clock control period statistics over the last ~10 s [ms]."""
@@ -221,7 +338,9 @@ class ControllerNode(Node):
         st.level = DiagnosticStatus.OK if cmd.ok else DiagnosticStatus.WARN
         st.message = 'ok' if cmd.ok else f'zero commands: {cmd.reason}'
         values = dict(self.timing_stats(), plan_seq=self.plan_seq,
-                      rejected_inputs=self.controller.rejected_inputs, limit_scale=cmd.scale)
+                      rejected_inputs=self.controller.rejected_inputs, limit_scale=cmd.scale,
+                      rejected_plans=self.rejected_plans,
+                      clock_resets=self.controller.clock_resets)
         st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
                      for k, v in values.items()]
         msg = DiagnosticArray(status=[st])
@@ -234,7 +353,7 @@ class ControllerNode(Node):
             self._periods.append(w - self._t_wall_last)
         self._t_wall_last = w
         self._ticks += 1
-        t = self.now_s()
+        t = self._clock_now()
         cmd = self.controller.step(t)
         if self._ticks % max(1, int(self._v['control_rate_hz'])) == 0:
             self._publish_diagnostics(cmd)

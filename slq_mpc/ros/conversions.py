@@ -35,12 +35,16 @@ from slq_mpc.core.policy import Policy
 
 PLAN_SHAPE_LABELS = ('nodes', 'nx', 'nu')
 PLAN_BLOCK_LABELS = ('plan_start', 'seq', 'times', 'x_nom', 'u_nom', 'u_ff', 'K')
+MAX_ABS_POSITION_M = 1.0e6     #: |x|, |y| of odometry and goals beyond this are rejected [m]
+MAX_ABS_JOINT_RAD = 1.0e3      #: |q| of a joint state beyond this is rejected [rad]
 
 
 # --------------------------------------------------------------------------- time
 
 def time_to_sec(stamp: TimeMsg) -> float:
-    """``builtin_interfaces/Time`` -> seconds (float)."""
+    """``builtin_interfaces/Time`` -> seconds (float); ``ValueError`` if nanosec >= 1e9."""
+    if not 0 <= stamp.nanosec < 1_000_000_000:
+        raise ValueError(f'header.stamp.nanosec must be in [0, 1e9), got {stamp.nanosec}')
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
@@ -64,9 +68,16 @@ def quaternion_to_yaw(q: Quaternion) -> float:
     v = (q.x, q.y, q.z, q.w)
     if not all(math.isfinite(c) for c in v):
         raise ValueError('orientation quaternion contains NaN/Inf')
-    if sum(c * c for c in v) < 1e-12:
+    big = max(abs(c) for c in v)
+    if big == 0.0 or sum((c / big) ** 2 for c in v) * big * big < 1e-12:
         raise ValueError('orientation quaternion has zero norm')
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    x, y, z, w = (c / big for c in v)        # scaled: no overflow for huge components
+    n2 = x * x + y * y + z * z + w * w
+    num, den = 2.0 * (w * z + x * y), n2 - 2.0 * (y * y + z * z)
+    if math.hypot(num, den) < 1e-3 * n2:
+        raise ValueError('orientation quaternion points the x axis (nearly) vertically: '
+                         'yaw is undefined')
+    return math.atan2(num, den)
 
 
 def wrap_angle(a: float) -> float:
@@ -130,13 +141,26 @@ def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
                           f'{(PLAN_SHAPE_LABELS + PLAN_BLOCK_LABELS)[bad]!r}')
     if msg.layout.data_offset != 0:
         raise PolicyError(f'plan layout.data_offset must be 0, got {msg.layout.data_offset}')
+    for i, d in enumerate(dims):
+        for f in ('size', 'stride'):
+            v = getattr(d, f)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise PolicyError(f'plan layout.dim[{i}] ({d.label!r}) {f} must be an '
+                                  f'integer, got {v!r}')
+    for i, d in enumerate(dims[:3]):
+        if d.stride != 0:
+            raise PolicyError(f'plan layout.dim[{i}] ({d.label!r}) is a shape entry: stride '
+                              f'must be 0, got {d.stride}')
     n, nx, nu = (int(d.size) for d in dims[:3])
     if n < 2 or nx < 1 or nu < 1:
         raise PolicyError(f'plan shape nodes={n}, nx={nx}, nu={nu} is invalid '
                           '(need nodes >= 2, nx >= 1, nu >= 1)')
     expect = dict(plan_start=1, seq=1, times=n, x_nom=n * nx, u_nom=n * nu, u_ff=n * nu,
                   K=n * nu * nx)
-    data = np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else np.zeros(0)
+    try:
+        data = np.asarray(msg.data, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise PolicyError(f'plan data is not a float64 array: {exc}') from None
     offset = 0
     vals = {}
     for d in dims[3:]:
@@ -152,6 +176,8 @@ def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
     for label, v in vals.items():
         if not np.all(np.isfinite(v)):
             raise PolicyError(f'plan block {label!r} contains NaN/Inf')
+    if vals['plan_start'][0] < 0:
+        raise PolicyError(f'plan block \'plan_start\' must be >= 0, got {vals["plan_start"][0]}')
     rel = vals['times']
     if rel[0] != 0.0:
         raise PolicyError(f'plan block \'times\' must start at 0 (relative), got {rel[0]}')
@@ -160,6 +186,9 @@ def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
     seq = vals['seq'][0]
     if seq != int(seq) or seq < 0:
         raise PolicyError(f'plan block \'seq\' must be a non-negative integer, got {seq}')
+    if np.any(np.diff(vals['plan_start'][0] + rel) <= 0):
+        raise PolicyError('plan blocks \'plan_start\' + \'times\' are not strictly increasing '
+                          f'in float64 (plan_start {vals["plan_start"][0]:.6g} s too large)')
     policy = Policy(vals['plan_start'][0] + rel,
                     vals['x_nom'].reshape(n, nx).copy(),
                     vals['u_nom'].reshape(n, nu).copy(),
@@ -202,8 +231,15 @@ def odometry_from_msg(msg: Odometry) -> BasePose:
     p = msg.pose.pose.position
     if not (math.isfinite(p.x) and math.isfinite(p.y)):
         raise ValueError('odometry pose.position contains NaN/Inf')
-    yaw = quaternion_to_yaw(msg.pose.pose.orientation)
-    return BasePose(t=time_to_sec(msg.header.stamp), frame_id=msg.header.frame_id,
+    if max(abs(p.x), abs(p.y)) > MAX_ABS_POSITION_M:
+        raise ValueError(f'odometry pose.position ({p.x:.6g}, {p.y:.6g}) is beyond '
+                         f'{MAX_ABS_POSITION_M:g} m')
+    try:
+        yaw = quaternion_to_yaw(msg.pose.pose.orientation)
+        t = time_to_sec(msg.header.stamp)
+    except ValueError as exc:
+        raise ValueError(f'odometry {exc}') from None
+    return BasePose(t=t, frame_id=msg.header.frame_id,
                     x=float(p.x), y=float(p.y), yaw=yaw)
 
 
@@ -231,6 +267,8 @@ def joint_positions_from_msg(msg: JointState, names: list[str]) -> np.ndarray:
         raise ValueError(f'joint_states has {len(msg.name)} names but '
                          f'{len(msg.position)} positions')
     index = {n: i for i, n in enumerate(msg.name)}
+    if len(index) != len(msg.name):
+        raise ValueError('joint_states names contain duplicates')
     out = np.empty(len(names))
     for k, n in enumerate(names):
         if n not in index:
@@ -238,8 +276,19 @@ def joint_positions_from_msg(msg: JointState, names: list[str]) -> np.ndarray:
         v = float(msg.position[index[n]])
         if not math.isfinite(v):
             raise ValueError(f'joint_states position of {n!r} is NaN/Inf')
+        if abs(v) > MAX_ABS_JOINT_RAD:
+            raise ValueError(f'joint_states position of {n!r} is {v:.6g} rad, beyond '
+                             f'{MAX_ABS_JOINT_RAD:g} rad')
         out[k] = v
     return out
+
+
+def joint_state_stamp(msg: JointState) -> float:
+    """Header stamp of a JointState [s]; ``ValueError`` naming the field if invalid."""
+    try:
+        return time_to_sec(msg.header.stamp)
+    except ValueError as exc:
+        raise ValueError(f'joint_states {exc}') from None
 
 
 # --------------------------------------------------------------------------- goals
@@ -276,7 +325,13 @@ def _pose(x: float, y: float, yaw: float) -> Pose:
 def _pose_xyyaw(pose: Pose, what: str) -> np.ndarray:
     if not (math.isfinite(pose.position.x) and math.isfinite(pose.position.y)):
         raise ValueError(f'{what} position contains NaN/Inf')
-    return np.array([pose.position.x, pose.position.y, quaternion_to_yaw(pose.orientation)])
+    if max(abs(pose.position.x), abs(pose.position.y)) > MAX_ABS_POSITION_M:
+        raise ValueError(f'{what} position is beyond {MAX_ABS_POSITION_M:g} m')
+    try:
+        yaw = quaternion_to_yaw(pose.orientation)
+    except ValueError as exc:
+        raise ValueError(f'{what} {exc}') from None
+    return np.array([pose.position.x, pose.position.y, yaw])
 
 
 def goal_path_to_msg(t: float, frame_id: str, waypoints: np.ndarray) -> Path:

@@ -23,6 +23,8 @@ aware). A state older than ``state_timeout_s`` (node clock, at receipt) stops re
 from __future__ import annotations
 
 import collections
+import math
+import re
 import sys
 import threading
 import time
@@ -39,10 +41,12 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from slq_mpc.control import ClockWatch, InputGate
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.models.if1 import If1Params
 from slq_mpc.planning import Planner, PlannerSettings
 from slq_mpc.ros import conversions as cv
+from slq_mpc.ros.controller_node import GATE_SPECS, gate_settings
 from slq_mpc.ros.params import ParamSpec, declare_all, help_text, ros_args, validator
 
 NODE_NAME = 'planner'
@@ -77,6 +81,8 @@ def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
         ParamSpec('waypoint_tolerance_m', 0.15, 'goal path: advance when the base is this '
                   'close to the active waypoint [m]', 0.001, 10.0),
         ParamSpec('state_timeout_s', 0.5, 'no replanning with an older state [s]', 0.01, 10.0),
+        ParamSpec('max_goal_distance_m', 20.0, 'goals farther than this from the base are '
+                  'rejected; no plan while the active waypoint is farther [m]', 0.01, 1e4),
         ParamSpec('solver_section', 'receding_horizon', 'section of config/solver.yaml with '
                   'the SLQ settings'),
         ParamSpec('accepted_frames', ['world', 'odom', 'map'], 'frames accepted for goals '
@@ -93,12 +99,12 @@ def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
                   read_only=True),
         ParamSpec('planned_path_max_poses', 200, 'poses in the planned path', 2, 100000),
         ParamSpec('diagnostics_rate_hz', 2.0, 'rate of /diagnostics [Hz]', 0.1, 100.0),
-    )
+    ) + GATE_SPECS
 
 
 SOLVER_PARAMS = ('horizon_s', 'ee_mode', 'ee_form', 'R_diag', 'Qf_diag', 'ee_hold_gain',
                  'max_iterations_initial', 'max_iterations_warm', 'waypoint_tolerance_m',
-                 'state_timeout_s', 'solver_section')
+                 'state_timeout_s', 'solver_section', 'max_goal_distance_m')
 
 
 class PlannerNode(Node):
@@ -124,6 +130,15 @@ class PlannerNode(Node):
         self.seq = 0
         self.stats = {}
         self._solve_ends = collections.deque(maxlen=200)
+        self._odom_gate = InputGate(gate_settings(v))
+        self._js_gate = InputGate(gate_settings(v))
+        self._clock_watch = ClockWatch()
+        self._time_reset = False     # set on a backwards clock jump; the worker resets
+        self.rejected_inputs = 0
+        self.rejected_goals = 0
+        self._reject_log: dict = {}
+        self.rejected_solves = 0
+        self.overruns = 0
 
         self.plan_pub = self.create_publisher(Float64MultiArray, v['plan_topic'], PLAN_QOS)
         self.path_pub = self.create_publisher(Path, v['planned_path_topic'], PLAN_QOS)
@@ -158,6 +173,9 @@ class PlannerNode(Node):
                         else list(val)
             if any(p.name in SOLVER_PARAMS for p in params):
                 self._settings_dirty = True
+            if any(s.name == p.name for s in GATE_SPECS for p in params):
+                self._odom_gate.settings = gate_settings(self._v)
+                self._js_gate.settings = gate_settings(self._v)
         if any(p.name == 'diagnostics_rate_hz' for p in params):
             self.destroy_timer(self._diag_timer)
             self._diag_timer = self.create_timer(1.0 / self._v['diagnostics_rate_hz'],
@@ -172,25 +190,70 @@ class PlannerNode(Node):
                                 f'{self._v["accepted_frames"]}', throttle_duration_sec=1.0)
         return False
 
+    def _clock_now(self) -> float:
+        """Node clock [s]; on a backwards jump, forget the inputs and flag a planner reset.
+
+        Call under ``self._lock`` (so that two threads never see the clock out of order).
+        """
+        t = self.now_s()
+        jump = self._clock_watch.update(t)
+        if jump > 0.0:
+            self._odom_gate.reset()
+            self._js_gate.reset()
+            self._pose = self._q = None
+            self._time_reset = True
+            self.get_logger().error(
+                f'clock jumped backwards by {jump:.3f} s (now {t:.3f} s): state, plan and '
+                'warm start discarded; replanning from fresh inputs')
+        return t
+
+    def _reject_input(self, what: str, why: str) -> None:
+        self.rejected_inputs += 1
+        # throttled per kind of reason (numbers stripped), so that one fault cannot hide
+        # the log of another
+        key = (what, re.sub(r'[-+.\de]+', '#', why))
+        now = time.monotonic()
+        if now - self._reject_log.get(key, -math.inf) >= 1.0:
+            self._reject_log[key] = now
+            self.get_logger().warning(f'rejected {what}: {why}')
+
     def _on_odom(self, msg: Odometry) -> None:
         try:
             pose = cv.odometry_from_msg(msg)
         except ValueError as e:
-            self.get_logger().warning(f'rejected odometry: {e}', throttle_duration_sec=1.0)
+            self._reject_input('odometry', str(e))
             return
-        if self._frame_ok(pose.frame_id, 'odometry'):
-            with self._lock:
-                self._pose = (self.now_s(), pose)
-            self._wake.set()
+        if not self._frame_ok(pose.frame_id, 'odometry'):
+            self.rejected_inputs += 1
+            return
+        with self._lock:
+            t = self._clock_now()
+            why = self._odom_gate.check(t, pose.t, (pose.x, pose.y, pose.yaw))
+            if not why:
+                self._pose = (t, pose)
+            note = self._odom_gate.note
+        if why:
+            self._reject_input('odometry', why)
+            return
+        if note:
+            self.get_logger().warning(f'odometry: {note}')
+        self._wake.set()
 
     def _on_joints(self, msg: JointState) -> None:
         try:
             q = cv.joint_positions_from_msg(msg, self._v['joint_names'])
+            stamp = cv.joint_state_stamp(msg)
         except ValueError as e:
-            self.get_logger().warning(f'rejected joint state: {e}', throttle_duration_sec=1.0)
+            self._reject_input('joint state', str(e))
             return
         with self._lock:
-            self._q = (self.now_s(), q)
+            t = self._clock_now()
+            why = self._js_gate.check(t, stamp)
+            if not why:
+                self._q = (t, q)
+        if why:
+            self._reject_input('joint state', why)
+            return
         self._wake.set()
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
@@ -211,9 +274,18 @@ class PlannerNode(Node):
 
     def _accept_goal(self, goal: cv.Goal, what: str) -> None:
         if not self._frame_ok(goal.frame_id, what):
+            self.rejected_goals += 1
             return
         with self._lock:
-            self._goal = (self.now_s(), goal)
+            pose = self._pose
+        base = None if pose is None else np.array([pose[1].x, pose[1].y])
+        why = self.planner.check_goal(goal.waypoints, base)
+        if why:
+            self.rejected_goals += 1
+            self.get_logger().error(f'rejected {what}: {why}; the previous goal stays')
+            return
+        with self._lock:
+            self._goal = (self._clock_now(), goal)
         self.get_logger().info(f'new {what} in {goal.frame_id!r}: '
                                f'{np.array2string(goal.waypoints, precision=3)}')
         self._wake.set()
@@ -225,17 +297,24 @@ class PlannerNode(Node):
             pose, q, goal = self._pose, self._q, self._goal
             self._goal = None
             dirty, self._settings_dirty = self._settings_dirty, False
+            reset, self._time_reset = self._time_reset, False
             v = dict(self._v)
+        if reset:
+            self.planner.reset_time()
         if dirty:
             t0 = time.perf_counter()
             self.planner.update_settings(PlannerSettings.from_params(v))
             self.get_logger().info(f'planner settings updated ({time.perf_counter() - t0:.2f} s)')
         if pose is not None and q is not None:
-            t = max(pose[0], q[0])
+            t = min(pose[0], q[0])      # the state is as old as its older part
             self.planner.set_state(t, np.concatenate([[pose[1].x, pose[1].y, pose[1].yaw],
                                                       q[1]]))
         if goal is not None:
-            self.planner.set_goal_path(goal[0], goal[1].waypoints)
+            try:
+                self.planner.set_goal_path(goal[0], goal[1].waypoints)
+            except ValueError as e:
+                self.rejected_goals += 1
+                self.get_logger().error(f'{e}; the previous goal stays')
 
     def _run(self) -> None:
         last_start = -1e9
@@ -252,8 +331,14 @@ class PlannerNode(Node):
                     self._wake.clear()
                     continue
                 last_start = time.monotonic()
-                res = self.planner.replan(self.now_s())
+                with self._lock:
+                    t_solve = self._clock_now()
+                    reset, self._time_reset = self._time_reset, False
+                if reset:
+                    self.planner.reset_time()
+                res = self.planner.replan(t_solve)
             except Exception as e:  # noqa: BLE001 - keep the worker alive, report it
+                self.rejected_solves += 1
                 self.get_logger().error(f'replanning failed: {type(e).__name__}: {e}',
                                         throttle_duration_sec=1.0)
                 self._stop.wait(0.1)
@@ -265,6 +350,8 @@ class PlannerNode(Node):
                 self._wake.clear()
                 continue
             self._solve_ends.append(time.monotonic())
+            # overrun: the solve took longer than one replanning period (wall clock)
+            self.overruns += res.wall_time_s > 1.0 / self._v['replan_rate_hz']
             accepted = self.planner.plan is res.policy
             if accepted:
                 self.seq += 1
@@ -272,12 +359,17 @@ class PlannerNode(Node):
                 self.path_pub.publish(cv.planned_path_to_msg(
                     res.policy, self._v['plan_frame'], self._v['planned_path_max_poses']))
             else:
-                self.get_logger().error(self.planner.skip_reason, throttle_duration_sec=1.0)
+                self.rejected_solves += 1
+                self.get_logger().error(f'{self.planner.skip_reason}; keeping the last good '
+                                        f'plan (seq {self.seq})', throttle_duration_sec=1.0)
             self.stats = dict(
                 status=res.status.value, reason=res.reason, iterations=res.n_iterations,
                 solve_time_ms=1e3 * res.wall_time_s, ise_g1=res.ise_g1, ise_g2=res.ise_g2,
                 cost=res.cost, nodes=len(res.policy.times), seq=self.seq, accepted=accepted,
-                waypoint=self.planner.active, solves=self.planner.n_solves)
+                waypoint=self.planner.active, solves=self.planner.n_solves,
+                overruns=self.overruns, rejected_solves=self.rejected_solves,
+                rejected_inputs=self.rejected_inputs, rejected_goals=self.rejected_goals,
+                clock_resets=self._clock_watch.jumps)
 
     def replan_rate(self) -> float:
         """Measured replanning rate over the last second of solves [Hz]."""

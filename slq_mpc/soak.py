@@ -1,0 +1,288 @@
+"""``slq-mpc soak``: a long closed-loop run of the real nodes with repeated goals (issue 9).
+
+``slq-mpc soak [--sim-minutes 30] [--rtf 5] [--goal-period-s 30] [--warmup-s 120]
+[--domain 97] [--out DIR] [--json PATH]``
+
+Starts the simulator (``real_time_factor`` = ``--rtf``), the planner and the controller as
+separate processes (DDS on loopback, own ``ROS_DOMAIN_ID``, ``use_sim_time``), sends a new
+goal every ``--goal-period-s`` of simulated time (a fixed cycle of nearby poses), and
+samples every ``--sample-s`` of wall time:
+
+* the resident set size (``VmRSS`` of /proc/PID/status) of each node process;
+* the controller's /diagnostics (``period_p99_ms``, ``missed_deadlines``: wall-clock periods
+  over its last 2500 ticks) and the planner's (``solves``, ``overruns``, ``rejected_solves``,
+  ``solve_time_ms``);
+* the sim-time gaps between track commands received here (a gap > 2 control periods of
+  simulated time is a missed controller deadline as the robot sees it).
+
+Memory growth is measured after the warm-up: ``(mean of the last 10 % of samples) /
+(mean of the first 10 %) - 1`` per process. The summary (JSON) also has the achieved real
+time factor, node deaths and the number of goals reached. Exit code 0 when every node
+survived and each growth is below ``--max-growth`` (0.10).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from slq_mpc.env import apply_ros_env_defaults
+
+GOALS = ((0.6, 0.0, 0.0), (0.6, 0.4, 0.5), (0.0, 0.4, 0.0), (0.0, 0.0, 0.0))
+NODES = ('simulator', 'planner', 'controller')
+
+
+def rss_kib(pid: int) -> int | None:
+    """Resident set size of process ``pid`` [KiB], None if it is gone."""
+    try:
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmRSS:'):
+                return int(line.split()[1])
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    return None
+
+
+def growth(samples: list[float]) -> float:
+    """Relative growth: mean of the last 10 % over the mean of the first 10 %, minus 1."""
+    if len(samples) < 4:
+        return math.nan
+    k = max(1, len(samples) // 10)
+    return float(np.mean(samples[-k:]) / np.mean(samples[:k]) - 1.0)
+
+
+def _start(name: str, args: list[str], env: dict, out: Path) -> subprocess.Popen:
+    log = open(out / f'{name}.log', 'w')
+    return subprocess.Popen([sys.executable, '-m', 'slq_mpc.cli', name, '--ros-args'] + args,
+                            env=env, stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def _stop(procs: dict) -> dict:
+    codes = {}
+    for name, p in procs.items():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for name, p in procs.items():
+        try:
+            codes[name] = p.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes[name] = p.wait()
+    return codes
+
+
+def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0,
+        warmup_s: float = 120.0, domain: int = 97, out: Path | None = None,
+        sample_s: float = 2.0, progress=print) -> dict:
+    """Run the soak; return the summary dict (see the module docstring)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+
+    from slq_mpc.ros import conversions as cv
+    from slq_mpc.ros.planner_node import GOAL_QOS
+    from geometry_msgs.msg import PoseStamped
+
+    out = Path(out or tempfile.mkdtemp(prefix='slq_soak_'))
+    out.mkdir(parents=True, exist_ok=True)
+    env = apply_ros_env_defaults(dict(os.environ))
+    env['ROS_DOMAIN_ID'] = str(domain)
+    apply_ros_env_defaults()
+    sim_t = ['-p', 'use_sim_time:=true']
+    procs = {'simulator': _start('simulator', ['-p', f'real_time_factor:={float(rtf)!r}'],
+                                 env, out),
+             'planner': _start('planner', sim_t, env, out),
+             'controller': _start('controller', sim_t, env, out)}
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('soak_monitor', context=ctx,
+                             parameter_overrides=[Parameter('use_sim_time', value=True)])
+    st = {'clock': None, 'truth': None, 'cmd_t': None, 'gaps': 0, 'cmds': 0, 'max_gap': 0.0,
+          'ctrl': [], 'plan': {}, 'plan_solve_ms': []}
+    rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+    def on_clock(m):
+        st['clock'] = cv.time_to_sec(m.clock)
+
+    def on_truth(m):
+        p = m.pose.pose
+        st['truth'] = (p.position.x, p.position.y,
+                       2.0 * math.atan2(p.orientation.z, p.orientation.w))
+
+    def on_cmd(m):
+        t = st['clock']
+        if t is None:
+            return
+        if st['cmd_t'] is not None and st['cmd_t'] < t:
+            gap = t - st['cmd_t']
+            st['max_gap'] = max(st['max_gap'], gap)
+            st['gaps'] += gap > 2 * 0.004 + 1e-9
+        st['cmd_t'] = t
+        st['cmds'] += 1
+
+    def on_diag(m):
+        for s in m.status:
+            kv = {k.key: k.value for k in s.values}
+            if s.name == 'slq_mpc/controller' and 'period_p99_ms' in kv:
+                st['ctrl'].append((st['clock'], float(kv['period_p99_ms']),
+                                   int(kv['missed_deadlines']), int(kv['samples'])))
+            elif s.name == 'slq_mpc/planner' and 'solves' in kv:
+                st['plan'] = kv
+                st['plan_solve_ms'].append(float(kv['solve_time_ms']))
+
+    node.create_subscription(Clock, '/clock', on_clock, rel)
+    node.create_subscription(Odometry, '/sim/ground_truth/odom', on_truth, rel)
+    node.create_subscription(Float64MultiArray, '/track_controller/commands', on_cmd,
+                             QoSProfile(depth=10))
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    goal_pub = node.create_publisher(PoseStamped, '/goal_pose', GOAL_QOS)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    rss = {n: [] for n in NODES}
+    rss_all = {n: [] for n in NODES}
+    deaths: dict[str, int] = {}
+    goals_sent = goals_reached = 0
+    goal = None
+    reached_this = False
+    t_end = 60.0 * sim_minutes
+    wall0 = time.monotonic()
+    next_sample = wall0
+    t_sim0 = None
+    next_goal_t = 5.0
+    try:
+        while True:
+            ex.spin_once(timeout_sec=0.01)
+            for n, p in procs.items():
+                if p.poll() is not None and n not in deaths:
+                    deaths[n] = p.returncode
+                    progress(f'soak: {n} died with exit code {p.returncode}')
+            if deaths:
+                break
+            t = st['clock']
+            if t is None:
+                if time.monotonic() - wall0 > 120.0:
+                    raise RuntimeError('no /clock from the simulator within 120 s')
+                continue
+            if t_sim0 is None:
+                t_sim0, wall_sim0 = t, time.monotonic()
+            if t >= next_goal_t and goal_pub.get_subscription_count() > 0:
+                goal = GOALS[goals_sent % len(GOALS)]
+                goal_pub.publish(cv.goal_pose_to_msg(t, 'world', *goal))
+                goals_sent += 1
+                reached_this = False
+                next_goal_t = t + goal_period_s
+            if goal is not None and st['truth'] is not None and not reached_this:
+                x, y, _ = st['truth']
+                if math.hypot(x - goal[0], y - goal[1]) < 0.05:
+                    goals_reached += 1
+                    reached_this = True
+            now = time.monotonic()
+            if now >= next_sample:
+                next_sample = now + sample_s
+                for n, p in procs.items():
+                    r = rss_kib(p.pid)
+                    if r is not None:
+                        rss_all[n].append((t, r))
+                        if t >= warmup_s:
+                            rss[n].append(r)
+                if len(rss['planner']) % 30 == 1:
+                    rate = (t - t_sim0) / max(1e-9, now - wall_sim0)
+                    progress(f"soak: sim {t:7.1f} s, rtf {rate:.2f}, "
+                             f'RSS ' + ', '.join(f'{n} {rss_all[n][-1][1] / 1024:.0f} MiB'
+                                                 for n in NODES if rss_all[n])
+                             + f', goals {goals_reached}/{goals_sent}')
+            if t >= t_end:
+                break
+    finally:
+        wall = time.monotonic() - wall0
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        codes = _stop(procs)
+    t_last = st['clock'] or 0.0
+    ctrl = st['ctrl']
+    plan = st['plan']
+    summary = {
+        'sim_minutes': (t_last - (t_sim0 or 0.0)) / 60.0,
+        'wall_minutes': wall / 60.0,
+        'real_time_factor_requested': rtf,
+        'real_time_factor_achieved': (t_last - (t_sim0 or 0.0)) / max(1e-9, wall),
+        'deaths': deaths, 'exit_codes': codes,
+        'rss_mib_first_last': {n: [rss[n][0] / 1024, rss[n][-1] / 1024] if rss[n] else None
+                               for n in NODES},
+        'rss_growth': {n: growth(rss[n]) for n in NODES},
+        'rss_samples': {n: len(rss[n]) for n in NODES},
+        'goals_sent': goals_sent, 'goals_reached': goals_reached,
+        'commands_received': st['cmds'],
+        'command_gaps_over_2_periods_sim': st['gaps'],
+        'max_command_gap_sim_s': st['max_gap'],
+        'controller_period_p99_ms_median': float(np.median([c[1] for c in ctrl]))
+        if ctrl else None,
+        'controller_period_p99_ms_max': max((c[1] for c in ctrl), default=None),
+        # windows of 2500 ticks: sum every window-th report to count each tick once
+        'controller_missed_deadlines_total': _sum_windows(ctrl),
+        'planner_solves': int(plan.get('solves', 0)),
+        'planner_overruns': int(plan.get('overruns', 0)),
+        'planner_rejected_solves': int(plan.get('rejected_solves', 0)),
+        'planner_solve_ms_median': float(np.median(st['plan_solve_ms']))
+        if st['plan_solve_ms'] else None,
+        'planner_solve_ms_max': max(st['plan_solve_ms'], default=None),
+        'logs': str(out),
+    }
+    (out / 'rss.json').write_text(json.dumps(rss_all))
+    return summary
+
+
+def _sum_windows(ctrl: list) -> int | None:
+    """Total missed deadlines from overlapping reports of the last-2500-ticks window."""
+    if not ctrl:
+        return None
+    total, ticks_since = 0, None
+    window = max(c[3] for c in ctrl)
+    for _, _, missed, samples in ctrl:
+        if ticks_since is None or ticks_since >= window:
+            total += missed
+            ticks_since = 0
+        ticks_since += 250       # one report per second of sim time = 250 ticks
+    return int(total)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the soak from the command line; prints and optionally writes the JSON summary."""
+    p = argparse.ArgumentParser(prog='slq-mpc soak', description=__doc__.splitlines()[0])
+    p.add_argument('--sim-minutes', type=float, default=30.0)
+    p.add_argument('--rtf', type=float, default=5.0, help='simulator real_time_factor')
+    p.add_argument('--goal-period-s', type=float, default=30.0, help='[s] sim time')
+    p.add_argument('--warmup-s', type=float, default=120.0, help='[s] sim time')
+    p.add_argument('--sample-s', type=float, default=2.0, help='[s] wall time')
+    p.add_argument('--domain', type=int, default=97)
+    p.add_argument('--max-growth', type=float, default=0.10)
+    p.add_argument('--out', type=Path, default=None, help='directory for the node logs')
+    p.add_argument('--json', type=Path, default=None)
+    a = p.parse_args(argv)
+    s = run(a.sim_minutes, a.rtf, a.goal_period_s, a.warmup_s, a.domain, a.out, a.sample_s)
+    text = json.dumps(s, indent=2)
+    print(text)
+    if a.json:
+        a.json.write_text(text)
+    ok = not s['deaths'] and all(g < a.max_growth for g in s['rss_growth'].values())
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,155 @@
+"""Peers bench machinery on a small non-holonomic unicycle: IPOPT, FATROP and slq_mpc agree."""
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from slq_mpc.bench import peers
+from slq_mpc.bench.transcription import NlpPeer, rk4_stage, solve_nlp
+from slq_mpc.core.problem import OcpProblem
+
+X0 = np.zeros(3)
+T = 4.0
+N = 40
+
+
+def unicycle() -> OcpProblem:
+    """x = [x, y, theta], u = xdot; g1: no sideways motion of the point at offset d."""
+    x, u, t, p = ca.SX.sym('x', 3), ca.SX.sym('u', 3), ca.SX.sym('t'), ca.SX.sym('p', 3)
+    g1 = u[1] * ca.cos(x[2]) - u[0] * ca.sin(x[2]) - 0.1 * u[2]
+    return OcpProblem.from_expressions('unicycle', x, u, t, p, u, ca.sumsqr(u),
+                                       30 * ca.sumsqr(x - p), g1=g1, p_default=[1, 0.5, 0.3])
+
+
+@pytest.fixture(scope='module')
+def bench_problem():
+    prob = unicycle()
+    return peers.BenchProblem('unicycle', prob, X0, T, prob.p_default, 'default', N)
+
+
+@pytest.fixture(scope='module')
+def entry(bench_problem):
+    return peers.bench_problem(bench_problem, runs=1, modes=('sx',), tol=1e-8,
+                               log=lambda *a: None)
+
+
+def test_bench_peers_ipopt_fatrop_slq_agree_in_cost(entry):
+    rows = {r['solver']: r for r in entry['solvers']}
+    assert set(rows) == {'slq_mpc', 'ipopt-ms-sx', 'fatrop-ms-sx', 'ipopt-trap-sx'}
+    for r in rows.values():
+        assert 'error' not in r, r
+        assert r['converged'], r
+    ip, fa, slq = rows['ipopt-ms-sx'], rows['fatrop-ms-sx'], rows['slq_mpc']
+    # the same NLP solved by two different interior-point codes: same optimum
+    assert fa['cost_native'] == pytest.approx(ip['cost_native'], rel=1e-6)
+    # fine-grid costs of three independent discretisations agree within 1 %
+    for name in ('ipopt-ms-sx', 'fatrop-ms-sx', 'ipopt-trap-sx'):
+        assert rows[name]['cost'] == pytest.approx(slq['cost'], rel=1e-2), name
+        assert rows[name]['cost_ratio_to_slq'] == pytest.approx(
+            rows[name]['cost'] / slq['cost'])
+    # SLQ's own rollout cost and the fine-grid re-simulation agree
+    assert slq['cost'] == pytest.approx(slq['cost_native'], rel=2e-3)
+
+
+def test_bench_peers_json_has_required_keys(entry, tmp_path):
+    path = tmp_path / 'peers.json'
+    path.write_text(json.dumps({'problems': [entry]}))
+    data = json.loads(path.read_text())
+    assert data['problems'][0]['name'] == 'unicycle'
+    for r in data['problems'][0]['solvers']:
+        for key in ('solver', 'wall_s', 'cpu_s', 'iterations', 'cost', 'constraint_ise'):
+            assert key in r, (r['solver'], key)
+        assert r['wall_s'] > 0 and r['cpu_s'] > 0 and r['iterations'] >= 1
+        assert r['constraint_ise'] == pytest.approx(r['ise_g1'] + r['ise_g2'])
+
+
+def test_bench_peers_grid_evaluation_matches_closed_form():
+    """Straight line at constant speed: cost and ISE known in closed form."""
+    prob = unicycle()
+    v = np.array([0.25, 0.0, 0.0])          # along the heading: g1 = 0
+    w = np.array([0.0, 0.2, 0.0])           # sideways: g1 = 0.2
+    p = prob.p_default
+    for u, ise in ((v, 0.0), (w, 0.04 * T)):
+        ev = peers.evaluate_on_grid(prob, X0, 0.0, T, p, lambda t, u=u: np.tile(u, (len(t), 1)),
+                                    400)
+        xf = X0 + u * T
+        assert ev.x_final == pytest.approx(xf, abs=1e-12)
+        assert ev.cost == pytest.approx(T * u @ u + 30 * np.sum((xf - p) ** 2), rel=1e-12)
+        assert ev.ise_g1 == pytest.approx(ise, abs=1e-12)
+
+
+def test_bench_peers_zoh_signal_is_exact_on_a_multiple_grid():
+    """A piecewise-constant input re-simulated on a refined grid reproduces the RK4 stage
+    map of the multiple-shooting transcription (f = u is integrated exactly by both)."""
+    prob = unicycle()
+    rng = np.random.default_rng(3)
+    tn = np.linspace(0.0, T, N + 1)
+    us = rng.normal(size=(N, 3))
+    F = rk4_stage(prob, T / N)
+    x = X0.copy()
+    for k in range(N):
+        x = np.asarray(F(x, us[k], tn[k], prob.p_default)[0]).reshape(-1)
+    ev = peers.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, peers.zoh_signal(tn, us),
+                                N * 7)
+    assert ev.x_final == pytest.approx(x, abs=1e-10)
+    assert ev.cost == pytest.approx(T / N * np.sum(us ** 2) + 30 * np.sum(
+        (x - prob.p_default) ** 2), rel=1e-10)
+
+
+def test_bench_peers_ms_transcription_matches_collocation_reference():
+    """RK4 multiple shooting (FATROP) converges to the fine trapezoidal reference (IPOPT)."""
+    prob = unicycle()
+    ref = solve_nlp(prob, X0, 0.0, T, n=400, solver='ipopt')
+    ms = NlpPeer(prob, X0, 0.0, T, 200, solver='fatrop', transcription='ms', tol=1e-9).solve()
+    assert ref.success and ms.success
+    assert ms.cost == pytest.approx(ref.cost, rel=2e-3)
+    assert np.max(np.abs(ms.x - ref.x[::2])) < 2e-2
+
+
+def test_bench_peers_closed_loop_evaluation_matches_exponential():
+    """u = a (c - x): x(t) = c + (x0 - c) exp(-a t), evaluated through a Policy's u_ff, K."""
+    from slq_mpc.core.policy import Policy
+    prob = unicycle()
+    a, c = 0.7, np.array([0.5, -0.2, 0.1])
+    ts = np.linspace(0.0, T, 5)
+    K = np.tile(-a * np.eye(3), (5, 1, 1))
+    uff = np.tile(a * c, (5, 1))
+    pol = Policy(ts, np.zeros((5, 3)), uff, uff, K)
+    f_ff, f_k = peers.policy_signals(pol)
+    ev = peers.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, f_ff, 2000, f_k)
+    assert ev.x_final == pytest.approx(c + (X0 - c) * np.exp(-a * T), abs=1e-10)
+    # running cost int |a (c - x)|^2 dt = a |c - x0|^2 (1 - exp(-2 a T)) / 2
+    run = a * np.sum((c - X0) ** 2) * (1 - np.exp(-2 * a * T)) / 2
+    term = 30 * np.sum((ev.x_final - prob.p_default) ** 2)
+    assert ev.cost == pytest.approx(run + term, rel=1e-6)
+
+
+def test_bench_peers_crocoddyl_penalty_solution_matches_ipopt():
+    """FDDP on the same RK4 stages with a stiff penalty approaches the constrained optimum."""
+    if not peers.crocoddyl_available():
+        pytest.skip('crocoddyl not installed (optional extra "peers")')
+    prob = unicycle()
+    ip = NlpPeer(prob, X0, 0.0, T, N, solver='ipopt', tol=1e-9).solve()
+    cr = peers.CrocoddylPeer(prob, X0, 0.0, T, N, penalty=1e6, jit=False).solve()
+    assert cr.success
+    assert cr.cost == pytest.approx(ip.cost, rel=1e-3)
+    assert np.max(np.abs(cr.x - ip.x)) < 1e-2
+
+
+def test_bench_peers_cli_writes_json_png_and_markdown(bench_problem, tmp_path):
+    js, png, md = tmp_path / 'p.json', tmp_path / 'p.png', tmp_path / 'p.md'
+    rc = peers.main(['--json', str(js), '--png', str(png), '--md', str(md), '--runs', '1',
+                     '--modes', 'sx', '--scaling-modes', 'sx', '--horizons', '2', '4',
+                     '--no-crocoddyl'], problems=[bench_problem], scale_problem=bench_problem)
+    assert rc == 0
+    data = json.loads(js.read_text())
+    assert [e['name'] for e in data['problems']] == ['unicycle']
+    assert [e['intervals'] for e in data['scaling']] == [20, 40]   # constant 0.1-s spacing
+    for e in data['problems'] + data['scaling']:
+        for r in e['solvers']:
+            assert {'solver', 'wall_s', 'iterations', 'cost', 'constraint_ise'} <= set(r)
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    lines = md.read_text().splitlines()
+    assert sum(ln.startswith('| slq_mpc |') for ln in lines) == 1      # one problem row
+    assert sum(ln.startswith('| 2 | 20 |') or ln.startswith('| 4 | 40 |') for ln in lines) == 2

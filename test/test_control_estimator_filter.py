@@ -1,0 +1,162 @@
+"""Base-pose estimator of the inner loop (slq_mpc.control.BaseEstimator), ROS-free.
+
+Oracle tests against a hand-made truth: a base driven by a constant commanded velocity with
+a known slip (speed loss, yaw-rate scale), 20 Hz noisy poses from a seeded generator, and
+injected jumps, steps, NaNs and dropouts.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from slq_mpc.config import node_params
+from slq_mpc.control import BaseEstimator, EstimatorSettings
+from slq_mpc.ros.controller_node import SPECS, settings_from_params
+
+DT = 1.0 / 250.0        # controller step [s]
+N_MEAS = 12             # one pose every 12 steps (~20 Hz)
+SIGMA = (0.0025, 0.0025, 0.0026)   # white noise of the poses [m, m, rad]
+CMD = np.array([0.15, -0.10, 0.20])                 # commanded world velocity
+SLIP = np.array([1.0 - 0.03, 1.0 - 0.03, 0.97 / 1.3])   # true / commanded velocity
+
+
+def _run(settings=EstimatorSettings(), t_end=30.0, seed=0, offset=None, drop=None,
+         lag_s=0.05, sigma=SIGMA):
+    """Drive the estimator along the slipping truth; returns (estimator, t, truth, est).
+
+    offset(t) -> (3,) is added to the measurements (jumps, steps); drop(t) -> True skips a
+    measurement (dropout); ``lag_s`` [s] lags the true velocity behind the command (the track
+    drives; the estimator's default ``command_lag_s`` models the same lag).
+    """
+    rng = np.random.default_rng(seed)
+    est = BaseEstimator(settings)
+    truth, v = np.zeros(3), np.zeros(3)
+    ts, tr, es = [], [], []
+    for k in range(int(round(t_end / DT)) + 1):
+        t = k * DT
+        if k:
+            est.predict(DT, CMD)
+            a = 1.0 if lag_s <= 0 else -math.expm1(-DT / lag_s)
+            v = v + a * (CMD * SLIP - v)
+            truth = truth + v * DT
+        if k % N_MEAS == 0 and not (drop is not None and drop(t)):
+            z = truth + rng.normal(0.0, sigma)
+            if offset is not None:
+                z = z + offset(t)
+            assert est.correct(t, *z)
+        ts.append(t)
+        tr.append(truth.copy())
+        es.append(est.pose.copy())
+    return est, np.array(ts), np.array(tr), np.array(es)
+
+
+def test_control_estimator_defaults_match_config_and_params():
+    defaults = {p.name: p.default for p in SPECS}
+    yaml = node_params('controller', 'controller')
+    fields = set(EstimatorSettings.__dataclass_fields__)
+    assert fields <= set(yaml) and fields <= set(defaults)     # every field is configured
+    from_specs = settings_from_params(defaults, 0.475).estimator
+    from_yaml = settings_from_params(dict(defaults, **yaml), 0.475).estimator
+    assert from_yaml == EstimatorSettings()
+    assert from_specs == EstimatorSettings()
+
+
+def test_control_estimator_learns_slip_and_converges():
+    est, t, truth, e = _run(t_end=40.0)
+    # the scale states converge to the true slip: -3 % in x, y and 0.97 / 1.3 - 1 in yaw
+    np.testing.assert_allclose(est.scale, SLIP - 1.0, atol=0.004)
+    late = t > 30.0
+    err = np.abs(e[late] - truth[late])
+    assert np.all(err.max(0) < 0.8 * np.array(SIGMA)), err.max(0)   # always < 1 sigma
+    # far better than the raw poses: RMS error several times below the white noise
+    rms = np.sqrt(np.mean((e[late] - truth[late]) ** 2, 0))
+    assert np.all(rms < 0.35 * np.array(SIGMA)), rms
+
+
+def test_control_estimator_bridges_dropouts_by_dead_reckoning():
+    # no measurements for 0.5 s every 5 s: the learned slip keeps the estimate on track
+    def drop(t):
+        return t > 10.0 and (t % 5.0) < 0.5
+    est, t, truth, e = _run(t_end=30.0, drop=drop)
+    gap = (t > 20.0) & (t % 5.0 < 0.5)
+    assert gap.sum() > 200
+    err = np.abs(e[gap] - truth[gap])
+    # raw dead reckoning over 0.5 s would be off by 3 % * 0.18 m/s * 0.5 s = 2.7 mm in
+    # position and 25 % * 0.2 * 0.5 = 26 mrad in yaw
+    assert np.all(err.max(0) < [0.0015, 0.0015, 0.002]), err.max(0)
+
+
+def test_control_estimator_rejects_a_decaying_jump():
+    jump = np.array([0.02, 0.0, 0.0087])        # 2 cm and 0.5 deg, decaying back in ~1 s
+
+    def offset(t):
+        return jump * math.exp(-(t - 20.0) / 1.0) if t >= 20.0 else np.zeros(3)
+    est0, t, truth, e0 = _run(t_end=26.0)
+    est, _, _, e = _run(t_end=26.0, offset=offset)
+    win = t >= 20.0
+    # the effect of the jump on the estimate: the same noise sequence with and without it
+    dev = np.abs(e[win] - e0[win]).max(0)
+    assert dev[0] < 0.2 * jump[0], dev
+    assert dev[2] < 0.2 * jump[2], dev
+    assert est.n_gated > 0 and est.n_forced == 0
+    # the same filter with a plain (non-robust) Kalman update takes in much more of it
+    no_gate = replace(EstimatorSettings(), gate_sigma=0.0, huber_sigma=0.0)
+    _, _, _, f0 = _run(no_gate, t_end=26.0)
+    _, _, _, f = _run(no_gate, t_end=26.0, offset=offset)
+    dev_ungated = np.abs(f[win] - f0[win]).max(0)
+    assert dev[0] < 0.5 * dev_ungated[0] and dev[2] < 0.5 * dev_ungated[2], (dev, dev_ungated)
+
+
+def test_control_estimator_absorbs_a_persistent_offset():
+    s = EstimatorSettings()
+    step = np.array([0.05, -0.03, 0.02])     # a real re-anchoring of the pose source
+
+    def offset(t):
+        return step if t >= 10.0 else np.zeros(3)
+    est, t, truth, e = _run(t_end=10.0 + s.max_reject_s + 2.0, offset=offset)
+    assert est.n_forced >= 1
+    after = t >= 10.0 + s.max_reject_s + 1.0
+    err = np.abs(e[after] - truth[after] - step)
+    assert np.all(err.max(0) < [0.003, 0.003, 0.003]), err.max(0)
+    # while it was still being rejected, the estimate kept dead reckoning (no jump)
+    early = (t >= 10.0) & (t < 10.0 + 0.5 * s.max_reject_s)
+    assert np.abs(e[early] - truth[early]).max() < 0.003
+
+
+def test_control_estimator_ignores_non_finite_poses():
+    est = BaseEstimator()
+    assert not est.correct(0.0, math.nan, 0.0, 0.0)
+    assert est.pose is None and est.t_meas is None
+    assert est.correct(0.0, 1.0, 2.0, 0.5)
+    for bad in ((math.inf, 0.0, 0.0), (0.0, math.nan, 0.0), (0.0, 0.0, -math.inf)):
+        assert not est.correct(0.1, *bad)
+    assert not est.correct(math.nan, 1.0, 2.0, 0.5)
+    np.testing.assert_array_equal(est.pose, [1.0, 2.0, 0.5])
+    assert est.t_meas == 0.0
+    est.predict(0.1, [math.nan, 0.0, 0.0])          # a non-finite command is skipped too
+    np.testing.assert_array_equal(est.pose, [1.0, 2.0, 0.5])
+    assert np.all(np.isfinite(est.cov))
+
+
+def test_control_estimator_yaw_is_continuous_across_pi():
+    est = BaseEstimator(EstimatorSettings(command_lag_s=0.0))   # the truth below has no lag
+    est.correct(0.0, 0.0, 0.0, math.pi - 0.01)
+    for k in range(1, 200):
+        est.predict(0.01, [0.0, 0.0, 0.5])
+        if k % 5 == 0:
+            true_yaw = math.pi - 0.01 + 0.5 * 0.01 * k
+            wrapped = (true_yaw + math.pi) % (2 * math.pi) - math.pi
+            est.correct(0.01 * k, 0.0, 0.0, wrapped)
+    assert est.pose[2] == pytest.approx(math.pi - 0.01 + 0.5 * 1.99, abs=1e-3)
+
+
+def test_control_estimator_rejects_invalid_settings():
+    with pytest.raises(ValueError, match='max_reject_s'):
+        EstimatorSettings(max_reject_s=-1.0)
+    with pytest.raises(ValueError, match='measurement'):
+        EstimatorSettings(pos_meas_noise=0.0)
+    with pytest.raises(ValueError, match='command_lag_s'):
+        replace(EstimatorSettings(), command_lag_s=math.nan)

@@ -1,0 +1,31 @@
+"""Soak (issue 9): 30 simulated minutes of repeated goals with the three nodes as processes.
+
+Deselected by default (``addopts = -m "not soak"`` in setup.cfg); run it with
+``python -m pytest -m soak test/test_reliability_soak.py`` (or ``slq-mpc soak``). Takes
+~10-20 min of wall time on 2 cores (the requested real-time factor 5 is not reached: the
+achieved factor is measured and reported). Domain 97.
+"""
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from slq_mpc.soak import run
+
+pytest.importorskip('rclpy')
+
+
+@pytest.mark.soak
+@pytest.mark.ros
+def test_reliability_soak(tmp_path):
+    minutes = float(os.environ.get('SLQ_SOAK_MINUTES', '30'))
+    s = run(sim_minutes=minutes, rtf=5.0, goal_period_s=30.0, warmup_s=120.0, domain=97,
+            out=tmp_path)
+    print(json.dumps(s, indent=2))
+    assert not s['deaths'], s['deaths']
+    assert s['sim_minutes'] >= 0.98 * minutes
+    for name, g in s['rss_growth'].items():
+        assert g < 0.10, f'{name} RSS grew by {100 * g:.1f} % after warm-up'
+    assert s['planner_solves'] > 100 and s['commands_received'] > 1000
