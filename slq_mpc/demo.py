@@ -58,6 +58,7 @@ class RunLog:
     iterations: list = field(default_factory=list)
     ctrl_p99_ms: list = field(default_factory=list)
     ctrl_missed: int = 0
+    planner_status: str = ''   # last /diagnostics message of the planner
 
 
 class Children:
@@ -110,6 +111,7 @@ def _make_node(ctx, log: RunLog, plot_every_path: int = 100):
     from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
     from rclpy.parameter import Parameter
+    from rclpy.serialization import deserialize_message
 
     from slq_mpc.ros.conversions import quaternion_to_yaw
 
@@ -128,15 +130,20 @@ def _make_node(ctx, log: RunLog, plot_every_path: int = 100):
         log.ee_t.append(now())
         log.ee.append((m.point.x, m.point.y, m.point.z))
 
-    def on_path(m: PathMsg) -> None:
+    def on_path(data: bytes) -> None:
+        # raw: only every Nth path is deserialised (for the Fig. 5 plot); the others only
+        # give their arrival time (replanning rate) without building Python messages
         log.path_wall.append(time.monotonic())
         if len(log.path_wall) % plot_every_path == 1 or plot_every_path == 1:
+            m = deserialize_message(data, PathMsg)
             xy = np.array([(p.pose.position.x, p.pose.position.y) for p in m.poses])
             log.paths.append((now(), xy))
 
     def on_diag(m: DiagnosticArray) -> None:
         for st in m.status:
             kv = {v.key: v.value for v in st.values}
+            if st.name == 'slq_mpc/planner':
+                log.planner_status = st.message
             if st.name == 'slq_mpc/planner' and 'iterations' in kv and log.t_goal is not None:
                 log.iterations.append(float(kv['iterations']))
             if st.name == 'slq_mpc/controller' and 'period_p99_ms' in kv:
@@ -145,7 +152,7 @@ def _make_node(ctx, log: RunLog, plot_every_path: int = 100):
 
     node.create_subscription(Odometry, '/sim/ground_truth/odom', on_truth, 50)
     node.create_subscription(PointStamped, '/sim/ground_truth/ee_point', on_ee, 50)
-    node.create_subscription(PathMsg, '/slq_mpc/planned_path', on_path, 10)
+    node.create_subscription(PathMsg, '/slq_mpc/planned_path', on_path, 10, raw=True)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
     pubs = {'pose': node.create_publisher(PoseStamped, '/goal_pose', 10),
             'path': node.create_publisher(PathMsg, '/goal_path', 10)}
@@ -181,8 +188,11 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
     env['PYTHONUNBUFFERED'] = '1'
     kids = Children(run_dir, env)
     log = RunLog()
+    from rclpy.signals import SignalHandlerOptions
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
+    # Ctrl-C must raise KeyboardInterrupt here (children are stopped in the finally below),
+    # not silently shut the context down and let the next run start
+    rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     bag = run_dir / 'bag'
     try:
         for name, args in _node_args(exp, exp.seed, rtf).items():
@@ -192,7 +202,7 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
         node, now, pubs = _make_node(ctx, log)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
-        _wait_ready(node, ex, kids, pubs, ready_timeout_s)
+        _wait_ready(node, ex, kids, log, ready_timeout_s)
         pub, msg = _goal_message(exp, pubs, now())
         pub.publish(msg)
         log.t_goal = now()
@@ -207,8 +217,10 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
     return _summary_row(exp, log, status, bag, report)
 
 
-def _wait_ready(node, ex, kids: Children, pubs: dict, timeout_s: float) -> None:
-    """Until the clock runs, the planner listens for goals and the recorder is subscribed."""
+def _wait_ready(node, ex, kids: Children, log: RunLog, timeout_s: float,
+                settle_s: float = 2.0) -> None:
+    """Until the clock runs, the planner has a state and listens for goals, the controller
+    commands and the recorder is subscribed; then ``settle_s`` more (start-up load)."""
     t_end = time.monotonic() + timeout_s
     last_msg = 0.0
     while time.monotonic() < t_end:
@@ -223,13 +235,15 @@ def _wait_ready(node, ex, kids: Children, pubs: dict, timeout_s: float) -> None:
         # the recorder (and the controller) listen to the plans before the first one
         rec = node.count_subscribers('/slq_mpc/plan') >= 2 and \
             node.count_subscribers('/odom') >= 3
-        if clock_ok and goal_subs and cmds and rec:
-            for _ in range(20):   # let the recorder's graph poll catch up
+        state = bool(log.planner_status) and 'no state' not in log.planner_status
+        if clock_ok and goal_subs and cmds and rec and state:
+            t_settle = time.monotonic() + settle_s   # recorder graph poll, start-up load
+            while time.monotonic() < t_settle:
                 ex.spin_once(timeout_sec=0.05)
             return
         if time.monotonic() - last_msg > 5.0:
             print(f'  waiting for nodes: clock {clock_ok}, goal subscribers {goal_subs}, '
-                  f'controller {cmds}, recorder {rec}', flush=True)
+                  f'controller {cmds}, recorder {rec}, planner state {state}', flush=True)
             last_msg = time.monotonic()
     raise RuntimeError(f'nodes not ready after {timeout_s:.0f} s; logs in {kids.run_dir}')
 

@@ -388,8 +388,9 @@ class PlannerNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         s = DiagnosticStatus(name='slq_mpc/planner', hardware_id='slq_mpc')
         if not st:
-            s.level, s.message = DiagnosticStatus.WARN, \
-                f'no plan yet: {self.planner.skip_reason}'
+            why = ('no state' if self.planner.state is None else
+                   'no goal' if self.planner.waypoints is None else self.planner.skip_reason)
+            s.level, s.message = DiagnosticStatus.WARN, f'no plan yet: {why}'
         else:
             ok = st['accepted'] and st['status'] == 'converged'
             s.level = DiagnosticStatus.OK if ok else (
