@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slq_mpc.core.policy import Policy
+from slq_mpc.models.if1 import tracks_from_base_velocity
 
 N_BASE = 3
 N_ARM = 6
@@ -46,13 +47,8 @@ def wrap_angle(a: float) -> float:
 
 
 def track_speeds(theta: float, u_base: np.ndarray, half_gauge: float) -> tuple[float, float]:
-    """Eq. (10): world-frame base velocity ``[xdot, ydot, thetadot]`` -> ``(v_left, v_right)``.
-
-    ``theta`` [rad] is the heading, ``half_gauge`` b [m]; speeds in m/s.
-    """
-    xd, yd, td = (float(v) for v in u_base[:3])
-    v_fwd = xd * math.cos(theta) + yd * math.sin(theta)
-    return v_fwd - half_gauge * td, v_fwd + half_gauge * td
+    """Eq. (10) (one implementation, in the IF1 model): ``(v_left, v_right)`` [m/s]."""
+    return tracks_from_base_velocity(theta, u_base, half_gauge)
 
 
 @dataclass(frozen=True)

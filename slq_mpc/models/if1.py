@@ -28,6 +28,7 @@ P_T0        1      time at which the reference starts (tau = t - t0) [s]
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -181,15 +182,21 @@ def ee_positions(params: If1Params, xs: np.ndarray) -> np.ndarray:
                      xs[:, 1] + s * pb[:, 0] + c * pb[:, 1], pb[:, 2]], axis=1)
 
 
+def tracks_from_base_velocity(theta: float, u_base, b: float) -> tuple[float, float]:
+    """Eq. (10): world-frame base velocity ``[xdot, ydot, thetadot]`` -> ``(v_left,
+    v_right)`` [m/s] for heading ``theta`` [rad] and half gauge ``b`` [m] (any d)."""
+    xd, yd, td = (float(v) for v in np.asarray(u_base, float).reshape(-1)[:3])
+    v = xd * math.cos(theta) + yd * math.sin(theta)
+    return v - b * td, v + b * td
+
+
 def track_speeds(params: If1Params, x, u) -> tuple[float, float]:
     """Track speeds of eq. (10), no slip: ``(v_left, v_right)`` [m/s].
 
     ``v_r,l = xdot cos(theta) + ydot sin(theta) +/- b thetadot`` (valid for any d).
     """
     th = float(np.asarray(x, float).reshape(-1)[IX_THETA])
-    u = np.asarray(u, float).reshape(-1)
-    v = u[0] * np.cos(th) + u[1] * np.sin(th)
-    return v - params.b * u[2], v + params.b * u[2]
+    return tracks_from_base_velocity(th, u, params.b)
 
 
 def base_velocity_from_tracks(params: If1Params, theta: float, v_left: float,
