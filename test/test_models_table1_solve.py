@@ -1,0 +1,33 @@
+"""Each Table I task solved with the solver settings the benchmark uses (slow: ~5 s)."""
+import pytest
+
+from slq_mpc.core.slq import SlqSettings, SlqSolver
+from slq_mpc.models.tasks import table1_tasks
+
+TASKS = {t.name: t for t in table1_tasks()}
+
+
+def _solve(name):
+    task = TASKS[name]
+    settings = SlqSettings.from_config(section=f'table1_{task.robot}')
+    return task, SlqSolver(task.problem, settings).solve(task.x0, 0.0, task.horizon_s, p=task.p)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', ['IF2-A', 'IF2-B', 'IF1-inf'])
+def test_models_table1_task_below_paper_ise_bound(name):
+    task, res = _solve(name)
+    assert res.ise_g1 + res.ise_g2 < task.paper.ise_bound, res.reason
+    if task.robot == 'if2':   # the goal is reached: far below the cost of standing still
+        assert res.cost < 0.5 * float(task.problem.terminal_cost(task.x0, task.p))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', [
+    'IF2-A', 'IF1-inf',
+    pytest.param('IF2-B', marks=pytest.mark.xfail(
+        strict=True, reason='known gap: IF2-B creeps to the 40-iteration limit (issue 3)'))])
+def test_models_table1_task_converges_within_paper_iterations(name):
+    task, res = _solve(name)
+    assert res.converged, res.reason
+    assert res.n_iterations <= task.paper.iterations
