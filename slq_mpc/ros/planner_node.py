@@ -430,6 +430,9 @@ def main(argv: list[str] | None = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -222,6 +222,9 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
+        if rclpy.ok():
+            raise
     except SimConfigError as exc:
         print(f'simulator: {exc}', file=sys.stderr)
         return 2
