@@ -274,13 +274,13 @@ def test_no_convergence_returns_best_policy_with_flag():
 
 def test_core_does_not_import_rclpy():
     root = pathlib.Path(__file__).resolve().parents[1] / 'slq_mpc'
-    for sub in ('core', 'models', 'sim'):
-        for f in (root / sub).glob('*.py'):
-            tree = ast.parse(f.read_text())
-            for node in ast.walk(tree):
-                names = []
-                if isinstance(node, ast.Import):
-                    names = [a.name for a in node.names]
-                elif isinstance(node, ast.ImportFrom) and node.module:
-                    names = [node.module]
-                assert not any(n.split('.')[0] == 'rclpy' for n in names), f
+    files = [f for sub in ('core', 'models', 'sim') for f in (root / sub).glob('*.py')]
+    files += [root / n for n in ('planning.py', 'control.py', 'experiments.py')]
+    for f in files:
+        for node in ast.walk(ast.parse(f.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            assert not any(n.split('.')[0] == 'rclpy' for n in names), f
