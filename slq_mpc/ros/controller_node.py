@@ -30,7 +30,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
@@ -42,7 +42,8 @@ from slq_mpc.control import (ClockWatch, Controller, ControllerSettings, Estimat
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.ros import conversions as cv
-from slq_mpc.ros.params import ParamSpec, declare_all, help_text, ros_args, validator
+from slq_mpc.ros.params import (ParamSpec, declare_all, help_text, ros_args, run_node,
+                                validator)
 
 NODE_NAME = 'controller'
 DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
@@ -383,30 +384,14 @@ def main(argv: list[str] | None = None) -> int:
     apply_ros_env_defaults()
     args, params_file = ros_args(argv, 'controller', 'slq_mpc_controller')
     rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        node.get_logger().info(f'parameters from {params_file}')
+
+    def executor(node):
         if node.get_parameter('executor').value == 'events':
             from rclpy.experimental import EventsExecutor
-            executor = EventsExecutor()
-        else:
-            executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        # spin in bounded slices: EventsExecutor.spin() does not return after a
-        # signal-triggered shutdown (rclpy 7.1.x, seen here), spin_once does
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+            return EventsExecutor()
+        return SingleThreadedExecutor()
+
+    return run_node(ControllerNode, params_file, executor)
 
 
 if __name__ == '__main__':

@@ -138,3 +138,34 @@ def help_text(prog: str, summary: str, specs: Sequence[ParamSpec]) -> str:
     for s in specs:
         lines.append(f'  {s.name} (default {s.default!r}): {s.description}')
     return '\n'.join(lines)
+
+
+def run_node(make_node, params_file: str, make_executor=None) -> int:
+    """Create a node with ``make_node()`` (after ``rclpy.init``), spin it until shutdown or
+    Ctrl-C, then destroy it and shut rclpy down; returns the exit code.
+
+    ``make_executor(node)`` picks the executor (default SingleThreadedExecutor). Spins in
+    0.1 s slices: EventsExecutor.spin() does not return after a signal-triggered shutdown
+    (rclpy 7.1.x, seen here), spin_once does. An exception raised because a signal shut the
+    context down during start-up is a clean exit, not an error.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    node = None
+    try:
+        node = make_node()
+        node.get_logger().info(f'parameters from {params_file}')
+        executor = make_executor(node) if make_executor else SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -34,7 +34,6 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
@@ -47,7 +46,8 @@ from slq_mpc.models.if1 import If1Params
 from slq_mpc.planning import Planner, PlannerSettings
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.controller_node import GATE_SPECS, gate_settings
-from slq_mpc.ros.params import ParamSpec, declare_all, help_text, ros_args, validator
+from slq_mpc.ros.params import (ParamSpec, declare_all, help_text, ros_args, run_node,
+                                validator)
 
 NODE_NAME = 'planner'
 DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
@@ -421,23 +421,7 @@ def main(argv: list[str] | None = None) -> int:
     apply_ros_env_defaults()
     args, params_file = ros_args(argv, 'planner', 'slq_mpc_planner')
     rclpy.init(args=args)
-    node = None
-    try:
-        node = PlannerNode()
-        node.get_logger().info(f'parameters from {params_file}')
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PlannerNode, params_file)
 
 
 if __name__ == '__main__':
