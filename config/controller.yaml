@@ -17,7 +17,8 @@ controller:
     yaw_process_noise: 1.0e-8       # [rad^2/s] yaw random walk
     pos_meas_noise: 6.25e-6         # [m^2] one 20 Hz pose (2.5 mm white noise)
     yaw_meas_noise: 6.8e-6          # [rad^2] (2.6 mrad = 0.15 deg)
-    scale_init_std: 0.3             # [-] prior std of k (track slip, ICR expansion)
+    scale_init_std: 0.3             # [-] prior std of k for yaw (ICR expansion)
+    pos_scale_init_std: 0.05        # [-] prior std of k for x, y (longitudinal slip, a few %)
     scale_process_noise: 1.0e-7     # [1/s] random walk of k
     cor_init_std: 0.1               # [m] prior std of c (sideways drift per yaw rate)
     cor_process_noise: 1.0e-5       # [m^2/s] random walk of c (CoR moves with the arm)

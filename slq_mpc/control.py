@@ -63,7 +63,8 @@ class EstimatorSettings:
     yaw_process_noise:      yaw random-walk density [rad^2/s]
     pos_meas_noise:         variance of one position measurement [m^2]
     yaw_meas_noise:         variance of one yaw measurement [rad^2]
-    scale_init_std:         prior std of the velocity scale error k (slip) [-]
+    scale_init_std:         prior std of the velocity scale error k (slip) of yaw [-]
+    pos_scale_init_std:     the same for x and y (longitudinal slip: a few %) [-]
     scale_process_noise:    random-walk density of k [1/s]
     cor_init_std:           prior std of the CoR offset c [m]
     cor_process_noise:      random-walk density of c [m^2/s]
@@ -83,6 +84,7 @@ class EstimatorSettings:
     pos_meas_noise: float = 6.25e-6
     yaw_meas_noise: float = 6.8e-6
     scale_init_std: float = 0.3
+    pos_scale_init_std: float = 0.05
     scale_process_noise: float = 1e-7
     cor_init_std: float = 0.1
     cor_process_noise: float = 1e-5
@@ -195,6 +197,10 @@ class BaseEstimator:
             c[5][i] = bb + dt * qc[i]
         self.pose, self.v_act, self._c = np.array(pose), np.array(v_act), np.array(c)
 
+    def _scale_prior(self) -> np.ndarray:
+        s = self.settings
+        return np.array([s.pos_scale_init_std, s.pos_scale_init_std, s.scale_init_std]) ** 2
+
     def correct(self, t: float, x: float, y: float, yaw: float) -> bool:
         """Fuse (or gate) a pose measured at ``t`` [s]; False (ignored) if non-finite."""
         z = np.array([x, y, yaw], float)
@@ -208,7 +214,7 @@ class BaseEstimator:
             self.scale, self.aux, self.v_act = np.zeros(3), np.zeros(3), np.zeros(3)
             self._c = np.zeros((6, 3))
             self._c[self._PP] = r
-            self._c[self._KK] = s.scale_init_std ** 2
+            self._c[self._KK] = self._scale_prior()
             self._c[self._BB] = (s.cor_init_std ** 2, s.cor_init_std ** 2, 0.0)
             self.t_fused = float(t)
             return True
@@ -225,6 +231,10 @@ class BaseEstimator:
                     self.n_gated += 1
                     return True
                 c[0] = c[0] + nu ** 2      # persistent: take the offset as real, absorb it
+                # ... and forget the learnt slip: a wrong scale (e.g. from the track lag at
+                # a start) is what lets dead reckoning drift out of the gate
+                c[self._PK] = c[self._PB] = c[self._KB] = 0.0
+                c[self._KK] = np.maximum(c[self._KK], self._scale_prior())
                 self.n_forced += 1
                 self._t_reject = None
         pp, pk, pb, kk, kb, bb = c

@@ -50,7 +50,8 @@ DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
 
 _EST = EstimatorSettings()
 _EST_PARAMS = ('pos_process_noise', 'yaw_process_noise', 'pos_meas_noise', 'yaw_meas_noise',
-               'scale_init_std', 'scale_process_noise', 'cor_init_std', 'cor_process_noise',
+               'scale_init_std', 'pos_scale_init_std', 'scale_process_noise', 'cor_init_std',
+               'cor_process_noise',
                'yaw_bias_process_noise', 'command_lag_s', 'gate_sigma', 'huber_sigma',
                'max_reject_s')
 
@@ -75,7 +76,9 @@ SPECS = (
     ParamSpec('yaw_meas_noise', _EST.yaw_meas_noise,
               'estimator: yaw measurement variance [rad^2]', 1e-12, 10.0),
     ParamSpec('scale_init_std', _EST.scale_init_std,
-              'estimator: prior std of the velocity scale error (slip) [-]', 0.0, 10.0),
+              'estimator: prior std of the yaw-rate scale error (slip) [-]', 0.0, 10.0),
+    ParamSpec('pos_scale_init_std', _EST.pos_scale_init_std,
+              'estimator: prior std of the x/y velocity scale error (slip) [-]', 0.0, 10.0),
     ParamSpec('scale_process_noise', _EST.scale_process_noise,
               'estimator: random-walk density of the velocity scale error [1/s]', 0.0, 10.0),
     ParamSpec('cor_init_std', _EST.cor_init_std,
