@@ -46,3 +46,12 @@ def test_ros_cli_controller_starts_with_config_defaults():
             proc.kill()
             proc.wait(timeout=10)
         proc.stdout.close()
+
+
+def test_ros_cli_console_scripts_in_environment_bin():
+    """pip puts the console scripts into the environment's bin/ (colcon into lib/slq_mpc:
+    test_colcon_build); a legacy `setup.py develop` would follow setup.cfg's script_dir."""
+    if sys.prefix == sys.base_prefix:
+        pytest.skip('not in a virtual environment (e.g. a colcon / system install)')
+    for exe in ('slq-mpc', 'planner', 'controller', 'simulator'):
+        assert os.path.exists(os.path.join(sys.prefix, 'bin', exe)), exe
