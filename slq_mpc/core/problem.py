@@ -172,3 +172,18 @@ class OcpProblem:
         if not np.all(np.isfinite(p)):
             raise ProblemDefinitionError('parameter vector contains NaN/Inf')
         return p
+
+
+def diagonal_weights(weights: dict | None, R_default, Qf_default, nx: int,
+                     nu: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(R_diag (nu,), Qf_diag (nx,))`` from an optional ``{'R_diag', 'Qf_diag'}`` override
+    of the defaults; unknown keys or wrong lengths are a ProblemDefinitionError."""
+    weights = dict(weights or {})
+    R = np.asarray(weights.pop('R_diag', R_default), float).reshape(-1)
+    Qf = np.asarray(weights.pop('Qf_diag', Qf_default), float).reshape(-1)
+    if weights:
+        raise ProblemDefinitionError(f'unknown weight keys {sorted(weights)}')
+    if R.shape != (nu,) or Qf.shape != (nx,):
+        raise ProblemDefinitionError(f'weights R_diag and Qf_diag must have {nu} and {nx} '
+                                     f'entries, got {R.size} and {Qf.size}')
+    return R, Qf

@@ -36,7 +36,7 @@ import numpy as np
 
 from slq_mpc.config import load_yaml
 from slq_mpc.core.errors import ProblemDefinitionError
-from slq_mpc.core.problem import OcpProblem
+from slq_mpc.core.problem import OcpProblem, diagonal_weights
 from slq_mpc.models import irb4600
 from slq_mpc.models.irb4600 import ArmParams
 
@@ -296,13 +296,7 @@ def if1_problem(params: If1Params, ee_mode: str = 'hold', ee_form: str = 'veloci
         raise ProblemDefinitionError(f'ee_form must be one of {EE_FORMS}, got {ee_form!r}')
     if heading_cost not in ('quadratic', 'cosine'):
         raise ProblemDefinitionError(f'heading_cost must be quadratic|cosine, got {heading_cost}')
-    weights = dict(weights or {})
-    R = np.asarray(weights.pop('R_diag', params.R_diag), float).reshape(-1)
-    Qf = np.asarray(weights.pop('Qf_diag', params.Qf_diag), float).reshape(-1)
-    if weights:
-        raise ProblemDefinitionError(f'unknown weight keys {sorted(weights)}')
-    if R.shape != (NU,) or Qf.shape != (NX,):
-        raise ProblemDefinitionError('weights R_diag and Qf_diag must have 9 entries')
+    R, Qf = diagonal_weights(weights, params.R_diag, params.Qf_diag, NX, NU)
 
     x = ca.SX.sym('x', NX)
     u = ca.SX.sym('u', NU)

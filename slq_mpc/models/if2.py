@@ -46,7 +46,7 @@ import numpy as np
 
 from slq_mpc.config import load_yaml
 from slq_mpc.core.errors import ProblemDefinitionError
-from slq_mpc.core.problem import OcpProblem
+from slq_mpc.core.problem import OcpProblem, diagonal_weights
 from slq_mpc.models.irb4600 import rot_sx
 
 N_LEGS = 4
@@ -262,13 +262,7 @@ def if2_problem(params: If2Params, weights: dict | None = None,
 
     weights: optional ``{'R_diag': (26,), 'Qf_diag': (26,)}`` overriding the config.
     """
-    weights = dict(weights or {})
-    R = np.asarray(weights.pop('R_diag', params.R_diag), float).reshape(-1)
-    Qf = np.asarray(weights.pop('Qf_diag', params.Qf_diag), float).reshape(-1)
-    if weights:
-        raise ProblemDefinitionError(f'unknown weight keys {sorted(weights)}')
-    if R.shape != (NU,) or Qf.shape != (NX,):
-        raise ProblemDefinitionError('weights R_diag and Qf_diag must have 26 entries')
+    R, Qf = diagonal_weights(weights, params.R_diag, params.Qf_diag, NX, NU)
     x = ca.SX.sym('x', NX)
     u = ca.SX.sym('u', NU)
     t = ca.SX.sym('t')

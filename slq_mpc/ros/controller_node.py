@@ -43,7 +43,7 @@ from slq_mpc.core.errors import PolicyError
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.params import (ParamSpec, declare_all, help_text, ros_args, run_node,
-                                validator)
+                                store_params, validator)
 
 NODE_NAME = 'controller'
 DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
@@ -238,10 +238,7 @@ class ControllerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_params_set(self, params) -> None:
-        for p in params:
-            if p.name in self._v:
-                val = p.value
-                self._v[p.name] = val if isinstance(val, (str, float, int, bool)) else list(val)
+        store_params(self._v, params)
         v = self._v
         b = v['half_gauge_m'] if v['half_gauge_m'] > 0 else self._b_model
         self.controller.update_settings(self._safety(settings_from_params(v, b)))

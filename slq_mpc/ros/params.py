@@ -169,3 +169,11 @@ def run_node(make_node, params_file: str, make_executor=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def store_params(values: dict[str, Any], params) -> None:
+    """Copy accepted parameter values into ``values`` (arrays as lists), by name."""
+    for p in params:
+        if p.name in values:
+            val = p.value
+            values[p.name] = val if isinstance(val, (str, float, int, bool)) else list(val)

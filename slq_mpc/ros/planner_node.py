@@ -47,7 +47,7 @@ from slq_mpc.planning import Planner, PlannerSettings
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.controller_node import GATE_SPECS, gate_settings
 from slq_mpc.ros.params import (ParamSpec, declare_all, help_text, ros_args, run_node,
-                                validator)
+                                store_params, validator)
 
 NODE_NAME = 'planner'
 DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
@@ -166,11 +166,7 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ parameters
     def _on_params_set(self, params) -> None:
         with self._lock:
-            for p in params:
-                if p.name in self._v:
-                    val = p.value
-                    self._v[p.name] = val if isinstance(val, (str, float, int, bool)) \
-                        else list(val)
+            store_params(self._v, params)
             if any(p.name in SOLVER_PARAMS for p in params):
                 self._settings_dirty = True
             if any(s.name == p.name for s in GATE_SPECS for p in params):
