@@ -48,3 +48,8 @@ planner:
   ee_hold_gain: 2.0         # [P] 1/s, k_ee in v_ref = -k_ee (r_ee - r_hold)
   limit_weight: 100.0       # [P] soft joint/speed limit penalty weight
   horizon_s: 15.0           # [S] moving horizon length of the IF1 experiments
+  # docking term w (sqrt(|e|^2 + eps^2) - eps) on the terminal base position error e [P]:
+  # not in the paper. With Qf alone a sideways error below ~2 R / (Qf T) ~ 4 cm is not worth
+  # the non-holonomic manoeuvre that removes it (docs/models.md); 0 disables it.
+  docking_weight: 3.0       # [P] 1/m (cost per metre of final position error)
+  docking_eps_m: 0.01       # [P] m, quadratic below ~eps

@@ -7,7 +7,8 @@ simulator:
   ros__parameters:
     seed: 0                      # one numpy Generator for all randomness
     gui: false                   # PyBullet GUI instead of headless DIRECT
-    physics_rate_hz: 500.0       # physics step; /clock published every step
+    physics_rate_hz: 500.0       # physics step
+    clock_rate_hz: 250.0         # /clock rate (divides physics_rate_hz; >= the 250 Hz controller)
     real_time_factor: 1.0        # sim s per wall s; 0 (or < 0) = as fast as possible
     command_timeout_s: 0.5       # stale commands -> zero [s]
     initial_state: [0.0, 0.0, 0.0, 0.0, 0.3, -0.3, 0.0, 0.8, 0.0]   # x_c, y_c, theta, q1..q6

@@ -406,7 +406,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument('--experiment', choices=EXPERIMENTS, default='B')
     ap.add_argument('--runs', type=int, default=1)
     ap.add_argument('--seed', type=int, default=0, help='seed of the first run (+1 per run)')
-    ap.add_argument('--json', type=Path, required=True, help='summary JSON path')
+    ap.add_argument('--json', type=Path, default=None,
+                    help='summary JSON path (required unless --reference-bags)')
     ap.add_argument('--out', type=Path, default=None,
                     help='run directories (logs, bags); default: next to the JSON')
     ap.add_argument('--rtf', type=float, default=1.0, help='simulator real-time factor')
@@ -417,6 +418,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument('--reference-bags', type=Path, default=None, metavar='DIR',
                     help='regenerate the small reference bags DIR/A, DIR/B, DIR/C instead')
     args = ap.parse_args(argv)
+    if args.json is None and args.reference_bags is None:
+        ap.error('the following arguments are required: --json')
     apply_ros_env_defaults()
     if args.reference_bags is not None:
         return reference_bags(args.reference_bags, args.rtf, args.domain_id)

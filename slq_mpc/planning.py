@@ -51,6 +51,8 @@ class PlannerSettings:
     'position' (end-effector constraint form, see if1_problem)
     R_diag, Qf_diag: (9,) weights of eq. (5), None -> config/if1.yaml (paper Sec. IV-C)
     k_ee: end-effector hold gain [1/s], None -> config/if1.yaml
+    docking_weight: weight of the terminal docking term [1/m] (0: the paper's cost),
+        None -> config/if1.yaml
     max_iterations_initial / max_iterations_warm: SLQ iteration caps (cold / warm start)
     waypoint_tolerance_m: goal-path advance radius [m]
     state_timeout_s: no replanning with a state older than this [s]
@@ -65,6 +67,7 @@ class PlannerSettings:
     R_diag: tuple[float, ...] | None = None
     Qf_diag: tuple[float, ...] | None = None
     k_ee: float | None = None
+    docking_weight: float | None = None
     max_iterations_initial: int = 8
     max_iterations_warm: int = 3
     waypoint_tolerance_m: float = 0.15
@@ -83,6 +86,9 @@ class PlannerSettings:
             v = getattr(self, nm)
             if v is not None and len(v) != NX:
                 raise ValueError(f'{nm} must have {NX} entries, got {len(v)}')
+        if self.docking_weight is not None and not (
+                self.docking_weight >= 0 and math.isfinite(self.docking_weight)):
+            raise ValueError(f'docking_weight must be >= 0, got {self.docking_weight}')
         if not self.waypoint_tolerance_m > 0:
             raise ValueError('waypoint_tolerance_m must be > 0')
         if not (self.max_goal_distance_m > 0 and math.isfinite(self.max_goal_distance_m)):
@@ -105,6 +111,7 @@ class PlannerSettings:
             raise ValueError(f'config/solver.yaml has no section {section!r}') from exc
         R, Qf = v.get('R_diag'), v.get('Qf_diag')
         k_ee = v.get('ee_hold_gain')
+        dock = v.get('docking_weight')
         return PlannerSettings(
             horizon_s=float(v.get('horizon_s', 15.0)),
             ee_mode=str(v.get('ee_mode', 'hold')),
@@ -112,6 +119,7 @@ class PlannerSettings:
             R_diag=None if R is None or len(R) == 0 else tuple(float(a) for a in R),
             Qf_diag=None if Qf is None or len(Qf) == 0 else tuple(float(a) for a in Qf),
             k_ee=None if k_ee is None or k_ee < 0 else float(k_ee),
+            docking_weight=None if dock is None or dock < 0 else float(dock),
             max_iterations_initial=int(v.get('max_iterations_initial', 8)),
             max_iterations_warm=int(v.get('max_iterations_warm', 3)),
             waypoint_tolerance_m=float(v.get('waypoint_tolerance_m', 0.15)),
@@ -270,7 +278,10 @@ class Planner:
     def parameters(self) -> np.ndarray:
         """The problem's parameter vector for the current goal and hold point."""
         ee = self.ee_hold if self.settings.ee_mode == 'hold' else None
-        return if1_parameters(self.goal_state(), ee, k_ee=self.settings.k_ee, params=self.params)
+        w = self.settings.docking_weight
+        w = self.params.docking_weight if w is None else w
+        return if1_parameters(self.goal_state(), ee, k_ee=self.settings.k_ee,
+                              params=self.params, docking=(w, self.params.docking_eps_m))
 
     def _advance_waypoint(self) -> bool:
         if self.active >= len(self.waypoints) - 1:

@@ -83,7 +83,7 @@ def _stop(procs: dict) -> dict:
 
 def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0,
         warmup_s: float = 120.0, domain: int = 97, out: Path | None = None,
-        sample_s: float = 2.0, progress=print) -> dict:
+        sample_s: float = 2.0, progress=print, planner_rate_hz: float = 10.0) -> dict:
     """Run the soak; return the summary dict (see the module docstring)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -106,7 +106,8 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
     sim_t = ['-p', 'use_sim_time:=true']
     procs = {'simulator': _start('simulator', ['-p', f'real_time_factor:={float(rtf)!r}'],
                                  env, out),
-             'planner': _start('planner', sim_t, env, out),
+             'planner': _start('planner', sim_t + [
+                 '-p', f'replan_rate_hz:={float(planner_rate_hz)!r}'], env, out),
              'controller': _start('controller', sim_t, env, out)}
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -221,6 +222,7 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
         'sim_minutes': (t_last - (t_sim0 or 0.0)) / 60.0,
         'wall_minutes': wall / 60.0,
         'real_time_factor_requested': rtf,
+        'planner_replan_rate_hz_wall': planner_rate_hz,
         'real_time_factor_achieved': (t_last - (t_sim0 or 0.0)) / max(1e-9, wall),
         'deaths': deaths, 'exit_codes': codes,
         'rss_mib_first_last': {n: [rss[n][0] / 1024, rss[n][-1] / 1024] if rss[n] else None
@@ -270,12 +272,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--goal-period-s', type=float, default=30.0, help='[s] sim time')
     p.add_argument('--warmup-s', type=float, default=120.0, help='[s] sim time')
     p.add_argument('--sample-s', type=float, default=2.0, help='[s] wall time')
+    p.add_argument('--planner-rate-hz', type=float, default=10.0,
+                   help='planner replan_rate_hz (a wall-clock cap: at --rtf 5, 10 Hz wall is '
+                        '2 Hz of simulated time)')
     p.add_argument('--domain', type=int, default=97)
     p.add_argument('--max-growth', type=float, default=0.10)
     p.add_argument('--out', type=Path, default=None, help='directory for the node logs')
     p.add_argument('--json', type=Path, default=None)
     a = p.parse_args(argv)
-    s = run(a.sim_minutes, a.rtf, a.goal_period_s, a.warmup_s, a.domain, a.out, a.sample_s)
+    s = run(a.sim_minutes, a.rtf, a.goal_period_s, a.warmup_s, a.domain, a.out, a.sample_s,
+            planner_rate_hz=a.planner_rate_hz)
     text = json.dumps(s, indent=2)
     print(text)
     if a.json:

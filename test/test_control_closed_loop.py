@@ -7,6 +7,7 @@ from the noisy pose. Simulated time, seeded noise.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from slq_mpc.control import Controller, ControllerSettings
 from slq_mpc.models.if1 import If1Params, ee_position
@@ -52,3 +53,24 @@ def test_control_closed_loop_reaches_goal_holding_ee():
     err = np.hypot(truth[0] - goal[0], truth[1] - goal[1])
     assert err < 0.02, err                               # paper: final accuracy < 2 cm
     assert ee_dev < 0.05, ee_dev
+
+
+@pytest.mark.slow
+def test_control_closed_loop_docking_term_removes_the_sideways_floor():
+    """Experiment A (turn 90 deg on the spot, EE held) in the PyBullet simulation with slip
+    and fiducial noise: with the paper's quadratic terminal cost alone the base ends ~2 cm
+    off sideways; the docking term of config/if1.yaml brings it below 1 cm (issue 7)."""
+    pytest.importorskip('pybullet')
+    from slq_mpc.config import node_params
+    from slq_mpc.experiments import experiment, run_closed_loop
+    params = If1Params.from_config()
+    assert params.docking_weight > 0
+    settings = PlannerSettings.from_params(node_params('planner', 'planner'))
+    errs = {}
+    for w in (0.0, params.docking_weight):
+        prm = params.with_(docking_weight=w)
+        m, _ = run_closed_loop(experiment('A', 0, prm), params=prm,
+                               planner_settings=settings)
+        errs[w] = m.final_position_error_m
+    assert errs[params.docking_weight] < 0.01, errs
+    assert errs[0.0] > 0.01, errs

@@ -11,7 +11,7 @@ import scipy.sparse.linalg as spla
 from scipy.integrate import solve_ivp
 
 from slq_mpc.bench.transcription import solve_nlp
-from slq_mpc.core.errors import PolicyError, ProblemDefinitionError
+from slq_mpc.core.errors import NumericalError, PolicyError, ProblemDefinitionError
 from slq_mpc.core.policy import Policy
 from slq_mpc.core.problem import OcpProblem
 from slq_mpc.core.slq import SlqSettings, SlqSolver, Status
@@ -174,6 +174,55 @@ def test_nonholonomic_matches_ipopt_and_satisfies_constraint():
     xs, us = res.policy.x_nom, res.policy.u_nom
     g = us[:, 1] * np.cos(xs[:, 2]) - us[:, 0] * np.sin(xs[:, 2]) - 0.1 * us[:, 2]
     assert np.max(np.abs(g)) < 1e-3
+
+
+def test_projected_rollout_rolls_exactly_and_matches_ipopt():
+    """project_rollout: every forward pass satisfies g1 to round-off, the optimum is the
+    same as without projection / IPOPT."""
+    prob = unicycle_problem()
+    res = SlqSolver(prob, SlqSettings(project_rollout=True)).solve([0, 0, 0], 0.0, 5.0)
+    assert res.converged, res.reason
+    assert res.ise_g1 < 1e-20 and all(it.ise_g1 < 1e-20 for it in res.iterations)
+    xs, us = res.policy.x_nom, res.policy.u_nom
+    g = us[:, 1] * np.cos(xs[:, 2]) - us[:, 0] * np.sin(xs[:, 2]) - 0.1 * us[:, 2]
+    assert np.max(np.abs(g)) < 1e-12
+    ref = solve_nlp(prob, [0, 0, 0], 0.0, 5.0, n=400)
+    assert res.cost == pytest.approx(ref.cost, rel=1e-2)
+
+
+def test_projected_rollout_is_a_second_order_correction():
+    """A feedforward step eps * du in the null space of D (what an SLQ step is) from a
+    feasible nominal: projected and plain closed loops then differ by O(eps^2) (the LQ
+    model of the projected rollout is the plain one)."""
+    prob = unicycle_problem()
+    solver = SlqSolver(prob, TIGHT.replace(project_rollout=True))
+    pol = solver.solve([0, 0, 0], 0.0, 5.0).policy
+    th = pol.x_nom[:, 2]
+    D = np.stack([-np.sin(th), np.cos(th), -0.1 * np.ones_like(th)], axis=1)
+    du = np.random.default_rng(0).standard_normal(pol.u_ff.shape)
+    du -= D * (np.sum(D * du, axis=1) / np.sum(D * D, axis=1))[:, None]
+
+    def gap(eps):
+        uff = pol.u_ff + eps * du
+        a, b = (solver.compiled.rollout(pol.times, uff, pol.K, prob.p_default, 0.0,
+                                        np.zeros(3), 5.0, 1e-10, 1e-10, 0.01, 1e-9,
+                                        project=pr) for pr in (False, True))
+        return b.x[-1] - a.x[-1], a.ise_g1, b.ise_g1
+
+    g0 = gap(0.0)[0]      # interpolation between nodes only: tiny
+    (g1, ise_plain, ise_proj), (g2, _, _) = gap(1e-1), gap(1e-2)
+    assert np.abs(g0).max() < 1e-4 and ise_proj < 1e-3 * ise_plain
+    d1, d2 = np.abs(g1 - g0).max(), np.abs(g2 - g0).max()
+    assert d2 < d1 / 30    # quadratic: 100x smaller for 10x smaller eps
+
+
+def test_rollout_node_cap_raises():
+    prob = unicycle_problem()
+    solver = SlqSolver(prob, SlqSettings())
+    pol = Policy.zero(0.0, 5.0, np.zeros(3), 3)
+    with pytest.raises(NumericalError, match='more than 10 nodes'):
+        solver.compiled.rollout(pol.times, pol.u_ff, pol.K, prob.p_default, 0.0,
+                                np.zeros(3), 5.0, 1e-6, 1e-6, 0.1, 1e-9, max_nodes=10)
 
 
 def test_tighter_tolerances_give_more_nodes():

@@ -9,7 +9,7 @@ TASKS = {t.name: t for t in table1_tasks()}
 
 def _solve(name):
     task = TASKS[name]
-    settings = SlqSettings.from_config(section=f'table1_{task.robot}')
+    settings = SlqSettings.from_config(section=task.solver_section)
     return task, SlqSolver(task.problem, settings).solve(task.x0, 0.0, task.horizon_s, p=task.p)
 
 
@@ -26,8 +26,18 @@ def test_models_table1_task_below_paper_ise_bound(name):
 @pytest.mark.parametrize('name', [
     'IF2-A', 'IF1-inf',
     pytest.param('IF2-B', marks=pytest.mark.xfail(
-        strict=True, reason='known gap: IF2-B creeps to the 40-iteration limit (issue 3)'))])
+        strict=True, reason='known gap: IF2-B takes 23 iterations, the paper 17 (issue 3)'))])
 def test_models_table1_task_converges_within_paper_iterations(name):
     task, res = _solve(name)
     assert res.converged, res.reason
     assert res.n_iterations <= task.paper.iterations
+
+
+@pytest.mark.slow
+def test_models_table1_if2b_converges_on_the_constraints():
+    """With the projected forward pass IF2-B converges (it used to stall at 40 iterations)
+    and every iterate rolls: ISE(g1) is round-off."""
+    task, res = _solve('IF2-B')
+    assert res.converged, res.reason
+    assert res.ise_g1 < 1e-20
+    assert all(it.ise_g1 < 1e-20 for it in res.iterations)

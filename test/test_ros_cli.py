@@ -55,3 +55,13 @@ def test_ros_cli_console_scripts_in_environment_bin():
         pytest.skip('not in a virtual environment (e.g. a colcon / system install)')
     for exe in ('slq-mpc', 'planner', 'controller', 'simulator'):
         assert os.path.exists(os.path.join(sys.prefix, 'bin', exe)), exe
+
+
+def test_ros_cli_demo_json_required_except_for_reference_bags(capsys):
+    """``slq-mpc demo`` without --json is a usage error, as the README documents
+    ``slq-mpc demo --reference-bags bags`` without one (argument parsing only)."""
+    from slq_mpc import demo
+    with pytest.raises(SystemExit) as exc:
+        demo.main(['--experiment', 'B'])
+    assert exc.value.code == 2
+    assert '--json' in capsys.readouterr().err

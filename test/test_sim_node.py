@@ -14,6 +14,7 @@ import pytest
 
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.models.if1 import If1Params, ee_position
+from slq_mpc.sim.world import SimConfig
 
 rclpy = pytest.importorskip('rclpy')
 
@@ -100,9 +101,13 @@ def test_sim_node_publishes_and_obeys_commands():
     clock = np.array(got['clock'])
     assert np.all(np.diff(clock) > 0)
     span = clock[-1] - clock[0]
-    # /clock every 2 ms of sim time (500 Hz physics); allow a few lost at startup
-    assert len(clock) >= 0.95 * span / 0.002
-    np.testing.assert_allclose(np.diff(clock).min(), 0.002, atol=1e-9)
+    # /clock at clock_rate_hz (config: 250 Hz of the 500 Hz physics) plus a tick with every
+    # sensor sample in between; allow a few lost at startup
+    cfg = SimConfig.from_config()
+    period = 1.0 / cfg.clock_rate_hz
+    assert len(clock) >= 0.95 * span / period
+    assert np.diff(clock).max() <= period + 1e-9
+    np.testing.assert_allclose(np.diff(clock).min(), 1.0 / cfg.physics_rate_hz, atol=1e-9)
     # /odom at 20 Hz of sim time with the right frames (noise and dropouts off)
     t_odom = np.array([o[0] for o in got['odom']])
     assert {(o[1], o[2]) for o in got['odom']} == {('world', 'base_link')}

@@ -201,12 +201,17 @@ def test_sim_world_seed_reproducible(if1):
 
 def test_sim_world_sensor_rates(if1):
     cfg = SimConfig(initial_state=X0, noise_enabled=False, physics_rate_hz=500.0,
-                    odom_rate_hz=20.0, joint_state_rate_hz=250.0, ground_truth_rate_hz=100.0)
+                    clock_rate_hz=250.0, odom_rate_hz=20.0, joint_state_rate_hz=250.0,
+                    ground_truth_rate_hz=100.0)
     with Simulation(if1, cfg) as sim:
         ev = [sim.step() for _ in range(1000)]
     assert sum(e.odom for e in ev) == 40
     assert sum(e.joint_states for e in ev) == 500
     assert sum(e.ground_truth for e in ev) == 200
+    # /clock: every 2nd step plus the odd steps with a sample (truth k = 5, 15, ...: 100)
+    assert sum(e.clock for e in ev) == 500 + 100
+    # every sensor sample goes out with a /clock update at its own stamp
+    assert all(e.clock for e in ev if e.joint_states or e.ground_truth or e.odom)
 
 
 def test_sim_world_config_file_and_validation():
@@ -218,6 +223,8 @@ def test_sim_world_config_file_and_validation():
         SimConfig.from_flat({'slip.nope': 1.0})
     with pytest.raises(SimConfigError, match='odom_rate_hz'):
         SimConfig(odom_rate_hz=30.0, physics_rate_hz=500.0)
+    with pytest.raises(SimConfigError, match='clock_rate_hz'):
+        SimConfig(clock_rate_hz=300.0, physics_rate_hz=500.0)
     with pytest.raises(SimConfigError, match='initial_state'):
         SimConfig(initial_state=(0.0, 0.0))
     with pytest.raises(SimConfigError, match='chi'):

@@ -90,7 +90,7 @@ def default_problems() -> list[BenchProblem]:
     for name in ('IF1-inf', 'IF2-A'):
         t = tasks[name]
         out.append(BenchProblem(t.name, t.problem, t.x0, t.horizon_s, t.p,
-                                f'table1_{t.robot}'))
+                                t.solver_section))
     out.insert(1, if1_hold_problem(15.0))
     return out
 

@@ -21,9 +21,9 @@ from slq_mpc.models.tasks import Task, table1_tasks
 
 
 def _settings(task: Task):
-    """Solver settings for a task: section ``table1_<robot>`` of config/solver.yaml."""
+    """Solver settings for a task: its section of config/solver.yaml."""
     from slq_mpc.core.slq import SlqSettings
-    return SlqSettings.from_config(section=f'table1_{task.robot}')
+    return SlqSettings.from_config(section=task.solver_section)
 
 
 def solve_task(task: Task, runs: int, settings=None) -> tuple[dict, object]:
@@ -45,7 +45,21 @@ def solve_task(task: Task, runs: int, settings=None) -> tuple[dict, object]:
                reason=res.reason, cost=float(res.cost),
                paper=dict(iterations=task.paper.iterations, ise_bound=task.paper.ise_bound,
                           cpu_time_s=task.paper.cpu_time_s))
+    if task.robot == 'if1':
+        row['ee_position_ise'] = ee_position_ise(task, res)
     return row, res
+
+
+def ee_position_ise(task: Task, res, n: int = 5001) -> float:
+    """int |r_ee(x_nom(t)) - r_ref(t)|^2 dt [m^2 s] of an IF1 tracking solution on a fine
+    uniform grid (the position-level tracking error, whichever form of eq. 11 was solved)."""
+    from slq_mpc.models import if1
+    prm = if1.If1Params.from_config()
+    pol = res.policy
+    ts = np.linspace(pol.t_start, pol.t_end, n)
+    xs = np.array([pol.nominal(t)[0] for t in ts])
+    e = if1.ee_positions(prm, xs) - if1.figure_eight_np(ts, task.p)
+    return float(np.trapezoid(np.sum(e ** 2, axis=1), ts))
 
 
 def format_table(rows: list[dict]) -> str:

@@ -68,6 +68,18 @@ def eval_expressions(prob: OcpProblem) -> ca.SX:
     return ca.vertcat(s['L'], ca.sumsqr(s['g1']), ca.sumsqr(s['g2']), ca.sumsqr(viol))
 
 
+def g1_expressions(prob: OcpProblem) -> ca.SX:
+    """Per-point [g1 (n1), D = dg1/du row-major (n1 x nu), diag(d2L/du2) (nu)] for the
+    constraint projection of the forward pass (at least one entry when n1 = 0)."""
+    s = prob.sym
+    u, g1 = s['u'], s['g1']
+    if prob.n1 == 0:
+        return ca.SX.zeros(1, 1)
+    D = ca.jacobian(g1, u)
+    Ruu = ca.diag(ca.hessian(s['L'], u)[0])
+    return ca.vertcat(_rowmajor(g1), _rowmajor(D), Ruu)
+
+
 def _cache_dir() -> Path:
     d = Path(os.environ.get('SLQ_MPC_CACHE', Path.home() / '.cache' / 'slq_mpc'))
     d.mkdir(parents=True, exist_ok=True)
@@ -81,6 +93,7 @@ def _generate_c(prob: OcpProblem, path: Path) -> None:
         ca.Function('slq_f', [x, u, p], [ca.densify(s['f'])]),
         ca.Function('slq_lq', [x, u, t, p], [lq_expressions(prob)]),
         ca.Function('slq_ev', [x, u, t, p], [eval_expressions(prob)]),
+        ca.Function('slq_g1', [x, u, t, p], [ca.densify(g1_expressions(prob))]),
     ]
     cg = ca.CodeGenerator(path.name, {'with_header': False, 'casadi_real': 'double',
                                       'casadi_int': 'long long int'})
@@ -146,7 +159,7 @@ class CompiledProblem:
         L = self._lib
         L.slq_rollout.restype = _i
         L.slq_rollout.argtypes = [_i] * 5 + [_i, _dp, _dp, _dp, _dp, _d, _dp, _d, _d, _d, _d, _d,
-                                             _i, _dp, _dp, _dp, _dp]
+                                             _i, _i, _dp, _dp, _dp, _dp]
         L.slq_lq_all.restype = _i
         L.slq_lq_all.argtypes = [_i] * 6 + [_dp] * 6
         L.slq_eval_all.restype = _i
@@ -164,8 +177,14 @@ class CompiledProblem:
         self._phi = ca.Function('phi_d', [prob.sym['x'], prob.sym['p']],
                                 [prob.sym['Phi'], g, ca.densify(H)])
 
-    def rollout(self, times, uff, K, p, t0, x0, tf, rtol, atol, hmax, hmin) -> Trajectory:
-        """Closed-loop adaptive rollout under u = u_ff(t) + K(t) x."""
+    def rollout(self, times, uff, K, p, t0, x0, tf, rtol, atol, hmax, hmin,
+                project: bool = False, max_nodes: int | None = None) -> Trajectory:
+        """Closed-loop adaptive rollout under u = u_ff(t) + K(t) x; with ``project`` the input
+        is projected onto g1(x, u, t) = 0 at every evaluation (one Newton step, see
+        kernels.c ``project_input``). Raises NumericalError beyond ``max_nodes`` nodes
+        (default and upper bound: the buffer size)."""
+        cap = self.max_nodes if max_nodes is None else max(2, min(int(max_nodes),
+                                                                  self.max_nodes))
         times = np.ascontiguousarray(times, float)
         uff = np.ascontiguousarray(uff, float)
         K = np.ascontiguousarray(K, float)
@@ -173,10 +192,11 @@ class CompiledProblem:
         x0 = np.ascontiguousarray(x0, float)
         n = self._lib.slq_rollout(*self.dims, len(times), _ptr(times), _ptr(uff), _ptr(K),
                                   _ptr(p), t0, _ptr(x0), tf, rtol, atol, hmax, hmin,
-                                  self.max_nodes, _ptr(self._tbuf), _ptr(self._xbuf),
+                                  int(bool(project) and self.prob.n1 > 0), cap,
+                                  _ptr(self._tbuf), _ptr(self._xbuf),
                                   _ptr(self._ubuf), _ptr(self._info))
         if n == E_MAXNODES:
-            raise NumericalError(f'forward pass needed more than {self.max_nodes} nodes; '
+            raise NumericalError(f'forward pass needed more than {cap} nodes; '
                                  'loosen the tolerances or raise max_nodes')
         if n < 0:
             raise NumericalError(f'NaN/Inf in the forward pass at t = {self._info[0]:.6g} s')

@@ -19,6 +19,8 @@ int slq_ev(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_re
 int slq_f_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
 int slq_lq_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
 int slq_ev_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
+int slq_g1(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+int slq_g1_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
 
 #define SLQ_E_NONFINITE -1
 #define SLQ_E_MAXNODES -2
@@ -36,6 +38,7 @@ static void ensure_work(void) {
     slq_f_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
     slq_lq_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
     slq_ev_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
+    slq_g1_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
     if ((size_t)wmax + 1 > g_wsz) { free(g_w); g_wsz = wmax + 1; g_w = malloc(g_wsz * sizeof(double)); }
     if ((size_t)iwmax + 1 > g_iwsz) { free(g_iw); g_iwsz = iwmax + 1; g_iw = malloc(g_iwsz * sizeof(casadi_int)); }
 }
@@ -326,7 +329,37 @@ typedef struct {
     dims_t d; policy_t pol; const double *p;
     double *tout, *xout, *uout; int nout, maxout;
     double *u; double viol2;
+    int project; double *pw;   /* projection on/off, its workspace */
 } roll_ctx;
+
+/*
+ * Second-order correction of the forward pass: move u onto g1(x, u, t) = 0 by one Newton
+ * step in the metric W = diag(d2L/du2)^-1,
+ *     u <- u - W D^T (D W D^T)^-1 g1(x, u, t),   D = dg1/du at (x, u).
+ * Exact for constraints affine in u (all kinematic rolling / velocity constraints). At a
+ * feasible nominal the projected closed loop has the same first-order behaviour as
+ * u_ff + K x (K already satisfies C + D K = 0 there), so the LQ model is unchanged; what it
+ * removes is the second-order drift off g1 = 0 away from the nominal (docs/algorithm.md).
+ * Left unprojected where D W D^T is not positive definite.
+ */
+static void project_input(roll_ctx *c, double t, const double *x, double *u) {
+    int nu = c->d.nu, n1 = c->d.n1;
+    double *g = c->pw, *D = g + n1, *wd = D + n1 * nu, *M = wd + nu, *WDt = M + n1 * n1;
+    const double *arg[4] = {x, u, &t, c->p};
+    double *res[1] = {g};
+    slq_g1(arg, res, g_iw, g_w, 0);
+    for (int a = 0; a < nu; ++a) wd[a] = 1.0 / (wd[a] > 1e-12 ? wd[a] : 1e-12);
+    for (int a = 0; a < nu; ++a)
+        for (int j = 0; j < n1; ++j) WDt[a * n1 + j] = wd[a] * D[j * nu + a];
+    mm(n1, nu, n1, D, WDt, M, 0);
+    if (chol(n1, M, 1e-10)) return;
+    chol_solve(n1, 1, M, g);                       /* g <- (D W D^T)^-1 g1 */
+    for (int a = 0; a < nu; ++a) {
+        double s = 0.0;
+        for (int j = 0; j < n1; ++j) s += WDt[a * n1 + j] * g[j];
+        u[a] -= s;
+    }
+}
 
 /* Augmented closed-loop state y = [x, J_run, ISE(g1), ISE(g2)]: the running cost and the
  * constraint ISEs are integrated with the same error control as the state. */
@@ -335,6 +368,7 @@ static void roll_rhs(void *vc, double t, const double *y, double *dy) {
     int nx = c->d.nx;
     double ev[4];
     policy_eval(&c->pol, &c->d, t, y, c->u);
+    if (c->project) project_input(c, t, y, c->u);
     const double *arg[4] = {y, c->u, c->p, 0};
     double *res[1] = {dy};
     slq_f(arg, res, g_iw, g_w, 0);
@@ -352,6 +386,7 @@ static int roll_cb(void *vc, double t, const double *x) {
     c->tout[c->nout] = t;
     memcpy(c->xout + (size_t)c->nout * nx, x, sizeof(double) * nx);
     policy_eval(&c->pol, &c->d, t, x, u);
+    if (c->project) project_input(c, t, x, u);
     if (!allfinite(nu, u)) return SLQ_E_NONFINITE;
     const double *arg[4] = {x, u, &t, c->p};
     double *res[1] = {ev};
@@ -369,10 +404,12 @@ static int roll_cb(void *vc, double t, const double *x) {
 int slq_rollout(int nx, int nu, int n1, int n2, int np,
                 int npol, const double *pt, const double *puff, const double *pK,
                 const double *p, double t0, const double *x0, double tf,
-                double rtol, double atol, double hmax, double hmin,
+                double rtol, double atol, double hmax, double hmin, int project,
                 int maxout, double *tout, double *xout, double *uout, double *info) {
     ensure_work();
     roll_ctx c;
+    c.project = project && n1 > 0;
+    c.pw = c.project ? malloc(sizeof(double) * (2 * n1 + 2 * n1 * nu + nu + n1 * n1 + 4)) : 0;
     c.d.nx = nx; c.d.nu = nu; c.d.n1 = n1; c.d.n2 = n2; c.d.np = np;
     c.pol.n = npol; c.pol.t = pt; c.pol.uff = puff; c.pol.K = pK; c.pol.idx = 0;
     c.p = p; c.tout = tout; c.xout = xout; c.uout = uout; c.nout = 0; c.maxout = maxout;

@@ -47,6 +47,8 @@ class SlqSettings:
     max_step_s: float = 0.1             #: largest integrator step (node spacing bound) [s]
     min_step_s: float = 1e-7            #: smallest forward step [s]
     max_nodes: int = 20000              #: node buffer size
+    candidate_node_growth: float = 8.0  #: a line-search candidate needing more than this
+    #: many times the current nodes (and > 500) is rejected unfinished (a diverging step)
     alpha_min: float = 1.0 / 64         #: smallest line-search step
     alpha_contraction: float = 0.5      #: backtracking factor
     penalty_initial: float = 100.0      #: rho_0 of the state-only constraint penalty
@@ -56,6 +58,8 @@ class SlqSettings:
     filter_gamma: float = 1e-4          #: filter margin: a step must cut ISE by this fraction
     #: or the merit by gamma * ISE against every filter entry (see _line_search)
     rank_tol: float = 1e-10             #: relative pivot tolerance of D R^-1 D^T
+    project_rollout: bool = False       #: forward pass projects u onto g1 = 0 at every
+    #: evaluation (second-order correction; kernels.c project_input)
 
     @staticmethod
     def from_dict(d: dict) -> 'SlqSettings':
@@ -150,10 +154,11 @@ class SlqSolver:
         self.compiled = CompiledProblem(problem, self.settings.max_nodes)
 
     # ------------------------------------------------------------------ passes
-    def _rollout(self, pol_t, uff, K, p, t0, x0, tf) -> Trajectory:
+    def _rollout(self, pol_t, uff, K, p, t0, x0, tf, max_nodes=None) -> Trajectory:
         s = self.settings
         return self.compiled.rollout(pol_t, uff, K, p, t0, x0, tf, s.rtol_forward,
-                                     s.atol_forward, s.max_step_s, s.min_step_s)
+                                     s.atol_forward, s.max_step_s, s.min_step_s,
+                                     s.project_rollout, max_nodes)
 
     def _evaluate(self, traj: Trajectory, p) -> _Eval:
         phi, _, _ = self.compiled.terminal(traj.x[-1], p)
@@ -308,16 +313,21 @@ class SlqSolver:
         A candidate (merit m, violation v = ISE1 + ISE2) is acceptable if against every
         filter entry (m_i, v_i), including the current point, v <= (1 - gamma) v_i or
         m <= m_i - gamma v_i - 1e-12 |m_i|: it must improve feasibility or the merit
-        (Fletcher-Leyffer filter). The first acceptable step wins.
+        (Fletcher-Leyffer filter); a violation already below 1e-3 ise_tol cannot be improved
+        (a projected forward pass leaves only round-off there). The first acceptable step
+        wins.
         """
         s = self.settings
         mu, gam = s.merit_g1_weight, s.filter_gamma
         entries = filt + [(cur.merit(rho, mu), cur.violation)]
+        v_floor = 1e-3 * s.ise_tol   # below this, feasibility is not improved (round-off)
+        cap = max(500, int(s.candidate_node_growth * len(cur.traj.t)))
 
         def acceptable(c: _Eval) -> bool:
             m, v = c.merit(rho, mu), c.violation
             return np.isfinite(m) and all(
-                v <= (1 - gam) * vi or m <= mi - gam * vi - 1e-12 * max(1.0, abs(mi))
+                (vi > v_floor and v <= (1 - gam) * vi)
+                or m <= mi - gam * vi - 1e-12 * max(1.0, abs(mi))
                 for mi, vi in entries)
 
         for joint in (False, True):
@@ -326,7 +336,8 @@ class SlqSolver:
                 alpha_e = alpha if joint else 1.0
                 uff = self._controller(cur.traj, L, l_ff, l_e, alpha, alpha_e)
                 try:
-                    cand = self._evaluate(self._rollout(cur.traj.t, uff, L, p, t0, x0, tf), p)
+                    cand = self._evaluate(
+                        self._rollout(cur.traj.t, uff, L, p, t0, x0, tf, cap), p)
                 except NumericalError:
                     cand = None
                 if cand is not None and acceptable(cand):

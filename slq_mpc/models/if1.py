@@ -24,6 +24,7 @@ P_EE        3      end-effector hold point / reference centre, world [m]
 P_KEE       1      end-effector feedback gain k_ee [1/s] (velocity form)
 P_FIG       3      figure-eight: amplitude a_x, a_y [m], period T [s]
 P_T0        1      time at which the reference starts (tau = t - t0) [s]
+P_DOCK      2      docking term of the terminal cost: weight w [1/m], scale eps [m]
 ==========  =====  ===========================================================
 """
 from __future__ import annotations
@@ -51,7 +52,8 @@ P_EE = slice(9, 12)
 P_KEE = 12
 P_FIG = slice(13, 16)
 P_T0 = 16
-NP = 17
+P_DOCK = slice(17, 19)
+NP = 19
 
 EE_MODES = ('hold', 'free', 'track')
 EE_FORMS = ('velocity', 'position')
@@ -68,6 +70,7 @@ class If1Params:
     v_max: base planar speed limit [m/s];  w_max: yaw-rate limit [rad/s]
     R_diag, Qf_diag: (9,) cost weights of eq. (5)
     k_ee: end-effector hold gain [1/s];  limit_weight: soft-limit penalty weight
+    docking_weight [1/m], docking_eps_m [m]: terminal docking term (see :func:`if1_problem`)
     base_geometry: dict of URDF/simulator base dimensions [m, kg]
     """
 
@@ -84,6 +87,8 @@ class If1Params:
     limit_weight: float
     horizon_s: float
     base_geometry: dict
+    docking_weight: float = 0.0
+    docking_eps_m: float = 0.01
 
     @staticmethod
     def from_dict(cfg: dict) -> 'If1Params':
@@ -101,6 +106,8 @@ class If1Params:
                 R_diag=R, Qf_diag=Qf, k_ee=float(plan['ee_hold_gain']),
                 limit_weight=float(plan.get('limit_weight', 100.0)),
                 horizon_s=float(plan.get('horizon_s', 15.0)),
+                docking_weight=float(plan.get('docking_weight', 0.0)),
+                docking_eps_m=float(plan.get('docking_eps_m', 0.01)),
                 base_geometry={k: base[k] for k in (
                     'mass_kg', 'com_xyz', 'length', 'width', 'hull_height',
                     'track_length', 'track_width', 'track_height') if k in base})
@@ -114,6 +121,9 @@ class If1Params:
             raise ProblemDefinitionError('base.arm_mount_xyz/rpy must have 3 entries')
         if out.b <= 0:
             raise ProblemDefinitionError('base.half_gauge_b must be > 0')
+        if out.docking_weight < 0 or out.docking_eps_m <= 0:
+            raise ProblemDefinitionError('planner.docking_weight must be >= 0 and '
+                                         'planner.docking_eps_m > 0')
         return out
 
     @staticmethod
@@ -249,18 +259,28 @@ def figure_eight_np(t: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 def if1_parameters(x_goal, ee_point=None, k_ee: float | None = None,
                    fig8: tuple[float, float, float] = (0.0, 0.0, 1.0), t0: float = 0.0,
-                   params: If1Params | None = None) -> np.ndarray:
-    """Assemble the parameter vector p (17,) of :func:`if1_problem` (layout in module doc).
+                   params: If1Params | None = None,
+                   docking: tuple[float, float] | None = None) -> np.ndarray:
+    """Assemble the parameter vector p (19,) of :func:`if1_problem` (layout in module doc).
 
     x_goal: (9,) goal state; ee_point: (3,) world hold point / figure-eight centre [m]
-    (zeros if None); k_ee: hold gain [1/s] (``params.k_ee`` if None); fig8: (a_x, a_y, T).
+    (zeros if None); k_ee: hold gain [1/s] (``params.k_ee`` if None); fig8: (a_x, a_y, T);
+    docking: (weight [1/m], eps [m]) of the docking term (``params``' if None; weight 0
+    gives the paper's purely quadratic terminal cost).
     """
     p = np.zeros(NP)
+    if k_ee is None or docking is None:
+        params = params or If1Params.from_config()
+    if docking is None:
+        docking = (params.docking_weight, params.docking_eps_m)
+    if not (docking[0] >= 0 and docking[1] > 0):
+        raise ProblemDefinitionError(f'docking must be (weight >= 0, eps > 0), got {docking}')
+    p[P_DOCK] = docking
     p[P_XR] = _check_x(x_goal)
     if ee_point is not None:
         p[P_EE] = np.asarray(ee_point, float).reshape(3)
     if k_ee is None:
-        k_ee = (params or If1Params.from_config()).k_ee
+        k_ee = params.k_ee
     p[P_KEE] = float(k_ee)
     p[P_FIG] = np.asarray(fig8, float).reshape(3)
     if not p[P_FIG.stop - 1] > 0:
@@ -282,7 +302,13 @@ def if1_problem(params: If1Params, ee_mode: str = 'hold', ee_form: str = 'veloci
     * ee_form 'velocity': g1[1:4] = v_ee(x, u) - v_ref with
       ``v_ref = dr_ref/dt - k_ee (r_ee(x) - r_ref(t))`` (dr_ref/dt = 0 for 'hold'), so a
       position error decays instead of drifting; 'position': g2 = r_ee(x) - r_ref(t);
-    * cost ``u'Ru + (x(tf)-x_r)' Qf (x(tf)-x_r)``; heading_cost 'quadratic' uses the plain
+    * cost ``u'Ru + (x(tf)-x_r)' Qf (x(tf)-x_r) + w (sqrt(|e|^2 + eps^2) - eps)`` with
+      e = base position error at tf and (w, eps) = p[P_DOCK]: the paper's quadratic
+      terminal cost plus a docking term. With the quadratic term alone a sideways error e
+      of the non-holonomic base is left in place while the manoeuvre that removes it (cost
+      ~ e R / T) is dearer than Qf e^2, i.e. below e ~ 2 R / (Qf T) (~4 cm with the paper's
+      weights); the docking term's slope w keeps paying for it down to ~eps;
+      heading_cost 'quadratic' uses the plain
       difference theta - theta_r (pass an unwrapped goal, see :func:`unwrap_heading`,
       which :func:`if1_parameters` callers should use), 'cosine' uses ``2 (1 - cos)``
       (wrap-free, but flat at 180 deg);
@@ -312,6 +338,8 @@ def if1_problem(params: If1Params, ee_mode: str = 'hold', ee_form: str = 'veloci
         Phi = ca.dot(dx, Qd * dx) - Qf[IX_THETA] * dx[IX_THETA] ** 2 + Qf[IX_THETA] * dth2
     else:
         Phi = ca.dot(dx, Qd * dx)
+    w_dock, eps = p[P_DOCK.start], p[P_DOCK.start + 1]
+    Phi = Phi + w_dock * (ca.sqrt(dx[IX_X] ** 2 + dx[IX_Y] ** 2 + eps ** 2) - eps)
 
     th = x[IX_THETA]
     g1_rows = [u[1] * ca.cos(th) - u[0] * ca.sin(th) - u[2] * params.d]
@@ -331,6 +359,7 @@ def if1_problem(params: If1Params, ee_mode: str = 'hold', ee_form: str = 'veloci
     p_def = np.zeros(NP)
     p_def[P_KEE] = params.k_ee
     p_def[P_FIG.stop - 1] = 1.0
+    p_def[P_DOCK] = (0.0, params.docking_eps_m)
     ub = params.u_ub
     return OcpProblem.from_expressions(
         name or f'if1_{ee_mode}_{ee_form}', x, u, t, p, f, L, Phi, g1=g1, g2=g2,

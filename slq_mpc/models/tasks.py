@@ -38,6 +38,11 @@ class Task:
     ise_bound: float
     paper: PaperRow
     robot: str = ''
+    settings_section: str = ''   #: section of config/solver.yaml ('' -> table1_<robot>)
+
+    @property
+    def solver_section(self) -> str:
+        return self.settings_section or f'table1_{self.robot}'
 
 
 # Start arm pose of IF1-inf [P]: upper arm 0.5 rad forward, wrist bent -0.5 rad (away from
@@ -48,19 +53,24 @@ IF1_INF_Q0 = np.array([0.0, 0.5, 0.0, 0.0, -0.5, 0.0])
 IF1_INF_FIG8 = (0.8, 1.2, 5.0)
 
 
-def if1_inf_task(params: if1.If1Params | None = None, ee_form: str = 'position') -> Task:
+def if1_inf_task(params: if1.If1Params | None = None, ee_form: str = 'velocity') -> Task:
     """IF1-inf: the end effector follows one loop of a figure-eight in 5 s (Fig. 3c, 4).
 
-    ee_form 'position' (default, g2 = r_ee - r_ref(t)) converges to ISE ~1e-7; the velocity
-    form (g1) leaves an ISE floor from interpolating u between nodes (~3.5e-4 at 0.1-s
-    node spacing, falling as spacing^4), so it is offered for comparison only.
+    ee_form 'velocity' (default; eq. 11 first form, g1 = v_ee - v_ref with the k_ee
+    position feedback): the constraint is met by the projection, no penalty; the ISE of g1
+    has a floor from interpolating u between nodes (3.6e-4 at 0.1-s node spacing, falling
+    as spacing^4: 2.4e-6 at 0.025 s, the spacing of solver section ``table1_if1_inf``).
+    ee_form 'position' (g2 = r_ee - r_ref(t), quadratic penalty up to rho = 1e5) reaches a
+    lower g2 ISE (~4e-7) but the stiff penalty needs ~900 nodes and 4x the CPU time.
     """
     params = params or if1.If1Params.from_config()
     x0 = np.r_[0.0, 0.0, 0.0, IF1_INF_Q0]
     r0 = if1.ee_position(params, x0)
-    p = if1.if1_parameters(x0, r0, k_ee=params.k_ee, fig8=IF1_INF_FIG8, t0=0.0)
+    p = if1.if1_parameters(x0, r0, k_ee=params.k_ee, fig8=IF1_INF_FIG8, t0=0.0,
+                           docking=(0.0, 0.01))   # the paper's cost
     prob = if1.if1_problem(params, ee_mode='track', ee_form=ee_form, name='IF1-inf')
-    return Task('IF1-inf', prob, x0, 5.0, p, 1e-4, PaperRow(8, 1e-4, 0.091), 'if1')
+    section = 'table1_if1_inf' if ee_form == 'velocity' else 'table1_if1'
+    return Task('IF1-inf', prob, x0, 5.0, p, 1e-4, PaperRow(8, 1e-4, 0.091), 'if1', section)
 
 
 def if2_tasks(params: if2.If2Params | None = None) -> list[Task]:

@@ -76,6 +76,9 @@ def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
                   '(9,) [x, y, theta, q1..6]', 0.0, 1e6, length=9),
         ParamSpec('ee_hold_gain', float(model.k_ee), 'end-effector hold gain k_ee [1/s]',
                   0.0, 100.0),
+        ParamSpec('docking_weight', float(model.docking_weight), 'weight of the terminal '
+                  'docking term w (sqrt(|e|^2 + eps^2) - eps) on the final base position '
+                  'error [1/m]; 0 = the paper\'s quadratic terminal cost', 0.0, 1e4),
         ParamSpec('max_iterations_initial', 8, 'SLQ iterations after a new goal', 1, 100),
         ParamSpec('max_iterations_warm', 3, 'SLQ iterations when warm-started', 1, 100),
         ParamSpec('waypoint_tolerance_m', 0.15, 'goal path: advance when the base is this '
@@ -103,6 +106,7 @@ def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
 
 
 SOLVER_PARAMS = ('horizon_s', 'ee_mode', 'ee_form', 'R_diag', 'Qf_diag', 'ee_hold_gain',
+                 'docking_weight',
                  'max_iterations_initial', 'max_iterations_warm', 'waypoint_tolerance_m',
                  'state_timeout_s', 'solver_section', 'max_goal_distance_m')
 

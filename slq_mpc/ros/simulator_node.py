@@ -1,12 +1,13 @@
 """``simulator``: the PyBullet IF1 simulator as a ROS 2 node (thin layer over slq_mpc.sim).
 
 The physics runs on a dedicated stepping thread, paced against the wall clock by
-``real_time_factor``; every step publishes ``/clock`` so nodes with ``use_sim_time`` tick.
+``real_time_factor``; ``/clock`` is published at ``clock_rate_hz`` (every physics step or
+every n-th) so nodes with ``use_sim_time`` tick.
 Stamps are sim time. Parameters: every field of :class:`slq_mpc.sim.world.SimConfig` under its
 dotted name (``slip.chi``, ``noise.jump_rate_hz``, ...), defaults from config/simulator.yaml.
 
 Publishers (reliable, depth 10):
-  /clock (rosgraph_msgs/Clock): every physics step
+  /clock (rosgraph_msgs/Clock): at clock_rate_hz
   /odom (nav_msgs/Odometry, world -> base_link): noisy fiducial-style pose at odom_rate_hz
       (nothing during dropouts); twist = true body twist of base_link [m/s, rad/s]
   /joint_states (sensor_msgs/JointState, joint_1..joint_6): encoders [rad, rad/s]
@@ -165,7 +166,8 @@ class SimulatorNode(Node):
                 t_ns = round(world.t * 1e9)
                 _set_stamp(self._clock.clock, t_ns)
                 try:
-                    self.pub_clock.publish(self._clock)
+                    if ev.clock:
+                        self.pub_clock.publish(self._clock)
                     if ev.joint_states or ev.ground_truth:
                         q, qd = world.joint_states()
                     if ev.joint_states:

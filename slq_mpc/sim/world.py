@@ -74,7 +74,9 @@ class SimConfig:
 
     seed: seed of the single numpy Generator (slip sticking, pose noise)
     gui: PyBullet GUI instead of DIRECT
-    physics_rate_hz: physics step rate [Hz]; /clock is published every step
+    physics_rate_hz: physics step rate [Hz]
+    clock_rate_hz: /clock publishing rate [Hz] (must divide physics_rate_hz; >= the fastest
+        sim-time timer, the controller's 250 Hz; like gazebo_ros' pub_clock_frequency)
     real_time_factor: sim seconds per wall second (1 = real time; <= 0 = as fast as possible)
     command_timeout_s: commands older than this are replaced by zero [s]
     initial_state: (9,) [x_c, y_c, theta, q1..q6] [m, m, rad, rad x6]
@@ -86,6 +88,7 @@ class SimConfig:
     seed: int = 0
     gui: bool = False
     physics_rate_hz: float = 500.0
+    clock_rate_hz: float = 500.0
     real_time_factor: float = 1.0
     command_timeout_s: float = 0.5
     initial_state: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -107,7 +110,8 @@ class SimConfig:
             raise SimConfigError('physics_rate_hz must be > 0')
         if not self.command_timeout_s > 0.0:
             raise SimConfigError('command_timeout_s must be > 0')
-        for name in ('odom_rate_hz', 'joint_state_rate_hz', 'ground_truth_rate_hz'):
+        for name in ('clock_rate_hz', 'odom_rate_hz', 'joint_state_rate_hz',
+                     'ground_truth_rate_hz'):
             self.decimation(name)
         for name, v in (('track.time_constant_s', self.track.time_constant_s),
                         ('track.max_speed_m_s', self.track.max_speed_m_s),
@@ -462,6 +466,7 @@ class StepEvents:
     odom: bool
     joint_states: bool
     ground_truth: bool
+    clock: bool = True
 
 
 class Simulation:
@@ -482,6 +487,7 @@ class Simulation:
         self.n_odom = config.decimation('odom_rate_hz')
         self.n_joints = config.decimation('joint_state_rate_hz')
         self.n_truth = config.decimation('ground_truth_rate_hz')
+        self.n_clock = config.decimation('clock_rate_hz')
         self.last_estimate: np.ndarray | None = None
 
     @property
@@ -497,7 +503,10 @@ class Simulation:
         if odom:
             self.last_estimate = self.noise.measure(self.world.t, self.world.pose)
             odom = self.last_estimate is not None
-        return StepEvents(odom, k % self.n_joints == 0, k % self.n_truth == 0)
+        joints, truth = k % self.n_joints == 0, k % self.n_truth == 0
+        # /clock also goes out with every sensor sample (never behind a message's stamp)
+        due = k % self.n_clock == 0 or joints or truth or k % self.n_odom == 0
+        return StepEvents(odom, joints, truth, due)
 
     def run(self, duration_s: float) -> list[tuple[float, np.ndarray]]:
         """Step for ``duration_s`` [s]; returns the pose estimates ``(t, (3,))`` produced."""
