@@ -83,16 +83,16 @@ def _stop(procs: dict) -> dict:
 
 def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0,
         warmup_s: float = 120.0, domain: int = 97, out: Path | None = None,
-        sample_s: float = 2.0, progress=print, planner_rate_hz: float = 10.0) -> dict:
+        sample_s: float = 2.0, progress=print, planner_rate_hz: float = 20.0,
+        physics_rate_hz: float = 500.0, joint_state_rate_hz: float = 125.0,
+        controller_executor: str = 'single', ground_truth_rate_hz: float = 50.0,
+        odom_rate_hz: float = 20.0) -> dict:
     """Run the soak; return the summary dict (see the module docstring)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Float64MultiArray
 
     from slq_mpc.ros import conversions as cv
     from slq_mpc.ros.planner_node import GOAL_QOS
@@ -104,37 +104,32 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
     env['ROS_DOMAIN_ID'] = str(domain)
     apply_ros_env_defaults()
     sim_t = ['-p', 'use_sim_time:=true']
-    procs = {'simulator': _start('simulator', ['-p', f'real_time_factor:={float(rtf)!r}'],
-                                 env, out),
+    sim_args = ['-p', f'real_time_factor:={float(rtf)!r}',
+                '-p', f'ground_truth_rate_hz:={float(ground_truth_rate_hz)!r}',
+                '-p', f'odom_rate_hz:={float(odom_rate_hz)!r}',
+                '-p', f'physics_rate_hz:={float(physics_rate_hz)!r}',
+                '-p', f'clock_rate_hz:={float(min(physics_rate_hz, 250.0))!r}',
+                '-p', f'joint_state_rate_hz:={float(joint_state_rate_hz)!r}']
+    procs = {'simulator': _start('simulator', sim_args, env, out),
              'planner': _start('planner', sim_t + [
                  '-p', f'replan_rate_hz:={float(planner_rate_hz)!r}'], env, out),
-             'controller': _start('controller', sim_t, env, out)}
+             'controller': _start('controller', sim_t + [
+                 '-p', f'executor:={controller_executor}'], env, out)}
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
-    node = rclpy.create_node('soak_monitor', context=ctx,
-                             parameter_overrides=[Parameter('use_sim_time', value=True)])
-    st = {'clock': None, 'truth': None, 'cmd_t': None, 'gaps': 0, 'cmds': 0, 'max_gap': 0.0,
-          'ctrl': [], 'plan': {}, 'plan_solve_ms': []}
+    # no use_sim_time: the monitor takes sim time from the ground-truth stamps (one /clock
+    # subscriber fewer at 5x real time)
+    node = rclpy.create_node('soak_monitor', context=ctx)
+    st = {'clock': None, 'truth': None, 'ctrl': [], 'plan': {}, 'plan_solve_ms': [],
+          'sim': {}}
     rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
-    def on_clock(m):
-        st['clock'] = cv.time_to_sec(m.clock)
-
     def on_truth(m):
+        # sim time from the ground-truth stamps: the monitor does not subscribe to /clock
+        st['clock'] = cv.time_to_sec(m.header.stamp)
         p = m.pose.pose
         st['truth'] = (p.position.x, p.position.y,
                        2.0 * math.atan2(p.orientation.z, p.orientation.w))
-
-    def on_cmd(m):
-        t = st['clock']
-        if t is None:
-            return
-        if st['cmd_t'] is not None and st['cmd_t'] < t:
-            gap = t - st['cmd_t']
-            st['max_gap'] = max(st['max_gap'], gap)
-            st['gaps'] += gap > 2 * 0.004 + 1e-9
-        st['cmd_t'] = t
-        st['cmds'] += 1
 
     def on_diag(m):
         for s in m.status:
@@ -145,11 +140,10 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
             elif s.name == 'slq_mpc/planner' and 'solves' in kv:
                 st['plan'] = kv
                 st['plan_solve_ms'].append(float(kv['solve_time_ms']))
+            elif s.name == 'slq_mpc/simulator' and 'command_gaps' in kv:
+                st['sim'] = kv
 
-    node.create_subscription(Clock, '/clock', on_clock, rel)
     node.create_subscription(Odometry, '/sim/ground_truth/odom', on_truth, rel)
-    node.create_subscription(Float64MultiArray, '/track_controller/commands', on_cmd,
-                             QoSProfile(depth=10))
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
     goal_pub = node.create_publisher(PoseStamped, '/goal_pose', GOAL_QOS)
     ex = SingleThreadedExecutor(context=ctx)
@@ -223,6 +217,8 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
         'wall_minutes': wall / 60.0,
         'real_time_factor_requested': rtf,
         'planner_replan_rate_hz_wall': planner_rate_hz,
+        'physics_rate_hz': physics_rate_hz, 'joint_state_rate_hz': joint_state_rate_hz,
+        'controller_executor': controller_executor,
         'real_time_factor_achieved': (t_last - (t_sim0 or 0.0)) / max(1e-9, wall),
         'deaths': deaths, 'exit_codes': codes,
         'rss_mib_first_last': {n: [rss[n][0] / 1024, rss[n][-1] / 1024] if rss[n] else None
@@ -230,9 +226,11 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
         'rss_growth': {n: growth(rss[n]) for n in NODES},
         'rss_samples': {n: len(rss[n]) for n in NODES},
         'goals_sent': goals_sent, 'goals_reached': goals_reached,
-        'commands_received': st['cmds'],
-        'command_gaps_over_2_periods_sim': st['gaps'],
-        'max_command_gap_sim_s': st['max_gap'],
+        # counted by the simulator on arrival, in sim time (its /diagnostics)
+        'track_commands_received': int(st['sim'].get('track_commands', 0)),
+        'command_gaps_over_2_periods_sim': int(st['sim'].get('command_gaps', 0)),
+        'max_command_gap_sim_s': float(st['sim'].get('max_command_gap_s', 'nan')),
+        'track_commands_expected': int(250 * (t_last - (t_sim0 or 0.0))),
         'controller_period_p99_ms_median': float(np.median([c[1] for c in ctrl]))
         if ctrl else None,
         'controller_period_p99_ms_max': max((c[1] for c in ctrl), default=None),
@@ -272,16 +270,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--goal-period-s', type=float, default=30.0, help='[s] sim time')
     p.add_argument('--warmup-s', type=float, default=120.0, help='[s] sim time')
     p.add_argument('--sample-s', type=float, default=2.0, help='[s] wall time')
-    p.add_argument('--planner-rate-hz', type=float, default=10.0,
-                   help='planner replan_rate_hz (a wall-clock cap: at --rtf 5, 10 Hz wall is '
-                        '2 Hz of simulated time)')
+    p.add_argument('--planner-rate-hz', type=float, default=20.0,
+                   help='planner replan_rate_hz (a wall-clock cap: at --rtf 5, 20 Hz wall is '
+                        '4 Hz of simulated time)')
+    p.add_argument('--physics-rate-hz', type=float, default=500.0,
+                   help='simulator physics rate [Hz] (/clock at min(this, 250 Hz))')
+    p.add_argument('--joint-state-rate-hz', type=float, default=125.0,
+                   help='simulator joint-state rate [Hz] (must divide the physics rate)')
+    p.add_argument('--ground-truth-rate-hz', type=float, default=50.0,
+                   help='simulator ground-truth rate [Hz] (the monitor reads it)')
+    p.add_argument('--odom-rate-hz', type=float, default=20.0,
+                   help='simulator fiducial pose rate [Hz]')
+    p.add_argument('--controller-executor', choices=('single', 'events'), default='single')
     p.add_argument('--domain', type=int, default=97)
     p.add_argument('--max-growth', type=float, default=0.10)
     p.add_argument('--out', type=Path, default=None, help='directory for the node logs')
     p.add_argument('--json', type=Path, default=None)
     a = p.parse_args(argv)
     s = run(a.sim_minutes, a.rtf, a.goal_period_s, a.warmup_s, a.domain, a.out, a.sample_s,
-            planner_rate_hz=a.planner_rate_hz)
+            planner_rate_hz=a.planner_rate_hz, physics_rate_hz=a.physics_rate_hz,
+            joint_state_rate_hz=a.joint_state_rate_hz,
+            controller_executor=a.controller_executor,
+            ground_truth_rate_hz=a.ground_truth_rate_hz, odom_rate_hz=a.odom_rate_hz)
     text = json.dumps(s, indent=2)
     print(text)
     if a.json:

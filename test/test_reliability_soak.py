@@ -28,4 +28,4 @@ def test_reliability_soak(tmp_path):
     assert s['sim_minutes'] >= 0.98 * minutes
     for name, g in s['rss_growth'].items():
         assert g < 0.10, f'{name} RSS grew by {100 * g:.1f} % after warm-up'
-    assert s['planner_solves'] > 100 and s['commands_received'] > 1000
+    assert s['planner_solves'] > 100 and s['track_commands_received'] > 1000

@@ -137,3 +137,33 @@ def test_sim_node_publishes_and_obeys_commands():
     assert np.isclose(v, 0.9 * 0.2, atol=1e-9).sum() > 100
     after = t_gt > t_cmd_stop + 0.5 + 0.1
     assert after.sum() > 50 and np.all(v[after] == 0.0)
+
+
+@pytest.mark.ros
+def test_sim_node_counts_command_gaps_in_sim_time_and_reports_them():
+    """Track commands arriving more than 2 controller periods (8 ms of sim time) apart are
+    counted (missed deadlines as the robot sees them) and published on /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from ros_support import Spinner, ros_context
+    from slq_mpc.ros.simulator_node import SimulatorNode
+    with ros_context(48, ['test', '--ros-args', '-p', 'noise_enabled:=false']) as ctx:
+        node = SimulatorNode(context=ctx)
+        probe = rclpy.create_node('diag_probe', context=ctx)
+        got = []
+        probe.create_subscription(DiagnosticArray, '/diagnostics', got.append, 10)
+        sp = Spinner(ctx, node, probe)
+        try:
+            for t in (0.0, 0.004, 0.008, 0.030, 0.034):   # one gap of 22 ms
+                node._count_command(t)
+            assert node.cmd_stats['track_commands'] == 5
+            assert node.cmd_stats['command_gaps'] == 1
+            assert node.cmd_stats['max_command_gap_s'] == pytest.approx(0.022)
+            assert sp.until(lambda: any(s.name == 'slq_mpc/simulator'
+                                        for m in got for s in m.status), 5.0)
+        finally:
+            sp.shutdown()
+            node.destroy_node()
+            probe.destroy_node()
+    kv = {k.key: k.value for m in got for s in m.status if s.name == 'slq_mpc/simulator'
+          for k in s.values}
+    assert kv['command_gaps'] == '1' and kv['track_commands'] == '5'

@@ -60,6 +60,9 @@ GOAL_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                       durability=DurabilityPolicy.VOLATILE)
 
 
+GIL_SWITCH_INTERVAL_S = 5e-4   #: sys.setswitchinterval of the planner process [s]
+
+
 def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
     """Parameter specs; weight defaults come from config/if1.yaml (paper Sec. IV-C)."""
     return (
@@ -419,6 +422,11 @@ def main(argv: list[str] | None = None) -> int:
                         _specs(If1Params.from_config())))
         return 0
     apply_ros_env_defaults()
+    # The solve thread drops the GIL in every call into the compiled kernels; with the
+    # default 5 ms switch interval it then waits behind the executor thread's callbacks
+    # (/clock, joint states) for up to 5 ms per call. 0.5 ms keeps solves near their
+    # isolated time when the inputs are busy (docs/ros_interface.md).
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     args, params_file = ros_args(argv, 'planner', 'slq_mpc_planner')
     rclpy.init(args=args)
     return run_node(PlannerNode, params_file)

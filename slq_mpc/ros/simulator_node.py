@@ -13,6 +13,11 @@ Publishers (reliable, depth 10):
   /joint_states (sensor_msgs/JointState, joint_1..joint_6): encoders [rad, rad/s]
   /sim/ground_truth/odom (nav_msgs/Odometry): true base pose and body twist
   /sim/ground_truth/ee_point (geometry_msgs/PointStamped, world): true tool0 origin [m]
+  /diagnostics (diagnostic_msgs/DiagnosticArray): status ``slq_mpc/simulator`` once per wall
+      second: sim_time_s, real_time_factor (last second), track_commands, command_gaps
+      (track commands arriving more than 2 control periods of sim time = 8 ms after the
+      previous one: missed controller deadlines as the robot sees them), max_command_gap_s
+
 Subscriptions (best effort, depth 1; stale after command_timeout_s):
   /track_controller/commands (std_msgs/Float64MultiArray): [v_left, v_right] [m/s]
   /arm_controller/commands (std_msgs/Float64MultiArray): joint_1..6 velocities [rad/s]
@@ -25,6 +30,7 @@ import threading
 import time
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -43,6 +49,7 @@ from slq_mpc.sim.world import SimConfig, Simulation
 
 WORLD_FRAME = 'world'
 BASE_FRAME = 'base_link'
+COMMAND_GAP_S = 2.0 / 250.0   #: a track-command gap beyond 2 controller periods [s, sim]
 
 
 def _set_stamp(stamp, t_ns: int) -> None:
@@ -86,11 +93,16 @@ class SimulatorNode(Node):
         self.pub_gt_ee = self.create_publisher(PointStamped, '/sim/ground_truth/ee_point', rel)
         self.create_subscription(Float64MultiArray, '/track_controller/commands',
                                  self._on_track_cmd, cmd_qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.cmd_stats = {'track_commands': 0, 'command_gaps': 0, 'max_command_gap_s': 0.0}
+        self._last_cmd_t: float | None = None
+        self._diag_prev = (time.monotonic(), 0.0)
+        self.create_timer(1.0, self._publish_diagnostics)
         self.create_subscription(Float64MultiArray, '/arm_controller/commands',
                                  self._on_arm_cmd, cmd_qos)
 
         # preallocated messages
-        self._clock = Clock()
+        self._clock_msg = Clock()
         self._odom = Odometry()
         self._gt_odom = Odometry()
         for m in (self._odom, self._gt_odom):
@@ -121,8 +133,36 @@ class SimulatorNode(Node):
         try:
             with self._lock:
                 self.sim.world.set_track_command(msg.data[0], msg.data[1])
+                self._count_command(self.sim.world.t)
         except SimConfigError as exc:
             self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
+
+    def _count_command(self, t: float) -> None:
+        st = self.cmd_stats
+        st['track_commands'] += 1
+        if self._last_cmd_t is not None and t > self._last_cmd_t:
+            gap = t - self._last_cmd_t
+            st['command_gaps'] += gap > COMMAND_GAP_S + 1e-9
+            st['max_command_gap_s'] = max(st['max_command_gap_s'], gap)
+        self._last_cmd_t = t
+
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        with self._lock:
+            t_sim = self.sim.world.t
+            stats = dict(self.cmd_stats)
+        w0, t0 = self._diag_prev
+        self._diag_prev = (now, t_sim)
+        st = DiagnosticStatus(name='slq_mpc/simulator', hardware_id='pybullet',
+                              level=DiagnosticStatus.OK, message='running')
+        vals = dict(sim_time_s=t_sim, real_time_factor=(t_sim - t0) / max(1e-9, now - w0),
+                    **stats)
+        st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
+                     for k, v in vals.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self.pub_diag.publish(arr)
 
     def _on_arm_cmd(self, msg: Float64MultiArray) -> None:
         if len(msg.data) != 6:
@@ -164,10 +204,10 @@ class SimulatorNode(Node):
             with self._lock:
                 ev = sim.step()
                 t_ns = round(world.t * 1e9)
-                _set_stamp(self._clock.clock, t_ns)
+                _set_stamp(self._clock_msg.clock, t_ns)
                 try:
                     if ev.clock:
-                        self.pub_clock.publish(self._clock)
+                        self.pub_clock.publish(self._clock_msg)
                     if ev.joint_states or ev.ground_truth:
                         q, qd = world.joint_states()
                     if ev.joint_states:
@@ -224,12 +264,12 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
-        if rclpy.ok():
-            raise
     except SimConfigError as exc:
         print(f'simulator: {exc}', file=sys.stderr)
         return 2
+    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
