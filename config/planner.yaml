@@ -11,6 +11,9 @@ planner:
     max_iterations_initial: 8       # SLQ iterations after a new goal (paper: up to 8)
     max_iterations_warm: 3          # warm-started replans (paper: 1-3)
     waypoint_tolerance_m: 0.15      # [m] goal path: advance to the next waypoint inside this
+    docking_tolerance_m: 0.005      # [m] final waypoint this close once (and heading within
+    docking_yaw_tolerance_rad: 0.01 # [rad] this): docking term off until the next goal
+                                    # (docking_weight: config/if1.yaml)
     state_timeout_s: 0.5            # [s] no replanning with an older base/joint state
     solver_section: receding_horizon   # SLQ settings: this section of config/solver.yaml
     accepted_frames: [world, odom, map]   # goals / odometry in other frames are rejected

@@ -68,7 +68,7 @@ def experiment(name: str, seed: int = 0, params: If1Params | None = None) -> Exp
     if name == 'A':
         ee = np.array([1.9, 0.0, EE_HEIGHT_M])
         wps = np.array([[0.0, 0.0, np.pi / 2]])
-        timeout, desc = 90.0, 'rotate the base by 90 deg on the spot, end effector held'
+        timeout, desc = 150.0, 'rotate the base by 90 deg on the spot, end effector held'
     elif name == 'B':
         dist = float(np.random.default_rng(seed).uniform(1.5, 3.0))
         # axis 1 travels from mount_x to dist + mount_x: hold beside the middle of that path

@@ -53,6 +53,10 @@ class PlannerSettings:
     k_ee: end-effector hold gain [1/s], None -> config/if1.yaml
     docking_weight: weight of the terminal docking term [1/m] (0: the paper's cost),
         None -> config/if1.yaml
+    docking_tolerance_m, docking_yaw_tolerance_rad: once the base is this close to the final
+        waypoint in position [m] and heading [rad], the goal counts as reached and the
+        docking term is switched off until the next goal, so estimate noise of a few mm does
+        not start new parking manoeuvres (0: never)
     max_iterations_initial / max_iterations_warm: SLQ iteration caps (cold / warm start)
     waypoint_tolerance_m: goal-path advance radius [m]
     state_timeout_s: no replanning with a state older than this [s]
@@ -68,6 +72,8 @@ class PlannerSettings:
     Qf_diag: tuple[float, ...] | None = None
     k_ee: float | None = None
     docking_weight: float | None = None
+    docking_tolerance_m: float = 0.005
+    docking_yaw_tolerance_rad: float = 0.01
     max_iterations_initial: int = 8
     max_iterations_warm: int = 3
     waypoint_tolerance_m: float = 0.15
@@ -89,6 +95,9 @@ class PlannerSettings:
         if self.docking_weight is not None and not (
                 self.docking_weight >= 0 and math.isfinite(self.docking_weight)):
             raise ValueError(f'docking_weight must be >= 0, got {self.docking_weight}')
+        if not (self.docking_tolerance_m >= 0 and math.isfinite(self.docking_tolerance_m)):
+            raise ValueError(f'docking_tolerance_m must be >= 0, got '
+                             f'{self.docking_tolerance_m}')
         if not self.waypoint_tolerance_m > 0:
             raise ValueError('waypoint_tolerance_m must be > 0')
         if not (self.max_goal_distance_m > 0 and math.isfinite(self.max_goal_distance_m)):
@@ -120,6 +129,8 @@ class PlannerSettings:
             Qf_diag=None if Qf is None or len(Qf) == 0 else tuple(float(a) for a in Qf),
             k_ee=None if k_ee is None or k_ee < 0 else float(k_ee),
             docking_weight=None if dock is None or dock < 0 else float(dock),
+            docking_tolerance_m=float(v.get('docking_tolerance_m', 0.005)),
+            docking_yaw_tolerance_rad=float(v.get('docking_yaw_tolerance_rad', 0.01)),
             max_iterations_initial=int(v.get('max_iterations_initial', 8)),
             max_iterations_warm=int(v.get('max_iterations_warm', 3)),
             waypoint_tolerance_m=float(v.get('waypoint_tolerance_m', 0.15)),
@@ -150,6 +161,7 @@ class Planner:
         self.ee_hold: np.ndarray | None = None      # (3,) world [m]
         self._cold = True
         self.goal_time: float | None = None
+        self.goal_reached = False   # within docking_tolerance_m of the final waypoint once
         self.n_solves = 0
 
     @staticmethod
@@ -251,6 +263,7 @@ class Planner:
         self.ee_hold = None
         self._cold = True
         self.goal_time = float(t)
+        self.goal_reached = False
 
     def reset_time(self) -> None:
         """Forget every time-dependent value (the clock jumped backwards): the plan, the
@@ -280,6 +293,8 @@ class Planner:
         ee = self.ee_hold if self.settings.ee_mode == 'hold' else None
         w = self.settings.docking_weight
         w = self.params.docking_weight if w is None else w
+        if self.goal_reached:
+            w = 0.0
         return if1_parameters(self.goal_state(), ee, k_ee=self.settings.k_ee,
                               params=self.params, docking=(w, self.params.docking_eps_m))
 
@@ -313,6 +328,10 @@ class Planner:
             self.ee_hold = ee_position(self.params, self.state)
         while self._advance_waypoint():
             pass
+        if self.active == len(self.waypoints) - 1 and not self.goal_reached:
+            err = self.state[:3] - self.waypoints[-1]
+            self.goal_reached = bool(np.hypot(err[0], err[1]) < s.docking_tolerance_m
+                                     and abs(err[2]) < s.docking_yaw_tolerance_rad)
         init = None
         warm = not self._cold and self.plan is not None and self.plan.t_end > t
         if warm:

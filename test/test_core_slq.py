@@ -333,3 +333,16 @@ def test_core_does_not_import_rclpy():
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
             assert not any(n.split('.')[0] == 'rclpy' for n in names), f
+
+
+def test_lagrangian_hessian_option_reaches_the_ipopt_optimum():
+    """lagrangian_hessian: the LQ model with lambda' d2g1/dz2 (multipliers from the costate)
+    converges on the non-holonomic base to IPOPT's cost, like the Gauss-Newton model."""
+    prob = unicycle_problem()
+    ref = solve_nlp(prob, [0, 0, 0], 0.0, 5.0, n=400)
+    gn = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
+    lh = SlqSolver(prob, SlqSettings(lagrangian_hessian=True)).solve([0, 0, 0], 0.0, 5.0)
+    assert lh.converged, lh.reason
+    assert lh.ise_g1 < 1e-6
+    assert lh.cost == pytest.approx(ref.cost, rel=1e-2)
+    assert lh.cost == pytest.approx(gn.cost, rel=1e-3)

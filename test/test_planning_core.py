@@ -161,3 +161,29 @@ def problem_end(params) -> float:
     pl.set_state(0.1, X0)
     pl.set_goal_pose(0.1, 1.0, 0.0, 0.0)
     return float(pl.replan(0.1).policy.x_nom[-1, 0])
+
+
+def test_planning_docking_term_off_once_the_goal_is_reached(params):
+    """The docking term (p[P_DOCK]) is on while approaching; once the base has been within
+    docking_tolerance_m (and docking_yaw_tolerance_rad) of the final waypoint it is off
+    (plain quadratic terminal cost: a few mm of estimate noise no longer start parking
+    manoeuvres); a new goal re-arms it."""
+    from slq_mpc.models.if1 import P_DOCK
+    pl = Planner(params, PlannerSettings(docking_weight=3.0, docking_tolerance_m=0.005,
+                                         max_iterations_warm=30, ee_mode='free'))
+    pl.set_state(0.0, X0)
+    pl.set_goal_pose(0.0, 1.0, 0.0, 0.0)
+    assert pl.replan(0.0) is not None
+    assert not pl.goal_reached and pl.parameters()[P_DOCK][0] == 3.0
+    x = X0.copy()
+    x[:2] = (1.0, 0.003)                      # 3 mm beside the goal
+    pl.set_state(0.1, x)
+    assert pl.replan(0.1) is not None
+    assert pl.goal_reached and pl.parameters()[P_DOCK][0] == 0.0
+    pl.set_goal_pose(0.3, 2.0, 0.0, 0.0)
+    assert not pl.goal_reached and pl.parameters()[P_DOCK][0] == 3.0
+    # experiment A: the goal is the start position turned by 90 deg -> not reached yet
+    pl.set_state(0.4, X0)
+    pl.set_goal_pose(0.4, 0.0, 0.0, np.pi / 2)
+    assert pl.replan(0.4) is not None
+    assert not pl.goal_reached and pl.parameters()[P_DOCK][0] == 3.0

@@ -176,6 +176,22 @@ class CompiledProblem:
         H, g = ca.hessian(prob.sym['Phi'], prob.sym['x'])
         self._phi = ca.Function('phi_d', [prob.sym['x'], prob.sym['p']],
                                 [prob.sym['Phi'], g, ca.densify(H)])
+        self._lh = None     # lambda' d2g1/dz2, built on first use (lagrangian_hessian)
+
+    def constraint_curvature(self, traj: Trajectory, p, lam: np.ndarray) -> np.ndarray:
+        """(N, nx+nu, nx+nu): sum_i lam_i(t_k) d2 g1_i / dz2 at every node, z = (x, u)."""
+        s = self.prob.sym
+        n = len(traj.t)
+        if self._lh is None:
+            lam_s = ca.SX.sym('lam', self.prob.n1)
+            z = ca.vertcat(s['x'], s['u'])
+            Hz, _ = ca.hessian(ca.dot(lam_s, s['g1']), z)
+            self._lh = ca.Function('lh', [s['x'], s['u'], s['t'], s['p'], lam_s],
+                                   [ca.densify(Hz)])
+        nz = self.prob.nx + self.prob.nu
+        out = self._lh.map(n)(traj.x.T, traj.u.T, traj.t.reshape(1, -1),
+                              np.tile(np.asarray(p, float).reshape(-1, 1), (1, n)), lam.T)
+        return np.asarray(out).reshape(nz, n, nz).transpose(1, 0, 2)
 
     def rollout(self, times, uff, K, p, t0, x0, tf, rtol, atol, hmax, hmin,
                 project: bool = False, max_nodes: int | None = None) -> Trajectory:

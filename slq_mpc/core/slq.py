@@ -60,6 +60,10 @@ class SlqSettings:
     rank_tol: float = 1e-10             #: relative pivot tolerance of D R^-1 D^T
     project_rollout: bool = False       #: forward pass projects u onto g1 = 0 at every
     #: evaluation (second-order correction; kernels.c project_input)
+    lagrangian_hessian: bool = False    #: LQ model with the Hessian of the Lagrangian,
+    #: L + lambda' g1 (constraint curvature weighted by first-order multipliers), its
+    #: eigenvalues floored at lagrangian_hessian_floor * min diag(R) (Riccati needs PD)
+    lagrangian_hessian_floor: float = 0.01
 
     @staticmethod
     def from_dict(d: dict) -> 'SlqSettings':
@@ -192,6 +196,12 @@ class SlqSolver:
             raise NumericalError(f'NaN/Inf in the constraint projection at node {k} '
                                  f'(t = {traj.t[k]:.4f} s)')
         _, g, H = cp.terminal(traj.x[-1], p)
+        if s.lagrangian_hessian and self.problem.n1 > 0:
+            lq = self._add_constraint_curvature(lq, coef, traj, p, g)
+            coef, rc, k = cp.project(lq, rho, s.rank_tol)
+            if rc < 0:
+                raise NumericalError(f'constraint projection failed at node {k} after adding '
+                                     'the constraint curvature')
         _, L, l_ff, l_e, rc, k, steps = cp.riccati(traj.t, coef, H, g, s.rtol_backward,
                                                    s.atol_backward, s.max_step_s,
                                                    s.backward_method)
@@ -206,6 +216,58 @@ class SlqSolver:
         lRl = np.einsum('ki,kij,kj->k', l_ff, R, l_ff)
         predicted = 0.5 * float(np.sum(0.5 * (lRl[1:] + lRl[:-1]) * np.diff(traj.t)))
         return (L, l_ff, l_e, steps, predicted), ''
+
+    def _add_constraint_curvature(self, lq, coef, traj: Trajectory, p, g_T) -> np.ndarray:
+        """LQ blocks with [Q P; P' R] replaced by the Lagrangian Hessian d2(L + lambda' g1)/dz2,
+        eigenvalues floored at lagrangian_hessian_floor * min diag(R).
+
+        Costate of the projected problem, nu' = -(At' nu + qt), nu(T) = dPhi/dx (implicit
+        trapezoid backwards over the nodes); least-squares multipliers of g1 from
+        stationarity of the Hamiltonian, lambda = -(D R^-1 D')^-1 D R^-1 (r + B' nu).
+        """
+        pr = self.problem
+        nx, nu, n1 = pr.nx, pr.nu, pr.n1
+        n = len(traj.t)
+        At = coef[:, :nx * nx].reshape(n, nx, nx)
+        o_qv = 2 * nx * nx + 3 * nu * nx + nu * nu
+        qv = coef[:, o_qv:o_qv + nx]
+        costate = np.empty((n, nx))
+        costate[-1] = g_T
+        eye = np.eye(nx)
+        for k in range(n - 1, 0, -1):
+            h = traj.t[k] - traj.t[k - 1]
+            rhs = costate[k] + 0.5 * h * (At[k].T @ costate[k] + qv[k] + qv[k - 1])
+            costate[k - 1] = np.linalg.solve(eye - 0.5 * h * At[k - 1].T, rhs)
+        B = lq[:, nx * nx:nx * nx + nx * nu].reshape(n, nx, nu)
+        o = nx * nx + nx * nu + nx
+        r = lq[:, o:o + nu]
+        oQ = o + nu
+        oR = oQ + nx * nx
+        oP = oR + nu * nu
+        oD = oP + nx * nu + n1 * nx
+        R = lq[:, oR:oR + nu * nu].reshape(n, nu, nu)
+        D = lq[:, oD:oD + n1 * nu].reshape(n, n1, nu)
+        RiDt = np.linalg.solve(R, D.transpose(0, 2, 1))                  # (n, nu, n1)
+        M = D @ RiDt                                                      # (n, n1, n1)
+        grad = r + np.einsum('kij,ki->kj', B, costate)                    # r + B' nu
+        lam = -np.linalg.solve(M, np.einsum('kij,ki->kj', RiDt, grad)[..., None])[..., 0]
+        Hz = self.compiled.constraint_curvature(traj, p, lam)
+        nz = nx + nu
+        Hl = np.zeros((n, nz, nz))
+        Hl[:, :nx, :nx] = lq[:, oQ:oQ + nx * nx].reshape(n, nx, nx)
+        Hl[:, nx:, nx:] = R
+        Hl[:, :nx, nx:] = lq[:, oP:oP + nx * nu].reshape(n, nx, nu)
+        Hl[:, nx:, :nx] = Hl[:, :nx, nx:].transpose(0, 2, 1)
+        Mt = Hl + 0.5 * (Hz + Hz.transpose(0, 2, 1))
+        w, V = np.linalg.eigh(Mt)
+        r_min = np.min(np.diagonal(R, axis1=1, axis2=2), axis=1)[:, None]
+        floor = self.settings.lagrangian_hessian_floor * r_min
+        Hp = np.einsum('kij,kj,klj->kil', V, np.maximum(w, floor), V)
+        out = lq.copy()
+        out[:, oQ:oQ + nx * nx] = Hp[:, :nx, :nx].reshape(n, -1)
+        out[:, oR:oR + nu * nu] = Hp[:, nx:, nx:].reshape(n, -1)
+        out[:, oP:oP + nx * nu] = Hp[:, :nx, nx:].reshape(n, -1)
+        return out
 
     @staticmethod
     def _controller(traj: Trajectory, L, l_ff, l_e, alpha, alpha_e):

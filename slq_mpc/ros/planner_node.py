@@ -82,6 +82,11 @@ def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
         ParamSpec('docking_weight', float(model.docking_weight), 'weight of the terminal '
                   'docking term w (sqrt(|e|^2 + eps^2) - eps) on the final base position '
                   'error [1/m]; 0 = the paper\'s quadratic terminal cost', 0.0, 1e4),
+        ParamSpec('docking_tolerance_m', 0.005, 'once the base is this close to the final '
+                  'waypoint (and within docking_yaw_tolerance_rad) the docking term is off '
+                  'until the next goal [m]', 0.0, 10.0),
+        ParamSpec('docking_yaw_tolerance_rad', 0.01, 'heading tolerance of that test [rad]',
+                  0.0, 3.2),
         ParamSpec('max_iterations_initial', 8, 'SLQ iterations after a new goal', 1, 100),
         ParamSpec('max_iterations_warm', 3, 'SLQ iterations when warm-started', 1, 100),
         ParamSpec('waypoint_tolerance_m', 0.15, 'goal path: advance when the base is this '
@@ -109,7 +114,7 @@ def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
 
 
 SOLVER_PARAMS = ('horizon_s', 'ee_mode', 'ee_form', 'R_diag', 'Qf_diag', 'ee_hold_gain',
-                 'docking_weight',
+                 'docking_weight', 'docking_tolerance_m', 'docking_yaw_tolerance_rad',
                  'max_iterations_initial', 'max_iterations_warm', 'waypoint_tolerance_m',
                  'state_timeout_s', 'solver_section', 'max_goal_distance_m')
 
