@@ -27,7 +27,8 @@ pytestmark = pytest.mark.ros
 
 # irregular publish schedule [s]
 SCHEDULE = [0.0, 0.05, 0.07, 0.15, 0.16, 0.30, 0.33, 0.45, 0.46, 0.60]
-TIMING_TOL_S = 0.05      # player-side schedule error [s] (loaded 2-core CI machine)
+TIMING_TOL_S = 0.1       # player-side schedule error [s] (loaded 2-core CI machine: one
+#                          0.08-s startup hiccup seen in 6 full runs at 0.05)
 MEDIAN_TOL_S = 0.01      # median delivery-interval error [s] (2-core machine under test load)
 SPIKE_TOL_S = 0.100      # worst single DDS delivery delay on a loaded 2-core machine [s]
 
