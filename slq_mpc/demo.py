@@ -61,6 +61,13 @@ class RunLog:
     planner_status: str = ''   # last /diagnostics message of the planner
 
 
+# Scheduling: the recorder and the planner yield the CPU to the 250 Hz controller and the
+# simulator when the 2 cores are contended (a 178-ms controller stall at a run's start, during
+# the planner's cold solve, once made one end-effector transient of 35 mm). Raising niceness
+# needs no privileges.
+NICENESS = {'recorder': 10, 'planner': 5}
+
+
 class Children:
     """The node processes of one run; logs go to ``<run_dir>/<name>.log``."""
 
@@ -68,10 +75,13 @@ class Children:
         self.run_dir, self.env, self.procs = run_dir, env, {}
 
     def start(self, name: str, args: list[str]) -> None:
+        """Start ``slq-mpc ARGS`` as ``name``, at the niceness of :data:`NICENESS`."""
         log = open(self.run_dir / f'{name}.log', 'w')
+        inc = NICENESS.get(name, 0)
         self.procs[name] = (subprocess.Popen(
             [sys.executable, '-u', '-m', 'slq_mpc.cli', *args], env=self.env, stdout=log,
-            stderr=subprocess.STDOUT, start_new_session=True), log)
+            stderr=subprocess.STDOUT, start_new_session=True,
+            preexec_fn=(lambda: os.nice(inc)) if inc else None), log)
 
     def dead(self) -> list[str]:
         return [n for n, (p, _) in self.procs.items() if p.poll() is not None]
