@@ -2,8 +2,8 @@
 
 Deselected by default (``addopts = -m "not soak"`` in setup.cfg); run it with
 ``python -m pytest -m soak test/test_reliability_soak.py`` (or ``slq-mpc soak``). Takes
-~10-20 min of wall time on 2 cores (the requested real-time factor 5 is not reached: the
-achieved factor is measured and reported). Domain 97.
+~6 min of wall time on an otherwise idle 2-core machine (achieved real-time factor 4.97 of
+the 5 requested; measured and reported, docs/safety.md). Domain 97.
 """
 from __future__ import annotations
 
