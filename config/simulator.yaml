@@ -48,4 +48,5 @@ simulator:
       jump_decay_s: 1.0          # re-convergence time constant after a jump [s]
       dropout_rate_hz: 0.05      # Poisson dropout onsets [1/s]
       dropout_min_s: 0.1         # [s]
-      dropout_max_s: 0.5         # [s]
+      dropout_max_s: 0.4         # [s] (+ one 50-ms period < the nodes' 0.5-s state timeouts:
+                                 # normal dropouts are ridden through; 0.5-2 s ones are faults)

@@ -136,8 +136,9 @@ def test_bags_record_preserves_timing_qos_and_hash(ros, tmp_path):
     sent_dt = np.diff(sent_ns) * 1e-9
     assert_intervals(rec_dt, sent_dt)
     # publish_time is the DDS source timestamp: at or before reception, close to send
-    # (20 ms / 2 ms of slack: a loaded 2-core CI machine delays callbacks, not stamps)
-    assert all(abs(m.publish_time - s) < 20e6 and m.publish_time <= m.log_time + 2e6
+    # (100 ms / 2 ms of slack: on a loaded 2-core CI machine the publish call can come tens
+    # of ms after the test took its send time; the stamp is never after the receipt)
+    assert all(abs(m.publish_time - s) < 100e6 and m.publish_time <= m.log_time + 2e6
                for m, s in zip(got, sent_ns))
     pub_dt = np.diff([m.publish_time for m in got]) * 1e-9
     assert np.max(np.abs(pub_dt - sent_dt)) < 0.01

@@ -4,6 +4,8 @@ Domains 16-17.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -72,7 +74,13 @@ def test_planning_node_publishes_valid_plan():
             # a goal in the world frame is planned for
             h.send_state(planner.now_s(), pose0, Q0)
             h.goal_pub.publish(cv.goal_pose_to_msg(t, 'world', 1.5, 0.5, 0.0))
-            assert sp.until(lambda: len(h.plans) >= 3 and h.paths, 30.0)
+            # keep the state fresh (state_timeout_s = 0.5 s) until three plans are in: on a
+            # loaded machine three solves can take longer than one state's lifetime
+            deadline = time.monotonic() + 30.0
+            while not (len(h.plans) >= 3 and h.paths) and time.monotonic() < deadline:
+                sp.for_(0.1)
+                h.send_state(planner.now_s(), pose0, Q0)
+            assert len(h.plans) >= 3 and h.paths
             # keep the state fresh for a few replans
             for _ in range(5):
                 h.send_state(planner.now_s(), pose0, Q0)
