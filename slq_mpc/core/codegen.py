@@ -41,6 +41,42 @@ def _rowmajor(m: ca.SX) -> ca.SX:
     return ca.reshape(m.T, -1, 1)
 
 
+def _layout(blocks) -> tuple[dict[str, tuple[slice, tuple]], int]:
+    """{name: (column slice, per-node shape)} of consecutive row-major blocks, and the size."""
+    out, o = {}, 0
+    for name, shape in blocks:
+        size = int(np.prod(shape))
+        out[name] = (slice(o, o + size), shape)
+        o += size
+    return out, o
+
+
+def lq_layout(nx: int, nu: int, n1: int, n2: int):
+    """Layout of one node's row of ``slq_lq`` (the block order of :func:`lq_expressions`)."""
+    return _layout((('A', (nx, nx)), ('B', (nx, nu)), ('q', (nx,)), ('r', (nu,)),
+                    ('Q', (nx, nx)), ('R', (nu, nu)), ('P', (nx, nu)), ('C', (n1, nx)),
+                    ('D', (n1, nu)), ('e', (n1,)), ('F', (n2, nx)), ('h', (n2,)),
+                    ('L', (1,))))
+
+
+def coef_layout(nx: int, nu: int):
+    """Layout of one node's Riccati coefficients (kernels.c ``CO_*`` offsets)."""
+    return _layout((('At', (nx, nx)), ('Qt', (nx, nx)), ('Pt', (nu, nx)), ('Bt', (nu, nx)),
+                    ('Ct', (nu, nx)), ('W', (nu, nu)), ('qv', (nx,)), ('ce', (nx,)),
+                    ('r', (nu,)), ('et', (nu,))))
+
+
+def block(rows: np.ndarray, layout: dict, name: str) -> np.ndarray:
+    """Block ``name`` of every node of ``rows`` (N, size) as (N, *shape)."""
+    sl, shape = layout[name]
+    return rows[:, sl].reshape(rows.shape[0], *shape)
+
+
+def set_block(rows: np.ndarray, layout: dict, name: str, value: np.ndarray) -> None:
+    """Write block ``name`` of every node of ``rows`` from (N, *shape) ``value``."""
+    rows[:, layout[name][0]] = np.asarray(value).reshape(rows.shape[0], -1)
+
+
 def lq_expressions(prob: OcpProblem) -> ca.SX:
     """The per-node LQ approximation (eqs. 3-4) as one row-major vector.
 
@@ -152,9 +188,8 @@ class CompiledProblem:
         self._lib = ctypes.CDLL(str(self.lib_path))
         nx, nu = prob.nx, prob.nu
         self.dims = (prob.nx, prob.nu, prob.n1, prob.n2, prob.np_)
-        self.lq_size = (2 * nx * nx + 2 * nx * nu + nx + nu + nu * nu
-                        + prob.n1 * (nx + nu + 1) + prob.n2 * (nx + 1) + 1)
-        self.coef_size = 2 * nx * nx + 3 * nu * nx + nu * nu + 2 * nx + 2 * nu
+        self.lq_blocks, self.lq_size = lq_layout(nx, nu, prob.n1, prob.n2)
+        self.coef_blocks, self.coef_size = coef_layout(nx, nu)
         self.max_nodes = int(max_nodes)
         L = self._lib
         L.slq_rollout.restype = _i

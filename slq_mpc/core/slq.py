@@ -15,7 +15,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from slq_mpc.core.codegen import E_RANK, E_RNOTPD, CompiledProblem, Trajectory
+from slq_mpc.core.codegen import (E_RANK, E_RNOTPD, CompiledProblem, Trajectory, block,
+                                  set_block)
 from slq_mpc.core.errors import NumericalError, ProblemDefinitionError
 from slq_mpc.core.policy import Policy
 from slq_mpc.core.problem import OcpProblem
@@ -172,13 +173,10 @@ class SlqSolver:
         return _Eval(traj, cost, traj.ise_g1, traj.ise_g2, traj.max_violation)
 
     def _rank_reason(self, lq: np.ndarray, traj: Trajectory, k: int, what: int) -> str:
-        pr = self.problem
-        nx, nu, n1 = pr.nx, pr.nu, pr.n1
-        off = 2 * nx * nx + 2 * nx * nu + nx + nu + nu * nu + n1 * nx
         if what == E_RNOTPD:
             return (f'R(t) = d2L/du2 is not positive definite at node {k} '
                     f'(t = {traj.t[k]:.4f} s); the running cost must penalise every input')
-        D = lq[k, off:off + n1 * nu].reshape(n1, nu)
+        D = block(lq, self.compiled.lq_blocks, 'D')[k]
         sv = np.linalg.svd(D, compute_uv=False)
         return (f'D(t) = dg1/du lost full row rank at node {k} (t = {traj.t[k]:.4f} s, '
                 f'x = {np.array2string(traj.x[k], precision=3)}): singular values '
@@ -209,10 +207,7 @@ class SlqSolver:
             raise NumericalError(f'NaN/Inf in the backward (Riccati) pass at node {k} '
                                  f'(t = {traj.t[k]:.4f} s)')
         # LQ-model cost decrease of the step alpha = 1: -1/2 int l' R l dt (docs/algorithm.md)
-        pr = self.problem
-        nx, nu = pr.nx, pr.nu
-        o = 2 * nx * nx + nx * nu + nx + nu
-        R = lq[:, o:o + nu * nu].reshape(-1, nu, nu)
+        R = block(lq, self.compiled.lq_blocks, 'R')
         lRl = np.einsum('ki,kij,kj->k', l_ff, R, l_ff)
         predicted = 0.5 * float(np.sum(0.5 * (lRl[1:] + lRl[:-1]) * np.diff(traj.t)))
         return (L, l_ff, l_e, steps, predicted), ''
@@ -225,12 +220,10 @@ class SlqSolver:
         trapezoid backwards over the nodes); least-squares multipliers of g1 from
         stationarity of the Hamiltonian, lambda = -(D R^-1 D')^-1 D R^-1 (r + B' nu).
         """
-        pr = self.problem
-        nx, nu, n1 = pr.nx, pr.nu, pr.n1
-        n = len(traj.t)
-        At = coef[:, :nx * nx].reshape(n, nx, nx)
-        o_qv = 2 * nx * nx + 3 * nu * nx + nu * nu
-        qv = coef[:, o_qv:o_qv + nx]
+        nx, n = self.problem.nx, len(traj.t)
+        lb = self.compiled.lq_blocks
+        At = block(coef, self.compiled.coef_blocks, 'At')
+        qv = block(coef, self.compiled.coef_blocks, 'qv')
         costate = np.empty((n, nx))
         costate[-1] = g_T
         eye = np.eye(nx)
@@ -238,35 +231,23 @@ class SlqSolver:
             h = traj.t[k] - traj.t[k - 1]
             rhs = costate[k] + 0.5 * h * (At[k].T @ costate[k] + qv[k] + qv[k - 1])
             costate[k - 1] = np.linalg.solve(eye - 0.5 * h * At[k - 1].T, rhs)
-        B = lq[:, nx * nx:nx * nx + nx * nu].reshape(n, nx, nu)
-        o = nx * nx + nx * nu + nx
-        r = lq[:, o:o + nu]
-        oQ = o + nu
-        oR = oQ + nx * nx
-        oP = oR + nu * nu
-        oD = oP + nx * nu + n1 * nx
-        R = lq[:, oR:oR + nu * nu].reshape(n, nu, nu)
-        D = lq[:, oD:oD + n1 * nu].reshape(n, n1, nu)
+        B, r, R, D = (block(lq, lb, name) for name in ('B', 'r', 'R', 'D'))
         RiDt = np.linalg.solve(R, D.transpose(0, 2, 1))                  # (n, nu, n1)
         M = D @ RiDt                                                      # (n, n1, n1)
         grad = r + np.einsum('kij,ki->kj', B, costate)                    # r + B' nu
         lam = -np.linalg.solve(M, np.einsum('kij,ki->kj', RiDt, grad)[..., None])[..., 0]
         Hz = self.compiled.constraint_curvature(traj, p, lam)
-        nz = nx + nu
-        Hl = np.zeros((n, nz, nz))
-        Hl[:, :nx, :nx] = lq[:, oQ:oQ + nx * nx].reshape(n, nx, nx)
-        Hl[:, nx:, nx:] = R
-        Hl[:, :nx, nx:] = lq[:, oP:oP + nx * nu].reshape(n, nx, nu)
-        Hl[:, nx:, :nx] = Hl[:, :nx, nx:].transpose(0, 2, 1)
+        Q, P = block(lq, lb, 'Q'), block(lq, lb, 'P')
+        Hl = np.block([[Q, P], [P.transpose(0, 2, 1), R]])
         Mt = Hl + 0.5 * (Hz + Hz.transpose(0, 2, 1))
         w, V = np.linalg.eigh(Mt)
         r_min = np.min(np.diagonal(R, axis1=1, axis2=2), axis=1)[:, None]
         floor = self.settings.lagrangian_hessian_floor * r_min
         Hp = np.einsum('kij,kj,klj->kil', V, np.maximum(w, floor), V)
         out = lq.copy()
-        out[:, oQ:oQ + nx * nx] = Hp[:, :nx, :nx].reshape(n, -1)
-        out[:, oR:oR + nu * nu] = Hp[:, nx:, nx:].reshape(n, -1)
-        out[:, oP:oP + nx * nu] = Hp[:, :nx, nx:].reshape(n, -1)
+        set_block(out, lb, 'Q', Hp[:, :nx, :nx])
+        set_block(out, lb, 'R', Hp[:, nx:, nx:])
+        set_block(out, lb, 'P', Hp[:, :nx, nx:])
         return out
 
     @staticmethod
