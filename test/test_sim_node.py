@@ -167,3 +167,17 @@ def test_sim_node_counts_command_gaps_in_sim_time_and_reports_them():
     kv = {k.key: k.value for m in got for s in m.status if s.name == 'slq_mpc/simulator'
           for k in s.values}
     assert kv['command_gaps'] == '1' and kv['track_commands'] == '5'
+
+
+def test_sim_node_bad_config_exits_2_with_a_message():
+    """A sensor rate that does not divide the physics rate: exit code 2 and a one-line
+    message naming the parameter, no traceback."""
+    env = apply_ros_env_defaults(dict(os.environ))
+    env['ROS_DOMAIN_ID'] = '49'
+    env['PYTHONPATH'] = os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')])
+    res = subprocess.run([sys.executable, '-m', 'slq_mpc.cli', 'simulator', '--ros-args',
+                          '-p', 'odom_rate_hz:=30.0'], env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert 'simulator: odom_rate_hz=30.0 must be > 0 and divide' in res.stderr
+    assert 'Traceback' not in res.stderr

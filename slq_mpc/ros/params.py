@@ -140,9 +140,12 @@ def help_text(prog: str, summary: str, specs: Sequence[ParamSpec]) -> str:
     return '\n'.join(lines)
 
 
-def run_node(make_node, params_file: str, make_executor=None) -> int:
+def run_node(make_node, params_file: str, make_executor=None,
+             config_errors: tuple = (), prog: str = 'node') -> int:
     """Create a node with ``make_node()`` (after ``rclpy.init``), spin it until shutdown or
-    Ctrl-C, then destroy it and shut rclpy down; returns the exit code.
+    Ctrl-C, then destroy it and shut rclpy down; returns the exit code: 0, 1 when the node
+    sets ``failed`` (it shut the context down itself), 2 for one of ``config_errors``
+    (printed as ``prog: message``, no traceback).
 
     ``make_executor(node)`` picks the executor (default SingleThreadedExecutor). Spins in
     0.1 s slices: EventsExecutor.spin() does not return after a signal-triggered shutdown
@@ -161,6 +164,9 @@ def run_node(make_node, params_file: str, make_executor=None) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except config_errors as exc:
+        print(f'{prog}: {exc}', file=sys.stderr)
+        return 2
     except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
         if rclpy.ok():
             raise
@@ -168,7 +174,7 @@ def run_node(make_node, params_file: str, make_executor=None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if getattr(node, 'failed', False) else 0
 
 
 def store_params(values: dict[str, Any], params) -> None:

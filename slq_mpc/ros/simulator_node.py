@@ -34,7 +34,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -44,7 +43,7 @@ from std_msgs.msg import Float64MultiArray
 from slq_mpc.core.errors import SimConfigError
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.models.if1 import If1Params
-from slq_mpc.ros.params import ros_args
+from slq_mpc.ros.params import ros_args, run_node
 from slq_mpc.sim.world import SimConfig, Simulation
 
 WORLD_FRAME = 'world'
@@ -255,26 +254,19 @@ def main(argv: list[str] | None = None) -> int:
               + '\n'.join(f'  {k} (default {v!r})' for k, v in flat.items()))
         return 0
     apply_ros_env_defaults()
-    args, _ = ros_args(argv, 'simulator', 'simulator')
+    args, params_file = ros_args(argv, 'simulator', 'simulator')
     rclpy.init(args=args)
-    node = None
-    try:
+
+    def make_node() -> SimulatorNode:
         node = SimulatorNode()
-        node.start()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SimConfigError as exc:
-        print(f'simulator: {exc}', file=sys.stderr)
-        return 2
-    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
+        try:
+            node.start()
+        except BaseException:
             node.destroy_node()
-        rclpy.try_shutdown()
-    return 1 if node is not None and node.failed else 0
+            raise
+        return node
+
+    return run_node(make_node, params_file, config_errors=(SimConfigError,), prog='simulator')
 
 
 if __name__ == '__main__':
