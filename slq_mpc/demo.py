@@ -120,24 +120,29 @@ def _make_node(ctx, log: RunLog, plot_every_path: int = 100):
     from geometry_msgs.msg import PointStamped, PoseStamped
     from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
-    from rclpy.parameter import Parameter
     from rclpy.serialization import deserialize_message
 
     from slq_mpc.ros.conversions import quaternion_to_yaw
 
-    node = rclpy.create_node('slq_mpc_demo', context=ctx,
-                             parameter_overrides=[Parameter('use_sim_time', value=True)])
+    # no use_sim_time: "now" is the newest ground-truth stamp (sim time), which spares this
+    # process the 250 Hz /clock callbacks on a machine the nodes already share
+    node = rclpy.create_node('slq_mpc_demo', context=ctx)
+    clock = [0.0]
 
     def now() -> float:
-        return node.get_clock().now().nanoseconds * 1e-9
+        return clock[0]
+
+    def stamp(m) -> float:
+        clock[0] = max(clock[0], m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+        return clock[0]
 
     def on_truth(m: Odometry) -> None:
-        log.truth_t.append(now())
+        log.truth_t.append(stamp(m))
         log.truth_pose.append((m.pose.pose.position.x, m.pose.pose.position.y,
                                quaternion_to_yaw(m.pose.pose.orientation)))
 
     def on_ee(m: PointStamped) -> None:
-        log.ee_t.append(now())
+        log.ee_t.append(stamp(m))
         log.ee.append((m.point.x, m.point.y, m.point.z))
 
     def on_path(data: bytes) -> None:
@@ -238,7 +243,7 @@ def _wait_ready(node, ex, kids: Children, log: RunLog, timeout_s: float,
         dead = kids.dead()
         if dead:
             raise RuntimeError(f'{dead[0]} exited during start-up:\n{kids.log_tail(dead[0])}')
-        clock_ok = node.get_clock().now().nanoseconds > 0
+        clock_ok = bool(log.truth_t)   # the simulator runs
         goal_subs = node.count_subscribers('/goal_pose') >= 2 and \
             node.count_subscribers('/goal_path') >= 2   # planner + recorder
         cmds = node.count_publishers('/track_controller/commands') >= 1
@@ -262,7 +267,7 @@ def _monitor(exp: Experiment, node, ex, kids: Children, log: RunLog, now,
              max_duration_s: float | None = None) -> str:
     since, last_print = None, -1e9
     while True:
-        ex.spin_once(timeout_sec=0.02)
+        _spin_for(ex, 0.02)
         dead = kids.dead()
         if dead:
             print(f'  {dead[0]} died:\n{kids.log_tail(dead[0])}', flush=True)
@@ -287,6 +292,14 @@ def _monitor(exp: Experiment, node, ex, kids: Children, log: RunLog, now,
                   f' from goal  heading err {abs(_wrap(pose[2] - goal[2])):5.3f} rad  '
                   f'EE dev {1e3 * np.linalg.norm(ee - exp.ee_hold):5.1f} mm  replan '
                   f'{np.median(rate) if len(rate) else 0:5.1f} Hz', flush=True)
+
+
+def _spin_for(ex, duration_s: float) -> None:
+    """Run callbacks for ``duration_s`` of wall time (checks run once per slice, not per
+    message)."""
+    t_end = time.monotonic() + duration_s
+    while (left := t_end - time.monotonic()) > 0.0:
+        ex.spin_once(timeout_sec=left)
 
 
 def _wrap(a: float) -> float:

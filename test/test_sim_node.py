@@ -181,3 +181,41 @@ def test_sim_node_bad_config_exits_2_with_a_message():
     assert res.returncode == 2, res.stdout + res.stderr
     assert 'simulator: odom_rate_hz=30.0 must be > 0 and divide' in res.stderr
     assert 'Traceback' not in res.stderr
+
+
+@pytest.mark.ros
+def test_sim_node_slows_down_after_a_stall_instead_of_bursting():
+    """After a 150-ms stall of the stepping thread, sim time must not race ahead of the wall
+    clock by more than max_catch_up_s: a burst of steps is sim time in which no command can
+    arrive (with the old 0.25-s re-anchoring, 150 ms of sim time ran in a few ms)."""
+    from ros_support import ros_context
+    from slq_mpc.ros.simulator_node import SimulatorNode
+    with ros_context(50, ['test', '--ros-args', '-p', 'noise_enabled:=false']) as ctx:
+        node = SimulatorNode(context=ctx)
+        assert node.cfg.max_catch_up_s == pytest.approx(0.004)
+        world, step = node.sim.world, node.sim.step
+        rec = []
+
+        def stalling_step():
+            if len(rec) == 100:
+                time.sleep(0.15)
+            ev = step()
+            rec.append((time.monotonic(), world.t))
+            return ev
+
+        node.sim.step = stalling_step
+        try:
+            node.start()
+            t_end = time.monotonic() + 5.0
+            while len(rec) < 400 and time.monotonic() < t_end:
+                time.sleep(0.01)
+        finally:
+            node.stop()
+            node.destroy_node()
+    wall, t_sim = np.array(rec).T
+    assert len(rec) >= 400
+    k = 100   # the first step after the stall
+    within = wall <= wall[k] + 0.03
+    # 30 ms of wall after the stall: at most 30 ms of sim time + the catch-up + 2 steps
+    # (scheduling), not the 150 ms that the stall left behind
+    assert t_sim[within][-1] - t_sim[k] <= 0.03 + 0.004 + 2 * world.dt + 0.01

@@ -196,7 +196,7 @@ class SimulatorNode(Node):
             rclpy.try_shutdown(context=self.context)
 
     def _loop(self) -> None:
-        rtf = self.cfg.real_time_factor
+        rtf, max_catch_up = self.cfg.real_time_factor, self.cfg.max_catch_up_s
         sim, world = self.sim, self.sim.world
         wall0, t0 = time.monotonic(), world.t
         while self._running.is_set() and rclpy.ok(context=self.context):
@@ -235,7 +235,7 @@ class SimulatorNode(Node):
                 lag = (world.t - t0) / rtf - (time.monotonic() - wall0)
                 if lag > 0.0:
                     time.sleep(lag)
-                elif lag < -0.25:   # far behind: re-anchor instead of bursting
+                elif lag < -max_catch_up:   # behind: slow sim time down, no burst
                     wall0, t0 = time.monotonic(), world.t
 
     def destroy_node(self) -> None:

@@ -78,6 +78,10 @@ class SimConfig:
     clock_rate_hz: /clock publishing rate [Hz] (must divide physics_rate_hz; >= the fastest
         sim-time timer, the controller's 250 Hz; like gazebo_ros' pub_clock_frequency)
     real_time_factor: sim seconds per wall second (1 = real time; <= 0 = as fast as possible)
+    max_catch_up_s: how far behind its wall-clock schedule the stepping thread may fall and
+        still catch up by stepping without sleeping [s, wall]; further behind, sim time is
+        re-anchored (it slows down instead of running a burst of steps in which no command
+        can arrive, like Gazebo under load)
     command_timeout_s: commands older than this are replaced by zero [s]
     initial_state: (9,) [x_c, y_c, theta, q1..q6] [m, m, rad, rad x6]
     odom_rate_hz, joint_state_rate_hz, ground_truth_rate_hz: sensor rates [Hz], each must
@@ -90,6 +94,7 @@ class SimConfig:
     physics_rate_hz: float = 500.0
     clock_rate_hz: float = 500.0
     real_time_factor: float = 1.0
+    max_catch_up_s: float = 0.004
     command_timeout_s: float = 0.5
     initial_state: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     odom_rate_hz: float = 20.0
@@ -110,6 +115,8 @@ class SimConfig:
             raise SimConfigError('physics_rate_hz must be > 0')
         if not self.command_timeout_s > 0.0:
             raise SimConfigError('command_timeout_s must be > 0')
+        if not 0.0 <= self.max_catch_up_s <= 10.0:
+            raise SimConfigError('max_catch_up_s must be in [0, 10] s')
         for name in ('clock_rate_hz', 'odom_rate_hz', 'joint_state_rate_hz',
                      'ground_truth_rate_hz'):
             self.decimation(name)
