@@ -10,6 +10,7 @@ simulator:
     physics_rate_hz: 500.0       # physics step
     clock_rate_hz: 250.0         # /clock rate (divides physics_rate_hz; >= the 250 Hz controller)
     real_time_factor: 1.0        # sim s per wall s; 0 (or < 0) = as fast as possible
+    executor: events             # events (EventsExecutor: 42 -> 31 % CPU at real time) | single
     max_catch_up_s: 0.004        # wall lag still caught up by stepping without sleep; beyond
                                  # it sim time slows (no command-free burst of steps) [s]
     command_timeout_s: 0.5       # stale commands -> zero [s]

@@ -159,8 +159,11 @@ def _make_node(ctx, log: RunLog, plot_every_path: int = 100):
             kv = {v.key: v.value for v in st.values}
             if st.name == 'slq_mpc/planner':
                 log.planner_status = st.message
-            if st.name == 'slq_mpc/planner' and 'iterations' in kv and log.t_goal is not None:
-                log.iterations.append(float(kv['iterations']))
+            if st.name == 'slq_mpc/planner' and 'lq_iterations' in kv and \
+                    log.t_goal is not None:
+                # SLQ iterations as the paper counts them (warm starts: 1-3), i.e. LQ
+                # approximations incl. the one that finds convergence
+                log.iterations.append(float(kv['lq_iterations']))
             if st.name == 'slq_mpc/controller' and 'period_p99_ms' in kv:
                 log.ctrl_p99_ms.append(float(kv['period_p99_ms']))
                 log.ctrl_missed = max(log.ctrl_missed, int(kv.get('missed_deadlines', 0)))

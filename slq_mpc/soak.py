@@ -85,8 +85,8 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
         warmup_s: float = 120.0, domain: int = 97, out: Path | None = None,
         sample_s: float = 2.0, progress=print, planner_rate_hz: float = 20.0,
         physics_rate_hz: float = 500.0, joint_state_rate_hz: float = 125.0,
-        controller_executor: str = 'single', ground_truth_rate_hz: float = 50.0,
-        odom_rate_hz: float = 20.0) -> dict:
+        controller_executor: str = 'events', ground_truth_rate_hz: float = 50.0,
+        odom_rate_hz: float = 20.0, simulator_executor: str = 'events') -> dict:
     """Run the soak; return the summary dict (see the module docstring)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -109,7 +109,8 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
                 '-p', f'odom_rate_hz:={float(odom_rate_hz)!r}',
                 '-p', f'physics_rate_hz:={float(physics_rate_hz)!r}',
                 '-p', f'clock_rate_hz:={float(min(physics_rate_hz, 250.0))!r}',
-                '-p', f'joint_state_rate_hz:={float(joint_state_rate_hz)!r}']
+                '-p', f'joint_state_rate_hz:={float(joint_state_rate_hz)!r}',
+                '-p', f'executor:={simulator_executor}']
     procs = {'simulator': _start('simulator', sim_args, env, out),
              'planner': _start('planner', sim_t + [
                  '-p', f'replan_rate_hz:={float(planner_rate_hz)!r}'], env, out),
@@ -219,6 +220,7 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
         'planner_replan_rate_hz_wall': planner_rate_hz,
         'physics_rate_hz': physics_rate_hz, 'joint_state_rate_hz': joint_state_rate_hz,
         'controller_executor': controller_executor,
+        'simulator_executor': simulator_executor,
         'real_time_factor_achieved': (t_last - (t_sim0 or 0.0)) / max(1e-9, wall),
         'deaths': deaths, 'exit_codes': codes,
         'rss_mib_first_last': {n: [rss[n][0] / 1024, rss[n][-1] / 1024] if rss[n] else None
@@ -281,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
                    help='simulator ground-truth rate [Hz] (the monitor reads it)')
     p.add_argument('--odom-rate-hz', type=float, default=20.0,
                    help='simulator fiducial pose rate [Hz]')
-    p.add_argument('--controller-executor', choices=('single', 'events'), default='single')
+    p.add_argument('--controller-executor', choices=('single', 'events'), default='events')
+    p.add_argument('--simulator-executor', choices=('single', 'events'), default='events')
     p.add_argument('--domain', type=int, default=97)
     p.add_argument('--max-growth', type=float, default=0.10)
     p.add_argument('--out', type=Path, default=None, help='directory for the node logs')
@@ -291,6 +294,7 @@ def main(argv: list[str] | None = None) -> int:
             planner_rate_hz=a.planner_rate_hz, physics_rate_hz=a.physics_rate_hz,
             joint_state_rate_hz=a.joint_state_rate_hz,
             controller_executor=a.controller_executor,
+            simulator_executor=a.simulator_executor,
             ground_truth_rate_hz=a.ground_truth_rate_hz, odom_rate_hz=a.odom_rate_hz)
     text = json.dumps(s, indent=2)
     print(text)

@@ -124,6 +124,9 @@ class SolveResult:
     ise_g1: float = float('nan')
     ise_g2: float = float('nan')
     wall_time_s: float = 0.0
+    #: LQ approximations + Riccati sweeps done, including the one that found convergence
+    #: (``iterations`` holds only the accepted steps); a converged warm start has >= 1
+    lq_iterations: int = 0
 
     @property
     def converged(self) -> bool:
@@ -302,10 +305,12 @@ class SlqSolver:
                                stats, wall_time_s=time.perf_counter() - wall0)
         best_pol = pol
         status, reason = Status.MAX_ITERATIONS, f'no convergence in {s.max_iterations} iterations'
+        n_lq = 0
         for it in range(1, s.max_iterations + 1):
             it0 = time.perf_counter()
             try:
                 step, why = self._lq_step(cur, p, rho)
+                n_lq += 1
                 if step is None:
                     status, reason = Status.RANK_DEFICIENT, why
                     break
@@ -345,7 +350,7 @@ class SlqSolver:
                 rho = min(rho * s.penalty_growth, s.penalty_max)
                 filt.clear()
         return SolveResult(best_pol, status, reason, stats, cur.cost, cur.ise1, cur.ise2,
-                           time.perf_counter() - wall0)
+                           time.perf_counter() - wall0, n_lq)
 
     def _feasible(self, ev: _Eval) -> bool:
         return ev.ise1 <= self.settings.ise_tol and ev.ise2 <= self.settings.ise_tol

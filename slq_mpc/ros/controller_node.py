@@ -30,7 +30,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
@@ -42,8 +41,8 @@ from slq_mpc.control import (ClockWatch, Controller, ControllerSettings, Estimat
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.ros import conversions as cv
-from slq_mpc.ros.params import (ParamSpec, declare_all, help_text, ros_args, run_node,
-                                store_params, validator)
+from slq_mpc.ros.params import (ParamSpec, declare_all, executor_for, help_text, ros_args,
+                                run_node, store_params, validator)
 
 NODE_NAME = 'controller'
 DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
@@ -117,7 +116,8 @@ SPECS = (
               read_only=True),
     ParamSpec('log_throttle_s', 1.0, 'minimum period of repeated zero-command logs [s]',
               0.0, 60.0),
-    ParamSpec('executor', 'single', 'executor used by main()', read_only=True,
+    ParamSpec('executor', 'events', 'executor used by main(): events (EventsExecutor) or '
+              'single (SingleThreadedExecutor)', read_only=True,
               choices=('events', 'single')),
 )
 
@@ -386,10 +386,7 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=args)
 
     def executor(node):
-        if node.get_parameter('executor').value == 'events':
-            from rclpy.experimental import EventsExecutor
-            return EventsExecutor()
-        return SingleThreadedExecutor()
+        return executor_for(node.get_parameter('executor').value, node.get_logger())
 
     return run_node(ControllerNode, params_file, executor)
 

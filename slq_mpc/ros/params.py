@@ -140,6 +140,24 @@ def help_text(prog: str, summary: str, specs: Sequence[ParamSpec]) -> str:
     return '\n'.join(lines)
 
 
+def executor_for(kind: str, logger=None):
+    """``'single'``: rclpy's SingleThreadedExecutor; ``'events'``: rclpy.experimental.
+    EventsExecutor (less CPU per message and timer; ROS-time timers follow /clock, checked
+    with rclpy 7.1.6), or SingleThreadedExecutor with a warning where rclpy has none."""
+    from rclpy.executors import SingleThreadedExecutor
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            if logger is not None:
+                logger.warning('this rclpy has no EventsExecutor; using SingleThreadedExecutor')
+            return SingleThreadedExecutor()
+        return EventsExecutor()
+    if kind != 'single':
+        raise ValueError(f"executor must be 'single' or 'events', got {kind!r}")
+    return SingleThreadedExecutor()
+
+
 def run_node(make_node, params_file: str, make_executor=None,
              config_errors: tuple = (), prog: str = 'node') -> int:
     """Create a node with ``make_node()`` (after ``rclpy.init``), spin it until shutdown or

@@ -372,6 +372,7 @@ class PlannerNode(Node):
                                         f'plan (seq {self.seq})', throttle_duration_sec=1.0)
             self.stats = dict(
                 status=res.status.value, reason=res.reason, iterations=res.n_iterations,
+                lq_iterations=res.lq_iterations,
                 solve_time_ms=1e3 * res.wall_time_s, ise_g1=res.ise_g1, ise_g2=res.ise_g2,
                 cost=res.cost, nodes=len(res.policy.times), seq=self.seq, accepted=accepted,
                 waypoint=self.planner.active, solves=self.planner.n_solves,

@@ -68,6 +68,10 @@ class ArmServoParams:
     max_torque_nm: float = 10000.0
 
 
+#: parameters of the simulator node in config/simulator.yaml that are not physics settings
+NODE_PARAMETERS = ('use_sim_time', 'executor')
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Everything the simulator needs (config/simulator.yaml; dotted names are sections).
@@ -194,7 +198,8 @@ class SimConfig:
         """Load the ``ros__parameters`` of ``node`` in ``config/<name>.yaml``."""
         from slq_mpc.config import node_params
         params = node_params(name, node)
-        params.pop('use_sim_time', None)
+        for key in NODE_PARAMETERS:
+            params.pop(key, None)
         return SimConfig.from_flat(params)
 
 
