@@ -15,7 +15,7 @@ SUBCOMMANDS = {
     'controller': ('slq_mpc.ros.controller_node', 'inner-loop 250 Hz controller node'),
     'simulator': ('slq_mpc.ros.simulator_node', 'PyBullet IF1 simulator node'),
     'demo': ('slq_mpc.demo', 'closed-loop experiments A, B, C'),
-    'bench': ('slq_mpc.bench.cli', 'benchmarks: scaling, table1, peers'),
+    'bench': ('slq_mpc.bench.cli', 'benchmarks: scaling, table1, peers, replan, estimator'),
     'record': ('slq_mpc.bags.record', 'record topics to a rosbag2 MCAP bag'),
     'replay': ('slq_mpc.bags.replay', 'replay a bag with its original timing'),
     'regress': ('slq_mpc.bags.regress', 'replay a bag through the planner and compare plans'),

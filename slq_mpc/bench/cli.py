@@ -9,6 +9,7 @@ BENCHES = {
     'table1': 'slq_mpc.bench.table1',
     'peers': 'slq_mpc.bench.peers',
     'replan': 'slq_mpc.bench.replan',
+    'estimator': 'slq_mpc.bench.estimator',
 }
 
 
