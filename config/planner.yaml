@@ -27,6 +27,7 @@ planner:
     planned_path_topic: /slq_mpc/planned_path
     planned_path_max_poses: 200
     diagnostics_rate_hz: 2.0        # [Hz]
+    executor: events                # events (rclpy.experimental.EventsExecutor) | single
     max_goal_distance_m: 20.0       # [m] goals farther from the base are rejected
     # input gates (docs/safety.md): odometry / joint states are rejected when their header
     # stamp is older than stamp_timeout_s, more than stamp_future_tolerance_s ahead, or not

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slq_mpc.env import apply_ros_env_defaults
+from slq_mpc.env import apply_ros_env_defaults, nice_preexec
 from slq_mpc.experiments import EXPERIMENTS, Experiment, experiment, settled, summarize
 
 RECORD_TOPICS = ('/odom', '/joint_states', '/goal_pose', '/goal_path', '/slq_mpc/plan',
@@ -61,13 +61,6 @@ class RunLog:
     planner_status: str = ''   # last /diagnostics message of the planner
 
 
-# Scheduling: the recorder and the planner yield the CPU to the 250 Hz controller and the
-# simulator when the 2 cores are contended (a 178-ms controller stall at a run's start, during
-# the planner's cold solve, once made one end-effector transient of 35 mm). Raising niceness
-# needs no privileges.
-NICENESS = {'recorder': 10, 'planner': 5}
-
-
 class Children:
     """The node processes of one run; logs go to ``<run_dir>/<name>.log``."""
 
@@ -75,13 +68,12 @@ class Children:
         self.run_dir, self.env, self.procs = run_dir, env, {}
 
     def start(self, name: str, args: list[str]) -> None:
-        """Start ``slq-mpc ARGS`` as ``name``, at the niceness of :data:`NICENESS`."""
+        """Start ``slq-mpc ARGS`` as ``name``, at the niceness of ``env.NICENESS``."""
         log = open(self.run_dir / f'{name}.log', 'w')
-        inc = NICENESS.get(name, 0)
         self.procs[name] = (subprocess.Popen(
             [sys.executable, '-u', '-m', 'slq_mpc.cli', *args], env=self.env, stdout=log,
-            stderr=subprocess.STDOUT, start_new_session=True,
-            preexec_fn=(lambda: os.nice(inc)) if inc else None), log)
+            stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=nice_preexec(name)),
+            log)
 
     def dead(self) -> list[str]:
         return [n for n, (p, _) in self.procs.items() if p.poll() is not None]
@@ -268,9 +260,10 @@ def _wait_ready(node, ex, kids: Children, log: RunLog, timeout_s: float,
 
 def _monitor(exp: Experiment, node, ex, kids: Children, log: RunLog, now,
              max_duration_s: float | None = None) -> str:
+    from slq_mpc.ros.params import spin_for
     since, last_print = None, -1e9
     while True:
-        _spin_for(ex, 0.02)
+        spin_for(ex, 0.02)
         dead = kids.dead()
         if dead:
             print(f'  {dead[0]} died:\n{kids.log_tail(dead[0])}', flush=True)
@@ -295,14 +288,6 @@ def _monitor(exp: Experiment, node, ex, kids: Children, log: RunLog, now,
                   f' from goal  heading err {abs(_wrap(pose[2] - goal[2])):5.3f} rad  '
                   f'EE dev {1e3 * np.linalg.norm(ee - exp.ee_hold):5.1f} mm  replan '
                   f'{np.median(rate) if len(rate) else 0:5.1f} Hz', flush=True)
-
-
-def _spin_for(ex, duration_s: float) -> None:
-    """Run callbacks for ``duration_s`` of wall time (checks run once per slice, not per
-    message)."""
-    t_end = time.monotonic() + duration_s
-    while (left := t_end - time.monotonic()) > 0.0:
-        ex.spin_once(timeout_sec=left)
 
 
 def _wrap(a: float) -> float:

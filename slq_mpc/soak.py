@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slq_mpc.env import apply_ros_env_defaults
+from slq_mpc.env import apply_ros_env_defaults, nice_preexec
 
 GOALS = ((0.6, 0.0, 0.0), (0.6, 0.4, 0.5), (0.0, 0.4, 0.0), (0.0, 0.0, 0.0))
 NODES = ('simulator', 'planner', 'controller')
@@ -64,7 +64,7 @@ def _start(name: str, args: list[str], env: dict, out: Path) -> subprocess.Popen
     log = open(out / f'{name}.log', 'w')
     return subprocess.Popen([sys.executable, '-m', 'slq_mpc.cli', name, '--ros-args'] + args,
                             env=env, stdout=log, stderr=subprocess.STDOUT,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=nice_preexec(name))
 
 
 def _stop(procs: dict) -> dict:
@@ -85,8 +85,9 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
         warmup_s: float = 120.0, domain: int = 97, out: Path | None = None,
         sample_s: float = 2.0, progress=print, planner_rate_hz: float = 20.0,
         physics_rate_hz: float = 500.0, joint_state_rate_hz: float = 125.0,
-        controller_executor: str = 'events', ground_truth_rate_hz: float = 50.0,
-        odom_rate_hz: float = 20.0, simulator_executor: str = 'events') -> dict:
+        controller_executor: str = 'events', ground_truth_rate_hz: float = 10.0,
+        odom_rate_hz: float = 20.0, simulator_executor: str = 'events',
+        max_catch_up_s: float = 0.25) -> dict:
     """Run the soak; return the summary dict (see the module docstring)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -95,6 +96,7 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from slq_mpc.ros import conversions as cv
+    from slq_mpc.ros.params import spin_for
     from slq_mpc.ros.planner_node import GOAL_QOS
     from geometry_msgs.msg import PoseStamped
 
@@ -110,7 +112,8 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
                 '-p', f'physics_rate_hz:={float(physics_rate_hz)!r}',
                 '-p', f'clock_rate_hz:={float(min(physics_rate_hz, 250.0))!r}',
                 '-p', f'joint_state_rate_hz:={float(joint_state_rate_hz)!r}',
-                '-p', f'executor:={simulator_executor}']
+                '-p', f'executor:={simulator_executor}',
+                '-p', f'max_catch_up_s:={float(max_catch_up_s)!r}']
     procs = {'simulator': _start('simulator', sim_args, env, out),
              'planner': _start('planner', sim_t + [
                  '-p', f'replan_rate_hz:={float(planner_rate_hz)!r}'], env, out),
@@ -162,7 +165,7 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
     next_goal_t = 5.0
     try:
         while True:
-            ex.spin_once(timeout_sec=0.01)
+            spin_for(ex, 0.02)
             for n, p in procs.items():
                 if p.poll() is not None and n not in deaths:
                     deaths[n] = p.returncode
@@ -220,7 +223,7 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
         'planner_replan_rate_hz_wall': planner_rate_hz,
         'physics_rate_hz': physics_rate_hz, 'joint_state_rate_hz': joint_state_rate_hz,
         'controller_executor': controller_executor,
-        'simulator_executor': simulator_executor,
+        'simulator_executor': simulator_executor, 'max_catch_up_s': max_catch_up_s,
         'real_time_factor_achieved': (t_last - (t_sim0 or 0.0)) / max(1e-9, wall),
         'deaths': deaths, 'exit_codes': codes,
         'rss_mib_first_last': {n: [rss[n][0] / 1024, rss[n][-1] / 1024] if rss[n] else None
@@ -279,12 +282,16 @@ def main(argv: list[str] | None = None) -> int:
                    help='simulator physics rate [Hz] (/clock at min(this, 250 Hz))')
     p.add_argument('--joint-state-rate-hz', type=float, default=125.0,
                    help='simulator joint-state rate [Hz] (must divide the physics rate)')
-    p.add_argument('--ground-truth-rate-hz', type=float, default=50.0,
-                   help='simulator ground-truth rate [Hz] (the monitor reads it)')
+    p.add_argument('--ground-truth-rate-hz', type=float, default=10.0,
+                   help='simulator ground-truth rate [Hz] (the monitor reads it for the goal '
+                   'checks only)')
     p.add_argument('--odom-rate-hz', type=float, default=20.0,
                    help='simulator fiducial pose rate [Hz]')
     p.add_argument('--controller-executor', choices=('single', 'events'), default='events')
     p.add_argument('--simulator-executor', choices=('single', 'events'), default='events')
+    p.add_argument('--max-catch-up-s', type=float, default=0.25,
+                   help='[s] wall: how far behind schedule the simulator still catches up '
+                   '(throughput; the command gaps this causes are counted)')
     p.add_argument('--domain', type=int, default=97)
     p.add_argument('--max-growth', type=float, default=0.10)
     p.add_argument('--out', type=Path, default=None, help='directory for the node logs')
@@ -294,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
             planner_rate_hz=a.planner_rate_hz, physics_rate_hz=a.physics_rate_hz,
             joint_state_rate_hz=a.joint_state_rate_hz,
             controller_executor=a.controller_executor,
-            simulator_executor=a.simulator_executor,
+            simulator_executor=a.simulator_executor, max_catch_up_s=a.max_catch_up_s,
             ground_truth_rate_hz=a.ground_truth_rate_hz, odom_rate_hz=a.odom_rate_hz)
     text = json.dumps(s, indent=2)
     print(text)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -156,6 +157,14 @@ def executor_for(kind: str, logger=None):
     if kind != 'single':
         raise ValueError(f"executor must be 'single' or 'events', got {kind!r}")
     return SingleThreadedExecutor()
+
+
+def spin_for(executor, duration_s: float) -> None:
+    """Run ``executor``'s callbacks for ``duration_s`` of wall time (a monitor loop then
+    does its checks once per slice, not once per message)."""
+    t_end = time.monotonic() + duration_s
+    while (left := t_end - time.monotonic()) > 0.0:
+        executor.spin_once(timeout_sec=left)
 
 
 def run_node(make_node, params_file: str, make_executor=None,

@@ -46,8 +46,8 @@ from slq_mpc.models.if1 import If1Params
 from slq_mpc.planning import Planner, PlannerSettings
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.controller_node import GATE_SPECS, gate_settings
-from slq_mpc.ros.params import (ParamSpec, declare_all, help_text, ros_args, run_node,
-                                store_params, validator)
+from slq_mpc.ros.params import (ParamSpec, declare_all, executor_for, help_text, ros_args,
+                                run_node, store_params, validator)
 
 NODE_NAME = 'planner'
 DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
@@ -110,6 +110,9 @@ def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
                   read_only=True),
         ParamSpec('planned_path_max_poses', 200, 'poses in the planned path', 2, 100000),
         ParamSpec('diagnostics_rate_hz', 2.0, 'rate of /diagnostics [Hz]', 0.1, 100.0),
+        ParamSpec('executor', 'events', 'executor used by main(): events (EventsExecutor) or '
+                  'single (SingleThreadedExecutor)', read_only=True,
+                  choices=('events', 'single')),
     ) + GATE_SPECS
 
 
@@ -435,7 +438,11 @@ def main(argv: list[str] | None = None) -> int:
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     args, params_file = ros_args(argv, 'planner', 'slq_mpc_planner')
     rclpy.init(args=args)
-    return run_node(PlannerNode, params_file)
+
+    def executor(node):
+        return executor_for(node.get_parameter('executor').value, node.get_logger())
+
+    return run_node(PlannerNode, params_file, executor)
 
 
 if __name__ == '__main__':

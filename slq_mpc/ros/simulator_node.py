@@ -136,10 +136,11 @@ class SimulatorNode(Node):
                 f'/track_controller/commands needs 2 values, got {len(msg.data)}',
                 throttle_duration_sec=5.0)
             return
+        # no lock: set_track_command swaps in a new array (atomic under the GIL), so the
+        # executor thread never waits for a physics step to finish
         try:
-            with self._lock:
-                self.sim.world.set_track_command(msg.data[0], msg.data[1])
-                self._count_command(self.sim.world.t)
+            self.sim.world.set_track_command(msg.data[0], msg.data[1])
+            self._count_command(self.sim.world.t)
         except SimConfigError as exc:
             self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
 
@@ -177,8 +178,7 @@ class SimulatorNode(Node):
                 throttle_duration_sec=5.0)
             return
         try:
-            with self._lock:
-                self.sim.world.set_arm_command(msg.data)
+            self.sim.world.set_arm_command(msg.data)   # atomic swap, as the track command
         except SimConfigError as exc:
             self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
 
