@@ -27,6 +27,7 @@ controller:
     gate_sigma: 2.5                 # [sigma] poses beyond this are rejected (jumps); 0 = off
     huber_sigma: 1.0                # [sigma] in-gate poses beyond this are down-weighted
     max_reject_s: 3.0               # [s] rejected this long -> offset taken as real, absorbed
+    slip_hold_s: 1.0                # [s] poses this soon after a rejected one: position only
     accepted_frames: [world, odom, map]
     joint_names: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]
     arm_command_joints: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]

@@ -77,6 +77,12 @@ class EstimatorSettings:
                             axis); <= 0 disables it [sigma]
     max_reject_s:           after this long of consecutive rejections the offset is taken as
                             real: the variances are inflated and it is absorbed [s]
+    slip_hold_s:            poses fused within this long after the last pose of a rejected jump
+                            (a rejection run that began with an innovation step beyond
+                            gate_sigma sigma of the difference of two measurements) correct the
+                            position only, not the slip and CoR states: a jump's decaying tail
+                            is not slip (the pose source re-converges in ~1 s); drift out of
+                            the gate still teaches slip [s]
     """
 
     pos_process_noise: float = 1e-8
@@ -93,6 +99,7 @@ class EstimatorSettings:
     gate_sigma: float = 2.5
     huber_sigma: float = 1.0
     max_reject_s: float = 3.0
+    slip_hold_s: float = 1.0
 
     def __post_init__(self):
         for nm in self.__dataclass_fields__:
@@ -146,6 +153,9 @@ class BaseEstimator:
         self.t_meas: float | None = None
         self.t_fused: float | None = None
         self._t_reject: float | None = None        # start of the current rejection run [s]
+        self._t_jump = -math.inf                    # time of the last rejected jump [s]
+        self._nu_prev = np.zeros(3)                 # innovation of the previous pose
+        self._jump_run = False                      # the current rejection run began a jump
         self.n_gated = 0
         self.n_forced = 0
 
@@ -224,11 +234,20 @@ class BaseEstimator:
         if s.gate_sigma > 0.0:
             if self._sigmas(nu, c[0] + r) <= s.gate_sigma:
                 self._t_reject = None
+                self._jump_run = False
             else:
                 if self._t_reject is None:
                     self._t_reject = float(t)
                 if t - self._t_reject < s.max_reject_s:
                     self.n_gated += 1
+                    # a step of the innovation beyond the gate for the difference of two
+                    # white-noise samples is a jump of the pose source (not drift)
+                    if math.hypot(*(nu[:2] - self._nu_prev[:2])) > \
+                            s.gate_sigma * math.sqrt(2.0 * r[0]):
+                        self._jump_run = True
+                    if self._jump_run:         # the hold runs from the run's last pose
+                        self._t_jump = float(t)
+                    self._nu_prev = nu
                     return True
                 c[0] = c[0] + nu ** 2      # persistent: take the offset as real, absorb it
                 # ... and forget the learnt slip: a wrong scale (e.g. from the track lag at
@@ -243,6 +262,11 @@ class BaseEstimator:
             r = r * np.maximum(1.0, (d / s.huber_sigma) ** 2)
         S = pp + r
         g = np.stack([pp, pk, pb]) / S                    # (3 states, 3 axes) gains
+        self._nu_prev = nu
+        if t - self._t_jump < s.slip_hold_s:
+            # a pose soon after a rejected one may be a jump's decaying tail: it corrects
+            # the position but does not teach slip (k) or CoR offset (c)
+            g[1:] = 0.0
         self.pose = self.pose + g[0] * nu
         self.scale = self.scale + g[1] * nu
         self.aux = self.aux + g[2] * nu

@@ -160,3 +160,32 @@ def test_control_estimator_rejects_invalid_settings():
         EstimatorSettings(pos_meas_noise=0.0)
     with pytest.raises(ValueError, match='command_lag_s'):
         replace(EstimatorSettings(), command_lag_s=math.nan)
+
+
+def test_control_estimator_does_not_learn_slip_from_a_jump_tail():
+    """A pose fused within slip_hold_s of a rejected one (the decaying tail of a fiducial
+    jump) moves the position but not the slip state k; with slip_hold_s = 0 it teaches k
+    (the lockout of docs/estimator.md: a tail learnt as slip made dead reckoning drift)."""
+    def run(hold: float):
+        est = BaseEstimator(replace(EstimatorSettings(), slip_hold_s=hold))
+        x, t = 0.0, 0.0
+        est.correct(t, x, 0.0, 0.0)
+        for k in range(60):                  # 3 s at 0.2 m/s, exact poses every 50 ms
+            for _ in range(10):
+                est.predict(0.005, np.array([0.2, 0.0, 0.0]))
+                x, t = x + 0.001, t + 0.005
+            if k < 58:
+                est.correct(t, x, 0.0, 0.0)
+            elif k == 58:
+                gated = est.n_gated
+                est.correct(t, x + 0.03, 0.0, 0.0)     # 3-cm jump: rejected
+                assert est.n_gated == gated + 1
+                k_before, x_before = est.scale[0], est.pose[0]
+            else:
+                est.correct(t, x + 0.004, 0.0, 0.0)    # its tail, inside the gate: fused
+                assert est.n_gated == gated + 1
+        return est, k_before, x_before
+    held, k0, x0 = run(1.0)
+    assert held.scale[0] == k0 and held.pose[0] != x0
+    free, k1, _ = run(0.0)
+    assert abs(free.scale[0] - k1) > 1e-4

@@ -328,6 +328,35 @@ def test_reliability_planner_killed_controller_stops():
         proc.communicate(timeout=10)
 
 
+def test_reliability_planner_sigint_while_replanning_exits_cleanly():
+    """Ctrl-C while the worker thread solves and publishes back to back: exit code 0 and
+    no traceback (the worker used to die on 'publisher's context is invalid')."""
+    env = apply_ros_env_defaults(dict(os.environ))
+    env['ROS_DOMAIN_ID'] = '87'
+    env['PYTHONPATH'] = os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')])
+    proc = subprocess.Popen([sys.executable, '-m', 'slq_mpc.cli', 'planner', '--ros-args',
+                             '-p', 'use_sim_time:=true'], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        with closed_loop(87, planner=False) as (ctrl, _, robot, sp):
+            deadline = time.monotonic() + 40.0
+            while robot.goal_pub.get_subscription_count() == 0:
+                assert time.monotonic() < deadline and proc.poll() is None
+                _run(sp, robot, 0.05)
+            _start_goal(sp, robot, run_s=0.5)
+            while ctrl.plan_seq < 10:
+                assert time.monotonic() < deadline, 'no plans from the planner process'
+                _run(sp, robot, 0.05)
+            proc.send_signal(signal.SIGINT)
+            out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=10)
+    assert proc.returncode == 0, out
+    assert 'Traceback' not in out and 'context is invalid' not in out, out
+
+
 def test_reliability_solver_divergence_keeps_last_good_plan():
     with closed_loop(89) as (ctrl, plan, robot, sp):
         _start_goal(sp, robot)

@@ -52,7 +52,7 @@ _EST_PARAMS = ('pos_process_noise', 'yaw_process_noise', 'pos_meas_noise', 'yaw_
                'scale_init_std', 'pos_scale_init_std', 'scale_process_noise', 'cor_init_std',
                'cor_process_noise',
                'yaw_bias_process_noise', 'command_lag_s', 'gate_sigma', 'huber_sigma',
-               'max_reject_s')
+               'max_reject_s', 'slip_hold_s')
 
 SPECS = (
     ParamSpec('control_rate_hz', 250.0, 'control loop rate [Hz]', 1.0, 2000.0),
@@ -97,6 +97,9 @@ SPECS = (
               0.0, 100.0),
     ParamSpec('max_reject_s', _EST.max_reject_s,
               'estimator: rejections longer than this -> the offset is absorbed [s]',
+              0.0, 60.0),
+    ParamSpec('slip_hold_s', _EST.slip_hold_s,
+              'estimator: poses this soon after a rejected one do not teach slip [s]',
               0.0, 60.0),
     ParamSpec('accepted_frames', ['world', 'odom', 'map'], 'odometry header frames accepted '
               '(others are dropped with a logged reason)', read_only=True),

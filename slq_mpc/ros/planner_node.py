@@ -360,28 +360,37 @@ class PlannerNode(Node):
                 self._wake.wait(0.1)
                 self._wake.clear()
                 continue
-            self._solve_ends.append(time.monotonic())
-            # overrun: the solve took longer than one replanning period (wall clock)
-            self.overruns += res.wall_time_s > 1.0 / self._v['replan_rate_hz']
-            accepted = self.planner.plan is res.policy
-            if accepted:
-                self.seq += 1
-                self.plan_pub.publish(cv.plan_to_msg(res.policy, self.seq))
-                self.path_pub.publish(cv.planned_path_to_msg(
-                    res.policy, self._v['plan_frame'], self._v['planned_path_max_poses']))
-            else:
-                self.rejected_solves += 1
-                self.get_logger().error(f'{self.planner.skip_reason}; keeping the last good '
-                                        f'plan (seq {self.seq})', throttle_duration_sec=1.0)
-            self.stats = dict(
-                status=res.status.value, reason=res.reason, iterations=res.n_iterations,
-                lq_iterations=res.lq_iterations,
-                solve_time_ms=1e3 * res.wall_time_s, ise_g1=res.ise_g1, ise_g2=res.ise_g2,
-                cost=res.cost, nodes=len(res.policy.times), seq=self.seq, accepted=accepted,
-                waypoint=self.planner.active, solves=self.planner.n_solves,
-                overruns=self.overruns, rejected_solves=self.rejected_solves,
-                rejected_inputs=self.rejected_inputs, rejected_goals=self.rejected_goals,
-                clock_resets=self._clock_watch.jumps)
+            try:
+                self._publish_result(res)
+            except Exception:  # noqa: BLE001 - shut down (SIGINT) while publishing: stop
+                if not self.context.ok():
+                    break
+                raise
+
+    def _publish_result(self, res) -> None:
+        """Publish an accepted plan and its path; update the counters and statistics."""
+        self._solve_ends.append(time.monotonic())
+        # overrun: the solve took longer than one replanning period (wall clock)
+        self.overruns += res.wall_time_s > 1.0 / self._v['replan_rate_hz']
+        accepted = self.planner.plan is res.policy
+        if accepted:
+            self.seq += 1
+            self.plan_pub.publish(cv.plan_to_msg(res.policy, self.seq))
+            self.path_pub.publish(cv.planned_path_to_msg(
+                res.policy, self._v['plan_frame'], self._v['planned_path_max_poses']))
+        else:
+            self.rejected_solves += 1
+            self.get_logger().error(f'{self.planner.skip_reason}; keeping the last good '
+                                    f'plan (seq {self.seq})', throttle_duration_sec=1.0)
+        self.stats = dict(
+            status=res.status.value, reason=res.reason, iterations=res.n_iterations,
+            lq_iterations=res.lq_iterations,
+            solve_time_ms=1e3 * res.wall_time_s, ise_g1=res.ise_g1, ise_g2=res.ise_g2,
+            cost=res.cost, nodes=len(res.policy.times), seq=self.seq, accepted=accepted,
+            waypoint=self.planner.active, solves=self.planner.n_solves,
+            overruns=self.overruns, rejected_solves=self.rejected_solves,
+            rejected_inputs=self.rejected_inputs, rejected_goals=self.rejected_goals,
+            clock_resets=self._clock_watch.jumps)
 
     def replan_rate(self) -> float:
         """Measured replanning rate over the last second of solves [Hz]."""
