@@ -294,23 +294,33 @@ def test_reliability_malformed_plans_keep_previous_then_stop():
         assert 'keeping the current plan' in log
 
 
-def test_reliability_planner_killed_controller_stops():
+def _planner_process(domain: int, **popen) -> subprocess.Popen:
+    """`slq-mpc planner` (use_sim_time) as a child process on ``domain``."""
     env = apply_ros_env_defaults(dict(os.environ))
-    env['ROS_DOMAIN_ID'] = '88'
+    env['ROS_DOMAIN_ID'] = str(domain)
     env['PYTHONPATH'] = os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')])
-    proc = subprocess.Popen([sys.executable, '-m', 'slq_mpc.cli', 'planner', '--ros-args',
-                             '-p', 'use_sim_time:=true'], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen([sys.executable, '-m', 'slq_mpc.cli', 'planner', '--ros-args',
+                             '-p', 'use_sim_time:=true'], env=env, text=True, **popen)
+
+
+def _drive_with_planner_process(proc, ctrl, robot, sp, plans: int) -> None:
+    """Send a goal once the planner process listens; run until ``plans`` plans arrived and
+    the controller commands."""
+    deadline = time.monotonic() + 40.0
+    while robot.goal_pub.get_subscription_count() == 0:
+        assert time.monotonic() < deadline and proc.poll() is None
+        _run(sp, robot, 0.05)
+    _start_goal(sp, robot, run_s=0.5)
+    while not (ctrl.plan_seq > plans and ctrl.last_command.ok):
+        assert time.monotonic() < deadline, 'no plans from the planner process'
+        _run(sp, robot, 0.05)
+
+
+def test_reliability_planner_killed_controller_stops():
+    proc = _planner_process(88, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         with closed_loop(88, planner=False) as (ctrl, _, robot, sp):
-            deadline = time.monotonic() + 40.0
-            while robot.goal_pub.get_subscription_count() == 0:
-                assert time.monotonic() < deadline and proc.poll() is None
-                _run(sp, robot, 0.05)
-            _start_goal(sp, robot, run_s=0.5)
-            while not (ctrl.plan_seq > 3 and ctrl.last_command.ok):
-                assert time.monotonic() < deadline, 'no plans from the planner process'
-                _run(sp, robot, 0.05)
+            _drive_with_planner_process(proc, ctrl, robot, sp, 3)
             proc.send_signal(signal.SIGKILL)
             proc.wait(timeout=10)
             t_kill = robot.t
@@ -331,22 +341,10 @@ def test_reliability_planner_killed_controller_stops():
 def test_reliability_planner_sigint_while_replanning_exits_cleanly():
     """Ctrl-C while the worker thread solves and publishes back to back: exit code 0 and
     no traceback (the worker used to die on 'publisher's context is invalid')."""
-    env = apply_ros_env_defaults(dict(os.environ))
-    env['ROS_DOMAIN_ID'] = '87'
-    env['PYTHONPATH'] = os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')])
-    proc = subprocess.Popen([sys.executable, '-m', 'slq_mpc.cli', 'planner', '--ros-args',
-                             '-p', 'use_sim_time:=true'], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    proc = _planner_process(87, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
         with closed_loop(87, planner=False) as (ctrl, _, robot, sp):
-            deadline = time.monotonic() + 40.0
-            while robot.goal_pub.get_subscription_count() == 0:
-                assert time.monotonic() < deadline and proc.poll() is None
-                _run(sp, robot, 0.05)
-            _start_goal(sp, robot, run_s=0.5)
-            while ctrl.plan_seq < 10:
-                assert time.monotonic() < deadline, 'no plans from the planner process'
-                _run(sp, robot, 0.05)
+            _drive_with_planner_process(proc, ctrl, robot, sp, 10)
             proc.send_signal(signal.SIGINT)
             out, _ = proc.communicate(timeout=20)
     finally:
