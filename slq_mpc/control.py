@@ -264,8 +264,8 @@ class BaseEstimator:
         g = np.stack([pp, pk, pb]) / S                    # (3 states, 3 axes) gains
         self._nu_prev = nu
         if t - self._t_jump < s.slip_hold_s:
-            # a pose soon after a rejected one may be a jump's decaying tail: it corrects
-            # the position but does not teach slip (k) or CoR offset (c)
+            # soon after a rejected jump, a pose may be the jump's decaying tail: it
+            # corrects the position but does not teach slip (k) or CoR offset (c)
             g[1:] = 0.0
         self.pose = self.pose + g[0] * nu
         self.scale = self.scale + g[1] * nu

@@ -269,6 +269,7 @@ def _sum_windows(ctrl: list) -> int | None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the soak from the command line; prints and optionally writes the JSON summary."""
+    from slq_mpc.ros.params import EXECUTORS
     p = argparse.ArgumentParser(prog='slq-mpc soak', description=__doc__.splitlines()[0])
     p.add_argument('--sim-minutes', type=float, default=30.0)
     p.add_argument('--rtf', type=float, default=5.0, help='simulator real_time_factor')
@@ -287,8 +288,8 @@ def main(argv: list[str] | None = None) -> int:
                    'checks only)')
     p.add_argument('--odom-rate-hz', type=float, default=20.0,
                    help='simulator fiducial pose rate [Hz]')
-    p.add_argument('--controller-executor', choices=('single', 'events'), default='events')
-    p.add_argument('--simulator-executor', choices=('single', 'events'), default='events')
+    p.add_argument('--controller-executor', choices=EXECUTORS, default='events')
+    p.add_argument('--simulator-executor', choices=EXECUTORS, default='events')
     p.add_argument('--max-catch-up-s', type=float, default=0.25,
                    help='[s] wall: how far behind schedule the simulator still catches up '
                    '(throughput; the command gaps this causes are counted)')

@@ -41,7 +41,7 @@ from slq_mpc.control import (ClockWatch, Controller, ControllerSettings, Estimat
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.ros import conversions as cv
-from slq_mpc.ros.params import (ParamSpec, declare_all, executor_for, help_text, ros_args,
+from slq_mpc.ros.params import (EXECUTORS, ParamSpec, declare_all, help_text, ros_args,
                                 run_node, store_params, validator)
 
 NODE_NAME = 'controller'
@@ -99,7 +99,7 @@ SPECS = (
               'estimator: rejections longer than this -> the offset is absorbed [s]',
               0.0, 60.0),
     ParamSpec('slip_hold_s', _EST.slip_hold_s,
-              'estimator: poses this soon after a rejected one do not teach slip [s]',
+              'estimator: poses this soon after a rejected jump do not teach slip [s]',
               0.0, 60.0),
     ParamSpec('accepted_frames', ['world', 'odom', 'map'], 'odometry header frames accepted '
               '(others are dropped with a logged reason)', read_only=True),
@@ -121,7 +121,7 @@ SPECS = (
               0.0, 60.0),
     ParamSpec('executor', 'events', 'executor used by main(): events (EventsExecutor) or '
               'single (SingleThreadedExecutor)', read_only=True,
-              choices=('events', 'single')),
+              choices=EXECUTORS),
 )
 
 PLAN_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -387,11 +387,7 @@ def main(argv: list[str] | None = None) -> int:
     apply_ros_env_defaults()
     args, params_file = ros_args(argv, 'controller', 'slq_mpc_controller')
     rclpy.init(args=args)
-
-    def executor(node):
-        return executor_for(node.get_parameter('executor').value, node.get_logger())
-
-    return run_node(ControllerNode, params_file, executor)
+    return run_node(ControllerNode, params_file)
 
 
 if __name__ == '__main__':

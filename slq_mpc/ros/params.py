@@ -141,6 +141,9 @@ def help_text(prog: str, summary: str, specs: Sequence[ParamSpec]) -> str:
     return '\n'.join(lines)
 
 
+EXECUTORS = ('events', 'single')   #: values of the nodes' ``executor`` parameter
+
+
 def executor_for(kind: str, logger=None):
     """``'single'``: rclpy's SingleThreadedExecutor; ``'events'``: rclpy.experimental.
     EventsExecutor (less CPU per message and timer; ROS-time timers follow /clock, checked
@@ -154,8 +157,8 @@ def executor_for(kind: str, logger=None):
                 logger.warning('this rclpy has no EventsExecutor; using SingleThreadedExecutor')
             return SingleThreadedExecutor()
         return EventsExecutor()
-    if kind != 'single':
-        raise ValueError(f"executor must be 'single' or 'events', got {kind!r}")
+    if kind not in EXECUTORS:
+        raise ValueError(f'executor must be one of {EXECUTORS}, got {kind!r}')
     return SingleThreadedExecutor()
 
 
@@ -174,18 +177,24 @@ def run_node(make_node, params_file: str, make_executor=None,
     sets ``failed`` (it shut the context down itself), 2 for one of ``config_errors``
     (printed as ``prog: message``, no traceback).
 
-    ``make_executor(node)`` picks the executor (default SingleThreadedExecutor). Spins in
+    ``make_executor(node)`` picks the executor (default: :func:`executor_for` the node's
+    ``executor`` parameter; SingleThreadedExecutor for a node without one). Spins in
     0.1 s slices: EventsExecutor.spin() does not return after a signal-triggered shutdown
     (rclpy 7.1.x, seen here), spin_once does. An exception raised because a signal shut the
     context down during start-up is a clean exit, not an error.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     node = None
     try:
         node = make_node()
         node.get_logger().info(f'parameters from {params_file}')
-        executor = make_executor(node) if make_executor else SingleThreadedExecutor()
+        if make_executor is not None:
+            executor = make_executor(node)
+        else:
+            kind = (node.get_parameter('executor').value if node.has_parameter('executor')
+                    else 'single')
+            executor = executor_for(kind, node.get_logger())
         executor.add_node(node)
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)

@@ -46,7 +46,7 @@ from slq_mpc.models.if1 import If1Params
 from slq_mpc.planning import Planner, PlannerSettings
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.controller_node import GATE_SPECS, gate_settings
-from slq_mpc.ros.params import (ParamSpec, declare_all, executor_for, help_text, ros_args,
+from slq_mpc.ros.params import (EXECUTORS, ParamSpec, declare_all, help_text, ros_args,
                                 run_node, store_params, validator)
 
 NODE_NAME = 'planner'
@@ -112,7 +112,7 @@ def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
         ParamSpec('diagnostics_rate_hz', 2.0, 'rate of /diagnostics [Hz]', 0.1, 100.0),
         ParamSpec('executor', 'events', 'executor used by main(): events (EventsExecutor) or '
                   'single (SingleThreadedExecutor)', read_only=True,
-                  choices=('events', 'single')),
+                  choices=EXECUTORS),
     ) + GATE_SPECS
 
 
@@ -447,11 +447,7 @@ def main(argv: list[str] | None = None) -> int:
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     args, params_file = ros_args(argv, 'planner', 'slq_mpc_planner')
     rclpy.init(args=args)
-
-    def executor(node):
-        return executor_for(node.get_parameter('executor').value, node.get_logger())
-
-    return run_node(PlannerNode, params_file, executor)
+    return run_node(PlannerNode, params_file)
 
 
 if __name__ == '__main__':

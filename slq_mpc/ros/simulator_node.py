@@ -44,7 +44,7 @@ from std_msgs.msg import Float64MultiArray
 from slq_mpc.core.errors import SimConfigError
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.models.if1 import If1Params
-from slq_mpc.ros.params import executor_for, ros_args, run_node
+from slq_mpc.ros.params import EXECUTORS, ros_args, run_node
 from slq_mpc.sim.world import SimConfig, Simulation
 
 WORLD_FRAME = 'world'
@@ -77,12 +77,12 @@ class SimulatorNode(Node):
                 description=f'simulator setting {name} (see docs/simulator.md)',
                 read_only=True))
         flat = {n: self.get_parameter(n).value for n in defaults}
-        self.executor_kind = self.declare_parameter('executor', 'events', ParameterDescriptor(
-            description='single (SingleThreadedExecutor) | events (rclpy.experimental.'
-            'EventsExecutor: less CPU per command message)', read_only=True)).value
-        if self.executor_kind not in ('single', 'events'):
-            raise SimConfigError(f"executor must be 'single' or 'events', got "
-                                 f'{self.executor_kind!r}')
+        kind = self.declare_parameter('executor', 'events', ParameterDescriptor(
+            description='events (rclpy.experimental.EventsExecutor: less CPU per command '
+            'message) | single (SingleThreadedExecutor); used by main()',
+            read_only=True)).value
+        if kind not in EXECUTORS:
+            raise SimConfigError(f'executor must be one of {EXECUTORS}, got {kind!r}')
         self.cfg = SimConfig.from_flat(flat)
         self.model = params or If1Params.from_config()
         self.sim = Simulation(self.model, self.cfg)
@@ -272,12 +272,7 @@ def main(argv: list[str] | None = None) -> int:
             node.destroy_node()
             raise
         return node
-
-    def executor(node: SimulatorNode):
-        return executor_for(node.executor_kind, node.get_logger())
-
-    return run_node(make_node, params_file, executor, config_errors=(SimConfigError,),
-                    prog='simulator')
+    return run_node(make_node, params_file, config_errors=(SimConfigError,), prog='simulator')
 
 
 if __name__ == '__main__':
