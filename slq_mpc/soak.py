@@ -17,7 +17,9 @@ samples every ``--sample-s`` of wall time:
 
 Memory growth is measured after the warm-up: ``(mean of the last 10 % of samples) /
 (mean of the first 10 %) - 1`` per process. The summary (JSON) also has the achieved real
-time factor, node deaths and the number of goals reached. Exit code 0 when every node
+time factor (simulated time over the wall time between the first and the last ground-truth
+message; the node start-up before that is ``startup_s``), node deaths and the number of goals
+reached. Exit code 0 when every node
 survived and each growth is below ``--max-growth`` (0.10).
 """
 from __future__ import annotations
@@ -124,13 +126,14 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
     # no use_sim_time: the monitor takes sim time from the ground-truth stamps (one /clock
     # subscriber fewer at 5x real time)
     node = rclpy.create_node('soak_monitor', context=ctx)
-    st = {'clock': None, 'truth': None, 'ctrl': [], 'plan': {}, 'plan_solve_ms': [],
-          'sim': {}}
+    st = {'clock': None, 'clock_wall': None, 'truth': None, 'ctrl': [], 'plan': {},
+          'plan_solve_ms': [], 'sim': {}}
     rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
     def on_truth(m):
         # sim time from the ground-truth stamps: the monitor does not subscribe to /clock
         st['clock'] = cv.time_to_sec(m.header.stamp)
+        st['clock_wall'] = time.monotonic()
         p = m.pose.pose
         st['truth'] = (p.position.x, p.position.y,
                        2.0 * math.atan2(p.orientation.z, p.orientation.w))
@@ -158,10 +161,10 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
     goals_sent = goals_reached = 0
     goal = None
     reached_this = False
-    t_end = 60.0 * sim_minutes
+    t_end = None
     wall0 = time.monotonic()
     next_sample = wall0
-    t_sim0 = None
+    t_sim0 = wall_sim0 = None
     next_goal_t = 5.0
     try:
         while True:
@@ -178,7 +181,8 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
                     raise RuntimeError('no /clock from the simulator within 120 s')
                 continue
             if t_sim0 is None:
-                t_sim0, wall_sim0 = t, time.monotonic()
+                t_sim0, wall_sim0 = t, st['clock_wall']
+                t_end = t_sim0 + 60.0 * sim_minutes
             if t >= next_goal_t and goal_pub.get_subscription_count() > 0:
                 goal = GOALS[goals_sent % len(GOALS)]
                 goal_pub.publish(cv.goal_pose_to_msg(t, 'world', *goal))
@@ -214,17 +218,22 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
         rclpy.try_shutdown(context=ctx)
         codes = _stop(procs)
     t_last = st['clock'] or 0.0
+    # the real-time factor over the simulated span: sim time and wall time between the first
+    # and the last ground-truth message (node start-up before the first one is reported apart)
+    span_wall = (st['clock_wall'] - wall_sim0) if t_sim0 is not None else 0.0
     ctrl = st['ctrl']
     plan = st['plan']
     summary = {
         'sim_minutes': (t_last - (t_sim0 or 0.0)) / 60.0,
         'wall_minutes': wall / 60.0,
+        'startup_s': (wall_sim0 - wall0) if t_sim0 is not None else None,
         'real_time_factor_requested': rtf,
         'planner_replan_rate_hz_wall': planner_rate_hz,
         'physics_rate_hz': physics_rate_hz, 'joint_state_rate_hz': joint_state_rate_hz,
         'controller_executor': controller_executor,
         'simulator_executor': simulator_executor, 'max_catch_up_s': max_catch_up_s,
-        'real_time_factor_achieved': (t_last - (t_sim0 or 0.0)) / max(1e-9, wall),
+        'real_time_factor_achieved': (t_last - (t_sim0 or 0.0)) / max(1e-9, span_wall),
+        'real_time_factor_incl_startup': (t_last - (t_sim0 or 0.0)) / max(1e-9, wall),
         'deaths': deaths, 'exit_codes': codes,
         'rss_mib_first_last': {n: [rss[n][0] / 1024, rss[n][-1] / 1024] if rss[n] else None
                                for n in NODES},
