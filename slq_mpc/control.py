@@ -394,6 +394,11 @@ class Controller:
     def plan(self) -> Policy | None:
         return self._plan
 
+    @property
+    def last_base_velocity(self) -> np.ndarray:
+        """(3,) base velocity of the last command (world frame) [m/s, m/s, rad/s]."""
+        return self._u_last[:N_BASE].copy()
+
     def on_base_pose(self, t: float, x: float, y: float, yaw: float) -> bool:
         """A base pose measurement (world frame); False if rejected (non-finite)."""
         ok = self.estimator.correct(t, x, y, yaw)

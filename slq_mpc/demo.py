@@ -31,7 +31,7 @@ from slq_mpc.experiments import EXPERIMENTS, Experiment, experiment, settled, su
 RECORD_TOPICS = ('/odom', '/joint_states', '/goal_pose', '/goal_path', '/slq_mpc/plan',
                  '/slq_mpc/planned_path', '/diagnostics', '/track_controller/commands',
                  '/arm_controller/commands', '/sim/ground_truth/odom',
-                 '/sim/ground_truth/ee_point')
+                 '/sim/ground_truth/ee_point', '/slq_mpc/base_estimate')
 # plans are ~130 kB at up to 100 Hz: keep 2 consecutive of every 50 (warm-start pairs for
 # the regression, see slq_mpc/bags/regress.py)
 RECORD_EVERY = ('/slq_mpc/plan:50:2',)

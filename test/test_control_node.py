@@ -1,6 +1,6 @@
 """Controller node over real rclpy/DDS, driven by /clock (use_sim_time) for exact times.
 
-Domains 10-13.
+Domains 10-14.
 """
 from __future__ import annotations
 
@@ -58,8 +58,9 @@ class Harness(Node):
         self.plan_pub = self.create_publisher(Float64MultiArray, '/slq_mpc/plan', PLAN_QOS)
         self.odom_pub = self.create_publisher(Odometry, '/odom', 10)
         self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
-        self.tracks, self.arm = [], []
+        self.tracks, self.arm, self.estimates = [], [], []
         q1 = QoSProfile(depth=10)
+        self.create_subscription(Odometry, '/slq_mpc/base_estimate', self.estimates.append, q1)
         self.create_subscription(Float64MultiArray, '/track_controller/commands',
                                  lambda m: self.tracks.append(np.array(m.data)), q1)
         self.create_subscription(Float64MultiArray, '/arm_controller/commands',
@@ -223,6 +224,50 @@ def test_control_node_missing_state_gives_zero(params_file_args):
             _tick(sp, h, ctrl, T0 + 0.95)
             assert not ctrl.last_command.ok
             np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def test_control_node_publishes_estimate_while_fresh(params_file_args):
+    """The filtered pose goes out on /slq_mpc/base_estimate (the planner's input) with the
+    node-clock stamp, variances and body twist; none once the last pose is stale."""
+    plan = synthetic_plan()
+    with ros_context(14, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx, estimate_rate_hz=250.0)
+        try:
+            _tick(sp, h, ctrl, T0 + 0.1)
+            assert not h.estimates, 'an estimate before any base pose'
+            h.plan_pub.publish(cv.plan_to_msg(plan, seq=1))
+            assert sp.until(lambda: ctrl.plan_seq == 1, 5.0)
+            _send_state(sp, h, ctrl, T0 + 0.1, (0.4, -0.2, 0.3), np.zeros(6))
+            _tick(sp, h, ctrl, T0 + 0.2)
+            _tick(sp, h, ctrl, T0 + 0.25)
+            assert sp.until(lambda: any(abs(cv.time_to_sec(m.header.stamp) - (T0 + 0.25))
+                                        < 1e-9 for m in h.estimates), 5.0)
+            m = [m for m in h.estimates
+                 if abs(cv.time_to_sec(m.header.stamp) - (T0 + 0.25)) < 1e-9][0]
+            est = ctrl.controller.estimator
+            pose = cv.odometry_from_msg(m)
+            assert pose.frame_id == 'world'
+            np.testing.assert_allclose([pose.x, pose.y, pose.yaw], est.pose, atol=1e-12)
+            assert abs(pose.x - 0.4) > 1e-4, 'not dead-reckoned between poses'
+            cov = np.array(m.pose.covariance).reshape(6, 6)
+            np.testing.assert_allclose(np.diag(cov)[[0, 1, 5]], est.var, rtol=1e-12)
+            assert np.all(est.var > 0)
+            # body twist = the world-frame command rotated by -yaw
+            u = ctrl.controller.last_base_velocity
+            c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+            np.testing.assert_allclose(
+                [m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z],
+                [c * u[0] + s * u[1], -s * u[0] + c * u[1], u[2]], atol=1e-12)
+            # the pose goes stale (0.6 s > state_timeout_s 0.5 s): no estimate is published
+            n = len(h.estimates)
+            _tick(sp, h, ctrl, T0 + 0.7)
+            _tick(sp, h, ctrl, T0 + 0.71)
+            sp.for_(0.2)
+            assert len(h.estimates) == n, 'a stale estimate was published'
         finally:
             sp.shutdown()
             ctrl.destroy_node()

@@ -11,6 +11,11 @@ Publishers (depth 1, reliable):
   in ``track_order`` (default [left, right])
   ``arm_command_topic`` (/arm_controller/commands, Float64MultiArray): joint speeds [rad/s]
   in ``arm_command_joints`` order
+  ``estimate_topic`` (/slq_mpc/base_estimate, nav_msgs/Odometry, depth 10, reliable): the
+  filtered base pose (world frame, continuous yaw wrapped into the quaternion), its
+  covariance (x, y, yaw) and the commanded body twist, at ``estimate_rate_hz``; published
+  only while the last accepted pose is younger than ``state_timeout_s``. The planner plans
+  from it (measurements -> estimate -> planner -> plan -> controller).
 
 The control law, estimator and safety rules are in :mod:`slq_mpc.control`.
 Measurements are time-stamped with the node clock at receipt (``use_sim_time``
@@ -117,6 +122,10 @@ SPECS = (
               read_only=True),
     ParamSpec('arm_command_topic', '/arm_controller/commands', 'arm command output',
               read_only=True),
+    ParamSpec('estimate_topic', '/slq_mpc/base_estimate', 'filtered base pose output '
+              '(nav_msgs/Odometry)', read_only=True),
+    ParamSpec('estimate_rate_hz', 50.0, 'base estimate publication rate [Hz] (a divisor of '
+              'control_rate_hz is exact; 0 = off)', 0.0, 2000.0),
     ParamSpec('log_throttle_s', 1.0, 'minimum period of repeated zero-command logs [s]',
               0.0, 60.0),
     ParamSpec('executor', 'events', 'executor used by main(): events (EventsExecutor) or '
@@ -222,6 +231,8 @@ class ControllerNode(Node):
                                  qos_profile_sensor_data)
         self._timer = self.create_timer(1.0 / v['control_rate_hz'], self._on_timer)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.estimate_pub = self.create_publisher(Odometry, v['estimate_topic'], 10)
+        self._odom_frame = 'world'
         self._periods = deque(maxlen=2500)   # wall-clock control periods [s], last ~10 s
         self._t_wall_last = None
         self._ticks = 0
@@ -310,7 +321,8 @@ class ControllerNode(Node):
             return
         if self._odom_gate.note:
             self.get_logger().warning(f'odometry: {self._odom_gate.note}')
-        self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw)
+        if self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw):
+            self._odom_frame = pose.frame_id
 
     def _on_joints(self, msg: JointState) -> None:
         try:
@@ -351,6 +363,21 @@ class ControllerNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(msg)
 
+    def _publish_estimate(self, t: float) -> None:
+        est, s = self.controller.estimator, self.controller.settings
+        if est.pose is None or not t - est.t_meas <= s.state_timeout_s:
+            return      # no (fresh) estimate: the planner sees the dropout
+        x, y, yaw = (float(a) for a in est.pose)
+        v = self.controller.last_base_velocity      # world [m/s, m/s, rad/s]
+        c, sn = math.cos(yaw), math.sin(yaw)
+        msg = cv.odometry_to_msg(cv.BasePose(t, self._odom_frame, x, y, yaw),
+                                 twist=(c * v[0] + sn * v[1], -sn * v[0] + c * v[1], v[2]))
+        var = est.var
+        cov = [0.0] * 36
+        cov[0], cov[7], cov[35] = (float(a) for a in var)
+        msg.pose.covariance = cov
+        self.estimate_pub.publish(msg)
+
     def _on_timer(self) -> None:
         w = time.perf_counter()
         if self._t_wall_last is not None:
@@ -359,8 +386,12 @@ class ControllerNode(Node):
         self._ticks += 1
         t = self._clock_now()
         cmd = self.controller.step(t)
-        if self._ticks % max(1, int(self._v['control_rate_hz'])) == 0:
+        rate = self._v['control_rate_hz']
+        if self._ticks % max(1, int(rate)) == 0:
             self._publish_diagnostics(cmd)
+        est_rate = self._v['estimate_rate_hz']
+        if est_rate > 0.0 and self._ticks % max(1, round(rate / est_rate)) == 0:
+            self._publish_estimate(t)
         self.last_command = cmd
         self._track_msg.data[0] = float(cmd.tracks[self._track_perm[0]])
         self._track_msg.data[1] = float(cmd.tracks[self._track_perm[1]])
