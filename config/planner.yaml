@@ -19,7 +19,7 @@ planner:
     accepted_frames: [world, odom, map]   # goals / odometry in other frames are rejected
     plan_frame: world
     joint_names: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]
-    odom_topic: /odom
+    odom_topic: /slq_mpc/base_estimate   # the controller's filtered pose (raw: /odom)
     joint_states_topic: /joint_states
     goal_pose_topic: /goal_pose
     goal_path_topic: /goal_path

@@ -37,7 +37,7 @@ RECORD_TOPICS = ('/odom', '/joint_states', '/goal_pose', '/goal_path', '/slq_mpc
 RECORD_EVERY = ('/slq_mpc/plan:50:2',)
 # small reference bags (bags/A, bags/B, bags/C): inputs, goals and sampled plan pairs
 REFERENCE_TOPICS = ('/odom', '/joint_states', '/goal_pose', '/goal_path', '/slq_mpc/plan',
-                    '/diagnostics')
+                    '/diagnostics', '/slq_mpc/base_estimate')
 REFERENCE_EVERY = ('/slq_mpc/plan:100:2', '/joint_states:10')
 REFERENCE_DURATION_S = 8.0
 TARGET_POSITION_M = 0.01   # final base position error target (paper's robot: < 2 cm)

@@ -1,4 +1,4 @@
-"""Planner node over real rclpy/DDS: odometry + joint states + goal -> a valid plan.
+"""Planner node over real rclpy/DDS: base pose + joint states + goal -> a valid plan.
 
 Domains 16-17.
 """
@@ -29,7 +29,7 @@ Q0 = np.array([0.0, 0.3, -0.3, 0.0, 0.8, 0.0])
 class Harness(Node):
     def __init__(self, ctx):
         super().__init__('planner_test_harness', context=ctx)
-        self.odom_pub = self.create_publisher(Odometry, '/odom', 10)
+        self.odom_pub = self.create_publisher(Odometry, '/slq_mpc/base_estimate', 10)
         self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
         self.goal_pub = self.create_publisher(PoseStamped, '/goal_pose', GOAL_QOS)
         self.path_goal_pub = self.create_publisher(Path, '/goal_path', GOAL_QOS)

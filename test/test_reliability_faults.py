@@ -9,6 +9,7 @@ injected. Logs are read from /rosout. Domains 85-90.
 from __future__ import annotations
 
 import contextlib
+import copy
 import math
 import os
 import signal
@@ -65,6 +66,8 @@ class Robot(Node):
         super().__init__('reliability_robot', context=ctx)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.odom_pub = self.create_publisher(Odometry, '/odom', 10)
+        # the planner's input (the controller's estimate): faults are injected here too
+        self.est_pub = self.create_publisher(Odometry, '/slq_mpc/base_estimate', 10)
         self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
         self.goal_pub = self.create_publisher(PoseStamped, '/goal_pose', GOAL_QOS)
         self.plan_pub = self.create_publisher(Float64MultiArray, '/slq_mpc/plan', PLAN_QOS)
@@ -113,6 +116,13 @@ class Robot(Node):
             self.odom_pub.publish(odom_msg or self.pose_msg())
             if odom_msg is None:
                 self.last_odom_stamp = self.t
+            else:
+                # between two estimates (stamped on the controller's ticks), so that a fault
+                # with the current stamp is judged on its content, not as a duplicate stamp
+                m = copy.deepcopy(odom_msg)
+                if abs(cv.time_to_sec(m.header.stamp) - (self.t - 0.5 * DT)) < 0.6 * DT:
+                    m.header.stamp = cv.sec_to_time(self.t + 0.5 * DT)
+                self.est_pub.publish(m)
         self.js_pub.publish(cv.joint_state_to_msg(self.t, JOINTS, self.x[3:]))
 
     def text(self, node: str, level: int = 30) -> str:
@@ -126,11 +136,12 @@ def _run(sp, robot, duration_s, **kw):
 
 
 def _inject_odom(sp, robot, msg, settle_s=0.3):
-    """Publish one faulty odometry message (instead of the next good one), then run."""
+    """Publish one faulty odometry message (instead of the next good one) on /odom and on
+    the planner's input, then run."""
     while (robot.k + 1) % ODOM_EVERY:
         robot.step()
         sp.for_(WALL_PER_STEP_S, step_s=0.0005)
-    robot.step(odom_msg=msg)
+    robot.step(odom_msg=msg() if callable(msg) else msg)
     _run(sp, robot, settle_s)
 
 
@@ -145,7 +156,8 @@ def closed_loop(domain, planner=True, **ctrl_params):
         nodes = [n for n in (ctrl, plan, robot) if n is not None]
         sp = Spinner(ctx, *nodes)
         try:
-            assert sp.until(lambda: robot.odom_pub.get_subscription_count() >= len(nodes) - 1
+            assert sp.until(lambda: robot.odom_pub.get_subscription_count() >= 1
+                            and (plan is None or ctrl.estimate_pub.get_subscription_count() > 0)
                             and robot.clock_pub.get_subscription_count() >= len(nodes) - 1
                             and ctrl.track_pub.get_subscription_count() > 0
                             and (plan is None or robot.goal_pub.get_subscription_count() > 0),
@@ -199,7 +211,7 @@ def test_reliability_bad_odometry_and_goals_are_rejected():
         faults.append(lambda: robot.pose_msg(stamp=robot.t + 5.0))
         n_plans = len(robot.plans)
         for f in faults:
-            _inject_odom(sp, robot, f() if callable(f) else f, settle_s=0.15)
+            _inject_odom(sp, robot, f, settle_s=0.15)
         _run(sp, robot, 0.5)
         assert len(robot.plans) > n_plans + 5, 'planning stopped'
         # the nodes kept running and never planned from (or steered toward) a faulty pose

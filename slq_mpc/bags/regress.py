@@ -4,9 +4,11 @@ For every recorded plan (``/slq_mpc/plan``, decoded with
 :func:`slq_mpc.ros.conversions.plan_from_msg`) the ROS-free :class:`slq_mpc.planning.Planner`
 is given the inputs the planner node had when that solve started and re-plans:
 
-1. events are applied in log-time order: ``/odom`` + ``/joint_states`` -> ``set_state``
-   (state (9,) = x, y, yaw from odometry, arm joints by name), ``/goal_pose`` ->
-   ``set_goal_pose``, ``/goal_path`` -> ``set_goal_path``;
+1. events are applied in log-time order: the base pose the planner read
+   (``/slq_mpc/base_estimate``, the controller's estimate, when the bag has it; else
+   ``/odom``, bags recorded before the planner planned from the estimate) and
+   ``/joint_states`` -> ``set_state`` (state (9,) = x, y, yaw from that pose, arm joints by
+   name), ``/goal_pose`` -> ``set_goal_pose``, ``/goal_path`` -> ``set_goal_path``;
 2. the cut time of plan k is its ``plan_start`` when the bag's log times are on the planner's
    clock (a :class:`~slq_mpc.bags.record.BagRecorder` on the planner node or a sim-time
    recorder: ``|log_time - plan_start| < 5 s``), else the plan message's log time; a goal
@@ -42,7 +44,8 @@ from slq_mpc.bags.bagfile import BagReader
 from slq_mpc.core.errors import BagError
 
 PLAN_TOPIC = '/slq_mpc/plan'
-INPUT_TOPICS = ('/odom', '/joint_states', '/goal_pose', '/goal_path')
+POSE_TOPICS = ('/slq_mpc/base_estimate', '/odom')   # first one in the bag is the state
+INPUT_TOPICS = ('/joint_states', '/goal_pose', '/goal_path')
 SAME_CLOCK_S = 5.0  # log time within this of plan_start -> log times are the planner clock
 GOAL_TOPICS = ('/goal_pose', '/goal_path')
 GOAL_STAMP_WINDOW_S = 1.0  # a goal's stamp this close before its log time is its send time
@@ -214,7 +217,8 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = 
         if plan_topic not in reader.topics:
             raise BagError(f'bag {bag}: no plan topic {plan_topic}; it has '
                            f'{sorted(reader.topics)}')
-        topics = [t for t in INPUT_TOPICS if t in reader.topics] + [plan_topic]
+        pose_topic = next((t for t in POSE_TOPICS if t in reader.topics), POSE_TOPICS[-1])
+        topics = [t for t in (pose_topic,) + INPUT_TOPICS if t in reader.topics] + [plan_topic]
         events = list(reader.decoded(topics))
     plans = []
     for bm, msg in events:
@@ -240,7 +244,7 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = 
             k_in += 1
             t_msg = bm.log_time * 1e-9 if same_clock else None
             try:
-                if bm.topic == '/odom':
+                if bm.topic == pose_topic:
                     odom = (odometry_from_msg(msg), t_msg)
                 elif bm.topic == '/joint_states':
                     joints = joint_positions_from_msg(msg, names)
@@ -254,7 +258,7 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = 
                                           else time_to_sec(msg.header.stamp), g.waypoints)
             except ValueError as exc:
                 raise BagError(f'bag {bag}: {bm.topic} at {bm.log_time} ns: {exc}') from None
-            if bm.topic in ('/odom', '/joint_states') and odom is not None \
+            if bm.topic in (pose_topic, '/joint_states') and odom is not None \
                     and joints is not None:
                 pose, t_o = odom
                 t_state = t_o if t_o is not None else pose.t

@@ -1,10 +1,13 @@
-"""Outer-loop planner node: odometry + joint states + goal -> Constrained SLQ plans.
+"""Outer-loop planner node: base estimate + joint states + goal -> Constrained SLQ plans.
 
 Node ``planner``; parameters in ``config/planner.yaml`` (see ``SPECS``); the
 planning logic is :class:`slq_mpc.planning.Planner`.
 
 Subscriptions:
-  ``odom_topic`` (/odom, nav_msgs/Odometry, sensor-data QoS): base pose, world frame
+  ``odom_topic`` (/slq_mpc/base_estimate, nav_msgs/Odometry, sensor-data QoS): base pose,
+  world frame; by default the controller's filtered estimate (measurements -> estimate ->
+  planner), so that the plan starts where the controller believes the robot is and the
+  end-effector hold point is not set from one noisy fiducial pose; ``/odom`` works too
   ``joint_states_topic`` (/joint_states, sensor_msgs/JointState, sensor-data QoS),
   mapped by ``joint_names``
   ``goal_pose_topic`` (/goal_pose, geometry_msgs/PoseStamped, volatile reliable)
@@ -101,7 +104,8 @@ def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
         ParamSpec('plan_frame', 'world', 'frame id of the planned path', read_only=True),
         ParamSpec('joint_names', DEFAULT_JOINTS, 'names of arm joints 1-6 in /joint_states',
                   length=6, read_only=True),
-        ParamSpec('odom_topic', '/odom', 'odometry input', read_only=True),
+        ParamSpec('odom_topic', '/slq_mpc/base_estimate', 'base pose input (nav_msgs/Odometry; '
+                  "the controller's estimate by default)", read_only=True),
         ParamSpec('joint_states_topic', '/joint_states', 'joint state input', read_only=True),
         ParamSpec('goal_pose_topic', '/goal_pose', 'goal pose input', read_only=True),
         ParamSpec('goal_path_topic', '/goal_path', 'goal path input', read_only=True),
