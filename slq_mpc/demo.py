@@ -242,9 +242,11 @@ def _wait_ready(node, ex, kids: Children, log: RunLog, timeout_s: float,
         goal_subs = node.count_subscribers('/goal_pose') >= 2 and \
             node.count_subscribers('/goal_path') >= 2   # planner + recorder
         cmds = node.count_publishers('/track_controller/commands') >= 1
-        # the recorder (and the controller) listen to the plans before the first one
+        # the recorder (and the controller) listen to the plans before the first one; the
+        # controller and the recorder to /odom, the planner and the recorder to the estimate
         rec = node.count_subscribers('/slq_mpc/plan') >= 2 and \
-            node.count_subscribers('/odom') >= 3
+            node.count_subscribers('/odom') >= 2 and \
+            node.count_subscribers('/slq_mpc/base_estimate') >= 2
         state = bool(log.planner_status) and 'no state' not in log.planner_status
         if clock_ok and goal_subs and cmds and rec and state:
             t_settle = time.monotonic() + settle_s   # recorder graph poll, start-up load
