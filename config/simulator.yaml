@@ -14,6 +14,7 @@ simulator:
     max_catch_up_s: 0.004        # wall lag still caught up by stepping without sleep; beyond
                                  # it sim time slows (no command-free burst of steps) [s]
     command_timeout_s: 0.5       # stale commands -> zero [s]
+    command_rate_hz: 250.0       # the controller's rate: gaps > 2 periods are counted [Hz]
     initial_state: [0.0, 0.0, 0.0, 0.0, 0.3, -0.3, 0.0, 0.8, 0.0]   # x_c, y_c, theta, q1..q6
     odom_rate_hz: 20.0           # fiducial pose estimate (RCARS-like) [Hz]
     joint_state_rate_hz: 250.0   # arm encoders [Hz]

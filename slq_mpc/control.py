@@ -96,7 +96,7 @@ class EstimatorSettings:
     cor_process_noise: float = 1e-5
     yaw_bias_process_noise: float = 0.0
     command_lag_s: float = 0.05
-    gate_sigma: float = 2.5
+    gate_sigma: float = 3.5
     huber_sigma: float = 1.0
     max_reject_s: float = 3.0
     slip_hold_s: float = 1.0

@@ -102,6 +102,8 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
     from slq_mpc.ros.planner_node import GOAL_QOS
     from geometry_msgs.msg import PoseStamped
 
+    from slq_mpc.config import node_params
+    control_hz = float(node_params('controller', 'controller')['control_rate_hz'])
     out = Path(out or tempfile.mkdtemp(prefix='slq_soak_'))
     out.mkdir(parents=True, exist_ok=True)
     env = apply_ros_env_defaults(dict(os.environ))
@@ -112,7 +114,8 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
                 '-p', f'ground_truth_rate_hz:={float(ground_truth_rate_hz)!r}',
                 '-p', f'odom_rate_hz:={float(odom_rate_hz)!r}',
                 '-p', f'physics_rate_hz:={float(physics_rate_hz)!r}',
-                '-p', f'clock_rate_hz:={float(min(physics_rate_hz, 250.0))!r}',
+                '-p', f'clock_rate_hz:={float(min(physics_rate_hz, control_hz))!r}',
+                '-p', f'command_rate_hz:={control_hz!r}',
                 '-p', f'joint_state_rate_hz:={float(joint_state_rate_hz)!r}',
                 '-p', f'executor:={simulator_executor}',
                 '-p', f'max_catch_up_s:={float(max_catch_up_s)!r}']
@@ -244,12 +247,12 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
         'track_commands_received': int(st['sim'].get('track_commands', 0)),
         'command_gaps_over_2_periods_sim': int(st['sim'].get('command_gaps', 0)),
         'max_command_gap_sim_s': float(st['sim'].get('max_command_gap_s', 'nan')),
-        'track_commands_expected': int(250 * (t_last - (t_sim0 or 0.0))),
+        'track_commands_expected': int(control_hz * (t_last - (t_sim0 or 0.0))),
         'controller_period_p99_ms_median': float(np.median([c[1] for c in ctrl]))
         if ctrl else None,
         'controller_period_p99_ms_max': max((c[1] for c in ctrl), default=None),
         # windows of 2500 ticks: sum every window-th report to count each tick once
-        'controller_missed_deadlines_total': _sum_windows(ctrl),
+        'controller_missed_deadlines_total': _sum_windows(ctrl, control_hz),
         'planner_solves': int(plan.get('solves', 0)),
         'planner_overruns': int(plan.get('overruns', 0)),
         'planner_rejected_solves': int(plan.get('rejected_solves', 0)),
@@ -262,8 +265,9 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0
     return summary
 
 
-def _sum_windows(ctrl: list) -> int | None:
-    """Total missed deadlines from overlapping reports of the last-2500-ticks window."""
+def _sum_windows(ctrl: list, control_hz: float) -> int | None:
+    """Total missed deadlines from overlapping reports of the last-2500-ticks window (one
+    report per second of sim time = ``control_hz`` ticks)."""
     if not ctrl:
         return None
     total, ticks_since = 0, None
@@ -272,7 +276,7 @@ def _sum_windows(ctrl: list) -> int | None:
         if ticks_since is None or ticks_since >= window:
             total += missed
             ticks_since = 0
-        ticks_since += 250       # one report per second of sim time = 250 ticks
+        ticks_since += control_hz
     return int(total)
 
 
@@ -289,7 +293,8 @@ def main(argv: list[str] | None = None) -> int:
                    help='planner replan_rate_hz (a wall-clock cap: at --rtf 5, 20 Hz wall is '
                         '4 Hz of simulated time)')
     p.add_argument('--physics-rate-hz', type=float, default=500.0,
-                   help='simulator physics rate [Hz] (/clock at min(this, 250 Hz))')
+                   help='simulator physics rate [Hz] (/clock at min(this, the controller '
+                   'rate))')
     p.add_argument('--joint-state-rate-hz', type=float, default=125.0,
                    help='simulator joint-state rate [Hz] (must divide the physics rate)')
     p.add_argument('--ground-truth-rate-hz', type=float, default=10.0,

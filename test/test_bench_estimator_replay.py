@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slq_mpc.bench.estimator import main, replay
+from slq_mpc.bench.estimator import main, replay, resimulate
 from slq_mpc.control import EstimatorSettings
 from slq_mpc.models.if1 import If1Params
 from slq_mpc.sim.world import SimConfig, Simulation
@@ -57,3 +57,22 @@ def test_estimator_replay_scores_the_filter_against_ground_truth(drive):
 def test_estimator_replay_cli_rejects_a_bag_without_the_topics(capsys):
     assert main([str(Path(__file__).resolve().parents[1] / 'bags' / 'B')]) == 2
     assert 'not in bag' in capsys.readouterr().err
+
+
+def test_estimator_resimulate_redrives_commands_with_fresh_noise():
+    """--resimulate: the same commands through the simulation with a new seed give the
+    same motion (slip is deterministic here) under different pose noise; one seed twice
+    is the identical run."""
+    tracks = [(0.004 * k, (0.2, 0.2)) for k in range(1, 1250)]      # 5 s straight, 250 Hz
+    arm = [(0.004 * k, (0.0,) * 6) for k in range(1, 1250, 5)]
+    ev_a, tr_a = resimulate(tracks, arm, seed=11)
+    ev_b, tr_b = resimulate(tracks, arm, seed=11)
+    ev_c, tr_c = resimulate(tracks, arm, seed=12)
+    odom = [[v for _, k, v in ev if k == 'odom'] for ev in (ev_a, ev_b, ev_c)]
+    assert odom[0] == odom[1] and np.array_equal(tr_a, tr_b)
+    assert len(odom[0]) > 80 and odom[0] != odom[2]
+    # 0.2 m/s for ~5 s, minus the default 3 % longitudinal slip
+    assert 0.9 < tr_a[-1, 1] < 1.0 and abs(tr_a[-1, 1] - tr_c[-1, 1]) < 1e-3
+    assert sum(k == 'cmd' for _, k, _ in ev_a) == len(tracks)
+    r = replay(ev_c, tr_c, EstimatorSettings())
+    assert max(r['rms'][:2]) < 8.0

@@ -1,11 +1,17 @@
-"""``slq-mpc bench estimator BAG... [--set NAME=VALUE ...] [--json PATH]``: open-loop replay
-of recorded closed-loop runs through the controller's base-pose estimator.
+"""``slq-mpc bench estimator BAG... [--set NAME=VALUE ...] [--resimulate N [--seed S]]
+[--json PATH]``: open-loop replay of recorded closed-loop runs through the controller's
+base-pose estimator.
 
 The recorded track commands (log time = sim time of receipt) drive ``predict`` (base
 velocity from eq. (10) inverted with the model's b and d at the estimated heading), the
 recorded 20 Hz ``/odom`` poses drive ``correct``, and the estimate is scored against
 ``/sim/ground_truth/odom``: seconds per candidate setting instead of a minute per closed-loop
 run (docs/estimator.md). The first ``skip_s`` of each bag (start-up) is not scored.
+
+``--resimulate N`` scores fresh data instead, to check a tuning on noise it was not fitted to:
+each bag's recorded track and arm commands (at their log times) drive the ROS-free PyBullet
+simulation (``slq_mpc.sim.world.Simulation``, config/simulator.yaml) N times, with seeds
+``S + N * i + j`` (slip and pose noise), and the estimator replays the poses it produces.
 """
 from __future__ import annotations
 
@@ -19,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 TOPICS = ('/odom', '/sim/ground_truth/odom', '/track_controller/commands')
+COMMAND_TOPICS = ('/track_controller/commands', '/arm_controller/commands')
 
 
 def _pose(msg) -> tuple[float, float, float, float]:
@@ -44,6 +51,44 @@ def load_run(bag: str | Path) -> tuple[list, np.ndarray]:
         raise ValueError(f'bag {bag}: needs /odom and /sim/ground_truth/odom messages')
     events.sort(key=lambda e: e[0])
     return events, np.array(sorted(truth))
+
+
+def load_commands(bag: str | Path) -> tuple[list, list]:
+    """Recorded (log time [s], values) of the track [m/s] and arm [rad/s] commands."""
+    from slq_mpc.bags.bagfile import read_bag
+    out = {t: [] for t in COMMAND_TOPICS}
+    for bm, msg in read_bag(bag, COMMAND_TOPICS):
+        out[bm.topic].append((bm.log_time_s, tuple(msg.data)))
+    if not out[COMMAND_TOPICS[0]]:
+        raise ValueError(f'bag {bag}: needs {COMMAND_TOPICS[0]} messages')
+    return out[COMMAND_TOPICS[0]], out[COMMAND_TOPICS[1]]
+
+
+def resimulate(tracks: list, arm: list, seed: int, config=None,
+               params=None) -> tuple[list, np.ndarray]:
+    """Events and ground truth (as :func:`load_run`) of the commands re-driven through the
+    ROS-free simulation with ``seed``."""
+    from slq_mpc.models.if1 import If1Params
+    from slq_mpc.sim.world import SimConfig, Simulation
+    params = params or If1Params.from_config()
+    cfg = dataclasses.replace(config or SimConfig.from_config(), seed=int(seed))
+    events, truth, it, ia = [], [], 0, 0
+    with Simulation(params, cfg) as sim:
+        while sim.t < tracks[-1][0]:
+            ev = sim.step()
+            t = sim.t
+            while it < len(tracks) and tracks[it][0] <= t:
+                sim.world.set_track_command(*tracks[it][1])
+                events.append((t, 'cmd', tracks[it][1]))
+                it += 1
+            while ia < len(arm) and arm[ia][0] <= t:
+                sim.world.set_arm_command(arm[ia][1])
+                ia += 1
+            if ev.odom:
+                events.append((t, 'odom', tuple(float(v) for v in sim.last_estimate)))
+            if ev.ground_truth:
+                truth.append((t, *sim.world.pose))
+    return events, np.array(truth)
 
 
 def replay(events: list, truth: np.ndarray, settings, params=None, skip_s: float = 3.0) -> dict:
@@ -93,6 +138,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('bags', nargs='+', help='bag directories (e.g. out/demo/B_seed0/bag)')
     ap.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
                     help='estimator settings to change (controller.yaml names)')
+    ap.add_argument('--resimulate', type=int, default=0, metavar='N',
+                    help='re-drive each bag\'s commands through the simulation N times with '
+                    'fresh seeds and score those runs instead')
+    ap.add_argument('--seed', type=int, default=1000, help='first seed of --resimulate')
     ap.add_argument('--json', type=Path, help='write the rows as JSON')
     a = ap.parse_args(argv)
     settings = _settings(a.set)
@@ -100,23 +149,37 @@ def main(argv: list[str] | None = None) -> int:
     print('bag  |  estimate error min-max x/y [mm], yaw [mrad]  |  RMS x/y [mm], yaw [mrad]  |'
           '  worst [mm] at t [s]  |  gated  absorbed')
     from slq_mpc.core.errors import BagError
-    for bag in a.bags:
+    for i, bag in enumerate(a.bags):
         try:
-            run = load_run(bag)
+            if a.resimulate > 0:
+                cmds = load_commands(bag)
+                seeds = [a.seed + a.resimulate * i + j for j in range(a.resimulate)]
+                runs = [(f'{bag}#seed{s}', resimulate(*cmds, s)) for s in seeds]
+            else:
+                runs = [(str(bag), load_run(bag))]
         except (BagError, ValueError) as exc:
             print(f'slq-mpc bench estimator: {exc}', file=sys.stderr)
             return 2
-        r = dict(bag=str(bag), **replay(*run, settings))
-        rows.append(r)
-        mm, rms = r['minmax'], r['rms']
-        print(f'{bag}  {mm[0]:6.1f} {mm[1]:6.1f} {mm[2]:6.2f}   {rms[0]:5.1f} {rms[1]:5.1f} '
-              f'{rms[2]:5.2f}   {r["worst_position_mm"]:6.1f} at {r["worst_t_s"]:6.2f}   '
-              f'{r["poses_gated"]:5d} {r["offsets_absorbed"]:3d}')
+        for name, run in runs:
+            rows.append(_row(name, run, settings))
+    if rows:
+        xy = [max(r['minmax'][:2]) for r in rows]
+        print(f'{len(rows)} runs: worst x/y min-max {max(xy):.1f} mm, mean {np.mean(xy):.1f} mm')
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
         a.json.write_text(json.dumps({'settings': dataclasses.asdict(settings), 'runs': rows},
                                      indent=1))
     return 0
+
+
+def _row(name: str, run: tuple, settings) -> dict:
+    """Replay one run, print its line, return the JSON row."""
+    r = dict(bag=name, **replay(*run, settings))
+    mm, rms = r['minmax'], r['rms']
+    print(f'{name}  {mm[0]:6.1f} {mm[1]:6.1f} {mm[2]:6.2f}   {rms[0]:5.1f} {rms[1]:5.1f} '
+          f'{rms[2]:5.2f}   {r["worst_position_mm"]:6.1f} at {r["worst_t_s"]:6.2f}   '
+          f'{r["poses_gated"]:5d} {r["offsets_absorbed"]:3d}')
+    return r
 
 
 if __name__ == '__main__':

@@ -49,7 +49,6 @@ from slq_mpc.sim.world import SimConfig, Simulation
 
 WORLD_FRAME = 'world'
 BASE_FRAME = 'base_link'
-COMMAND_GAP_S = 2.0 / 250.0   #: a track-command gap beyond 2 controller periods [s, sim]
 
 
 def _set_stamp(stamp, t_ns: int) -> None:
@@ -149,7 +148,8 @@ class SimulatorNode(Node):
         st['track_commands'] += 1
         if self._last_cmd_t is not None and t > self._last_cmd_t:
             gap = t - self._last_cmd_t
-            st['command_gaps'] += gap > COMMAND_GAP_S + 1e-9
+            # beyond 2 controller periods (sim time): a deadline missed as the robot sees it
+            st['command_gaps'] += gap > 2.0 / self.cfg.command_rate_hz + 1e-9
             st['max_command_gap_s'] = max(st['max_command_gap_s'], gap)
         self._last_cmd_t = t
 

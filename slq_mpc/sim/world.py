@@ -87,6 +87,8 @@ class SimConfig:
         re-anchored (it slows down instead of running a burst of steps in which no command
         can arrive, like Gazebo under load)
     command_timeout_s: commands older than this are replaced by zero [s]
+    command_rate_hz: the rate the controller commands at [Hz]; a track-command gap longer
+        than 2 of its periods (sim time) counts as a missed deadline (diagnostics only)
     initial_state: (9,) [x_c, y_c, theta, q1..q6] [m, m, rad, rad x6]
     odom_rate_hz, joint_state_rate_hz, ground_truth_rate_hz: sensor rates [Hz], each must
         divide physics_rate_hz
@@ -100,6 +102,7 @@ class SimConfig:
     real_time_factor: float = 1.0
     max_catch_up_s: float = 0.004
     command_timeout_s: float = 0.5
+    command_rate_hz: float = 250.0
     initial_state: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     odom_rate_hz: float = 20.0
     joint_state_rate_hz: float = 250.0
@@ -119,6 +122,8 @@ class SimConfig:
             raise SimConfigError('physics_rate_hz must be > 0')
         if not self.command_timeout_s > 0.0:
             raise SimConfigError('command_timeout_s must be > 0')
+        if not (math.isfinite(self.command_rate_hz) and self.command_rate_hz > 0.0):
+            raise SimConfigError('command_rate_hz must be finite and > 0')
         if not 0.0 <= self.max_catch_up_s <= 10.0:
             raise SimConfigError('max_catch_up_s must be in [0, 10] s')
         for name in ('clock_rate_hz', 'odom_rate_hz', 'joint_state_rate_hz',
