@@ -70,6 +70,13 @@ class EstimatorSettings:
     cor_process_noise:      random-walk density of c [m^2/s]
     yaw_bias_process_noise: random-walk density of the yaw-rate bias [rad^2/s^3]
     command_lag_s:          first-order lag of the actuated velocity behind the command [s]
+    command_lag_delay_s:    a command may take effect up to this much later than modelled
+                            (transport and scheduling delays) [s]: for that long after a step
+                            du of the commanded velocity the position variance grows as
+                            (du * age)^2, so the offset a late start (or stop) leaves is
+                            corrected as position and kept inside the gate, not learnt as
+                            slip or locked out; 0 = off (the default: on the recorded B runs
+                            the wider gate at motion start lets jump tails in, docs/estimator.md)
     gate_sigma:             a pose whose position (2-D) or yaw innovation exceeds this many
                             sigma is rejected as a jump; <= 0 disables gating [sigma]
     huber_sigma:            poses within the gate but beyond this many sigma are
@@ -96,6 +103,7 @@ class EstimatorSettings:
     cor_process_noise: float = 1e-5
     yaw_bias_process_noise: float = 0.0
     command_lag_s: float = 0.05
+    command_lag_delay_s: float = 0.0
     gate_sigma: float = 3.5
     huber_sigma: float = 1.0
     max_reject_s: float = 3.0
@@ -150,6 +158,7 @@ class BaseEstimator:
         self.aux = np.zeros(3)
         self._c = np.zeros((6, 3))
         self.v_act = np.zeros(3)                   # (3,) lagged command [m/s, m/s, rad/s]
+        self._u_cmd = [0.0, 0.0, 0.0]               # command lagged by command_lag_delay_s
         self.t_meas: float | None = None
         self.t_fused: float | None = None
         self._t_reject: float | None = None        # start of the current rejection run [s]
@@ -190,6 +199,7 @@ class BaseEstimator:
         qc = (s.cor_process_noise, s.cor_process_noise, s.yaw_bias_process_noise)
         qk = s.scale_process_noise
         pose, v_act, c = self.pose.tolist(), self.v_act.tolist(), self._c.tolist()
+        jitter = self._delay_variance(dt, u)
         v_act = [w + a * (ui - w) for w, ui in zip(v_act, u)]
         w = (1.0 + float(self.scale[2])) * v_act[2]          # estimated yaw rate [rad/s]
         h = (-math.sin(pose[2]) * w, math.cos(pose[2]) * w, 1.0)
@@ -200,12 +210,25 @@ class BaseEstimator:
             f, g = v * dt, h[i] * dt
             pp, pk, pb, kk, kb, bb = (row[i] for row in c)
             c[0][i] = (pp + 2.0 * (f * pk + g * pb + f * g * kb) + f * f * kk
-                       + g * g * bb + dt * qp[i])
+                       + g * g * bb + dt * qp[i] + jitter[i])
             c[1][i] = pk + f * kk + g * kb
             c[2][i] = pb + f * kb + g * bb
             c[3][i] = kk + dt * qk
             c[5][i] = bb + dt * qc[i]
         self.pose, self.v_act, self._c = np.array(pose), np.array(v_act), np.array(c)
+
+    def _delay_variance(self, dt: float, u: list) -> list:
+        """Position variance added over ``dt`` for an unknown delivery delay of up to
+        W = ``command_lag_delay_s`` (see EstimatorSettings): with u_W the command lagged by
+        W, the rate is 2 W (u - u_W)^2, which after a step du adds (du W)^2 (1 - e^(-2 age/W))
+        and for a command that only jitters about its mean next to nothing."""
+        window = self.settings.command_lag_delay_s
+        if window <= 0.0:
+            return [0.0, 0.0, 0.0]
+        a = -math.expm1(-dt / window)
+        out = [2.0 * window * dt * (ui - wi) ** 2 for ui, wi in zip(u, self._u_cmd)]
+        self._u_cmd = [wi + a * (ui - wi) for ui, wi in zip(u, self._u_cmd)]
+        return out
 
     def _scale_prior(self) -> np.ndarray:
         s = self.settings

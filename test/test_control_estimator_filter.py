@@ -24,12 +24,13 @@ SLIP = np.array([1.0 - 0.03, 1.0 - 0.03, 0.97 / 1.3])   # true / commanded veloc
 
 
 def _run(settings=EstimatorSettings(), t_end=30.0, seed=0, offset=None, drop=None,
-         lag_s=0.05, sigma=SIGMA):
+         lag_s=0.05, sigma=SIGMA, start_delay_s=0.0):
     """Drive the estimator along the slipping truth; returns (estimator, t, truth, est).
 
     offset(t) -> (3,) is added to the measurements (jumps, steps); drop(t) -> True skips a
     measurement (dropout); ``lag_s`` [s] lags the true velocity behind the command (the track
-    drives; the estimator's default ``command_lag_s`` models the same lag).
+    drives; the estimator's default ``command_lag_s`` models the same lag); the truth starts
+    moving only ``start_delay_s`` after the command (a late command delivery).
     """
     rng = np.random.default_rng(seed)
     est = BaseEstimator(settings)
@@ -40,7 +41,7 @@ def _run(settings=EstimatorSettings(), t_end=30.0, seed=0, offset=None, drop=Non
         if k:
             est.predict(DT, CMD)
             a = 1.0 if lag_s <= 0 else -math.expm1(-DT / lag_s)
-            v = v + a * (CMD * SLIP - v)
+            v = v + a * (CMD * SLIP * (t > start_delay_s) - v)
             truth = truth + v * DT
         if k % N_MEAS == 0 and not (drop is not None and drop(t)):
             z = truth + rng.normal(0.0, sigma)
@@ -189,3 +190,20 @@ def test_control_estimator_does_not_learn_slip_from_a_jump_tail():
     assert held.scale[0] == k0 and held.pose[0] != x0
     free, k1, _ = run(0.0)
     assert abs(free.scale[0] - k1) > 1e-4
+
+
+@pytest.mark.parametrize('delay_s', [0.1, 0.15])
+def test_control_estimator_tolerates_a_late_start(delay_s):
+    """The base starts 0.1-0.15 s after the commanded velocity step (a late delivery): with
+    ``command_lag_delay_s`` = 0.15 s the estimate runs 15-27 mm ahead, then the poses pull it
+    back as position; no lockout, no slip learnt from the offset. Without it (the default)
+    the 0.15 s case locks out (every pose rejected until ``max_reject_s``, ~50 mm error)."""
+    on = replace(EstimatorSettings(), command_lag_delay_s=0.15)
+    for seed in range(3):
+        est, t, truth, e = _run(on, t_end=12.0, seed=seed, start_delay_s=delay_s)
+        err = np.abs(e - truth)[:, :2].max(1)
+        assert err[t > 1.0].max() < 0.005, (seed, err[t > 1.0].max())
+        assert est.n_forced == 0 and est.n_gated < 10
+        np.testing.assert_allclose(est.scale[:2], SLIP[:2] - 1.0, atol=0.01)
+    est, t, truth, e = _run(t_end=12.0, seed=0, start_delay_s=0.15)
+    assert est.n_forced >= 1 and np.abs(e - truth)[t > 1.0, :2].max() > 0.02

@@ -56,7 +56,8 @@ _EST = EstimatorSettings()
 _EST_PARAMS = ('pos_process_noise', 'yaw_process_noise', 'pos_meas_noise', 'yaw_meas_noise',
                'scale_init_std', 'pos_scale_init_std', 'scale_process_noise', 'cor_init_std',
                'cor_process_noise',
-               'yaw_bias_process_noise', 'command_lag_s', 'gate_sigma', 'huber_sigma',
+               'yaw_bias_process_noise', 'command_lag_s', 'command_lag_delay_s', 'gate_sigma',
+               'huber_sigma',
                'max_reject_s', 'slip_hold_s')
 
 SPECS = (
@@ -94,6 +95,10 @@ SPECS = (
               'estimator: random-walk density of the yaw-rate bias [rad^2/s^3]', 0.0, 10.0),
     ParamSpec('command_lag_s', _EST.command_lag_s,
               'estimator: lag of the actuated velocity behind the command [s]', 0.0, 10.0),
+    ParamSpec('command_lag_delay_s', _EST.command_lag_delay_s,
+              'estimator: a command may take effect up to this much later than modelled; '
+              'for that long after a command step du the position variance grows as '
+              '(du * age)^2 [s]', 0.0, 10.0),
     ParamSpec('gate_sigma', _EST.gate_sigma,
               'estimator: poses beyond this many sigma are rejected as jumps; 0 = off',
               0.0, 100.0),
