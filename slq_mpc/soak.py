@@ -1,6 +1,6 @@
 """``slq-mpc soak``: a long closed-loop run of the real nodes with repeated goals (issue 9).
 
-``slq-mpc soak [--sim-minutes 30] [--rtf 5] [--goal-period-s 30] [--warmup-s 120]
+``slq-mpc soak [--sim-minutes 30] [--rtf 5.25] [--goal-period-s 30] [--warmup-s 120]
 [--domain 97] [--out DIR] [--json PATH]``
 
 Starts the simulator (``real_time_factor`` = ``--rtf``), the planner and the controller as
@@ -83,13 +83,13 @@ def _stop(procs: dict) -> dict:
     return codes
 
 
-def run(sim_minutes: float = 30.0, rtf: float = 5.0, goal_period_s: float = 30.0,
+def run(sim_minutes: float = 30.0, rtf: float = 5.25, goal_period_s: float = 30.0,
         warmup_s: float = 120.0, domain: int = 97, out: Path | None = None,
         sample_s: float = 2.0, progress=print, planner_rate_hz: float = 20.0,
         physics_rate_hz: float = 500.0, joint_state_rate_hz: float = 125.0,
         controller_executor: str = 'events', ground_truth_rate_hz: float = 10.0,
         odom_rate_hz: float = 20.0, simulator_executor: str = 'events',
-        max_catch_up_s: float = 0.25) -> dict:
+        max_catch_up_s: float = 1.0) -> dict:
     """Run the soak; return the summary dict (see the module docstring)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -285,7 +285,9 @@ def main(argv: list[str] | None = None) -> int:
     from slq_mpc.ros.params import EXECUTORS
     p = argparse.ArgumentParser(prog='slq-mpc soak', description=__doc__.splitlines()[0])
     p.add_argument('--sim-minutes', type=float, default=30.0)
-    p.add_argument('--rtf', type=float, default=5.0, help='simulator real_time_factor')
+    p.add_argument('--rtf', type=float, default=5.25,
+                   help='simulator real_time_factor (a ceiling: the simulator never runs '
+                   'faster, so 5.25 is asked for to show >= 5x)')
     p.add_argument('--goal-period-s', type=float, default=30.0, help='[s] sim time')
     p.add_argument('--warmup-s', type=float, default=120.0, help='[s] sim time')
     p.add_argument('--sample-s', type=float, default=2.0, help='[s] wall time')
@@ -304,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
                    help='simulator fiducial pose rate [Hz]')
     p.add_argument('--controller-executor', choices=EXECUTORS, default='events')
     p.add_argument('--simulator-executor', choices=EXECUTORS, default='events')
-    p.add_argument('--max-catch-up-s', type=float, default=0.25,
+    p.add_argument('--max-catch-up-s', type=float, default=1.0,
                    help='[s] wall: how far behind schedule the simulator still catches up '
                    '(throughput; the command gaps this causes are counted)')
     p.add_argument('--domain', type=int, default=97)

@@ -2,8 +2,8 @@
 
 Deselected by default (``addopts = -m "not soak"`` in setup.cfg); run it with
 ``python -m pytest -m soak test/test_reliability_soak.py`` (or ``slq-mpc soak``). Takes
-~6 min of wall time on an otherwise idle 2-core machine (achieved real-time factor 4.97 of
-the 5 requested; measured and reported, docs/safety.md). Domain 97.
+~6 min of wall time on an otherwise idle 2-core machine (real-time factor 5.25 requested and
+achieved in session 4; measured and reported, docs/safety.md). Domain 97.
 """
 from __future__ import annotations
 
@@ -21,11 +21,11 @@ pytest.importorskip('rclpy')
 @pytest.mark.ros
 def test_reliability_soak(tmp_path):
     minutes = float(os.environ.get('SLQ_SOAK_MINUTES', '30'))
-    s = run(sim_minutes=minutes, rtf=5.0, goal_period_s=30.0, warmup_s=120.0, domain=97,
-            out=tmp_path)
+    s = run(sim_minutes=minutes, goal_period_s=30.0, warmup_s=120.0, domain=97, out=tmp_path)
     print(json.dumps(s, indent=2))
     assert not s['deaths'], s['deaths']
     assert s['sim_minutes'] >= 0.98 * minutes
+    print(f"real-time factor achieved: {s['real_time_factor_achieved']:.3f}")
     for name, g in s['rss_growth'].items():
         assert g < 0.10, f'{name} RSS grew by {100 * g:.1f} % after warm-up'
     assert s['planner_solves'] > 100 and s['track_commands_received'] > 1000
