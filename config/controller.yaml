@@ -24,9 +24,9 @@ controller:
     cor_process_noise: 1.0e-5       # [m^2/s] random walk of c (CoR moves with the arm)
     yaw_bias_process_noise: 0.0     # [rad^2/s^3] yaw-rate bias random walk (0 = off)
     command_lag_s: 0.05             # [s] actuated velocity lags the command (track drives)
-    command_lag_delay_s: 0.0        # [s] a command may take effect this much later (e.g. 0.15
-                                    # on a laggy link): position variance after a step du;
-                                    # 0 = off (docs/estimator.md)
+    command_lag_delay_s: 0.0        # [s] W: a command may take effect this much later (e.g.
+                                    # 0.15 on a laggy link): a step du adds (du W)^2 of
+                                    # position variance; 0 = off (docs/estimator.md)
     gate_sigma: 3.5                 # [sigma] poses beyond this are rejected (jumps); 0 = off
     huber_sigma: 1.0                # [sigma] in-gate poses beyond this are down-weighted
     max_reject_s: 3.0               # [s] rejected this long -> offset taken as real, absorbed

@@ -70,10 +70,10 @@ class EstimatorSettings:
     cor_process_noise:      random-walk density of c [m^2/s]
     yaw_bias_process_noise: random-walk density of the yaw-rate bias [rad^2/s^3]
     command_lag_s:          first-order lag of the actuated velocity behind the command [s]
-    command_lag_delay_s:    a command may take effect up to this much later than modelled
-                            (transport and scheduling delays) [s]: for that long after a step
-                            du of the commanded velocity the position variance grows as
-                            (du * age)^2, so the offset a late start (or stop) leaves is
+    command_lag_delay_s:    W: a command may take effect up to this much later than modelled
+                            (transport and scheduling delays) [s]: the position variance grows
+                            at 2 W (u - u_W)^2 with u_W the command lagged by W (a step du adds
+                            (du W)^2 within ~W), so the offset a late start (or stop) leaves is
                             corrected as position and kept inside the gate, not learnt as
                             slip or locked out; 0 = off (the default: on the recorded B runs
                             the wider gate at motion start lets jump tails in, docs/estimator.md)

@@ -97,12 +97,13 @@ def run(sim_minutes: float = 30.0, rtf: float = 5.25, goal_period_s: float = 30.
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from slq_mpc.ros import conversions as cv
-    from slq_mpc.ros.params import spin_for
-    from slq_mpc.ros.planner_node import GOAL_QOS
     from geometry_msgs.msg import PoseStamped
 
     from slq_mpc.config import node_params
+    from slq_mpc.ros import conversions as cv
+    from slq_mpc.ros.params import spin_for
+    from slq_mpc.ros.planner_node import GOAL_QOS
+
     control_hz = float(node_params('controller', 'controller')['control_rate_hz'])
     out = Path(out or tempfile.mkdtemp(prefix='slq_soak_'))
     out.mkdir(parents=True, exist_ok=True)

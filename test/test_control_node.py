@@ -255,6 +255,8 @@ def test_control_node_publishes_estimate_while_fresh(params_file_args):
             assert abs(pose.x - 0.4) > 1e-4, 'not dead-reckoned between poses'
             cov = np.array(m.pose.covariance).reshape(6, 6)
             np.testing.assert_allclose(np.diag(cov)[[0, 1, 5]], est.var, rtol=1e-12)
+            np.testing.assert_array_equal(np.diag(cov)[2:5], [1e6] * 3)   # z, roll, pitch
+            assert np.count_nonzero(cov - np.diag(np.diag(cov))) == 0
             assert np.all(est.var > 0)
             # body twist = the world-frame command rotated by -yaw
             u = ctrl.controller.last_base_velocity

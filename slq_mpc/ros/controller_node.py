@@ -13,9 +13,10 @@ Publishers (depth 1, reliable):
   in ``arm_command_joints`` order
   ``estimate_topic`` (/slq_mpc/base_estimate, nav_msgs/Odometry, depth 10, reliable): the
   filtered base pose (world frame, continuous yaw wrapped into the quaternion), its
-  covariance (x, y, yaw) and the commanded body twist, at ``estimate_rate_hz``; published
-  only while the last accepted pose is younger than ``state_timeout_s``. The planner plans
-  from it (measurements -> estimate -> planner -> plan -> controller).
+  covariance (x, y, yaw; z, roll, pitch unobserved) and the commanded body twist, at
+  ``estimate_rate_hz``; published only while the last accepted pose is younger than
+  ``state_timeout_s``. The planner plans from it (measurements -> estimate -> planner ->
+  plan -> controller).
 
 The control law, estimator and safety rules are in :mod:`slq_mpc.control`.
 Measurements are time-stamped with the node clock at receipt (``use_sim_time``
@@ -97,8 +98,8 @@ SPECS = (
               'estimator: lag of the actuated velocity behind the command [s]', 0.0, 10.0),
     ParamSpec('command_lag_delay_s', _EST.command_lag_delay_s,
               'estimator: a command may take effect up to this much later than modelled; '
-              'for that long after a command step du the position variance grows as '
-              '(du * age)^2 [s]', 0.0, 10.0),
+              'the position variance grows at 2 W (u - u_W)^2, u_W the command lagged by '
+              'W = this (0 = off) [s]', 0.0, 10.0),
     ParamSpec('gate_sigma', _EST.gate_sigma,
               'estimator: poses beyond this many sigma are rejected as jumps; 0 = off',
               0.0, 100.0),
@@ -377,10 +378,7 @@ class ControllerNode(Node):
         c, sn = math.cos(yaw), math.sin(yaw)
         msg = cv.odometry_to_msg(cv.BasePose(t, self._odom_frame, x, y, yaw),
                                  twist=(c * v[0] + sn * v[1], -sn * v[0] + c * v[1], v[2]))
-        var = est.var
-        cov = [0.0] * 36
-        cov[0], cov[7], cov[35] = (float(a) for a in var)
-        msg.pose.covariance = cov
+        msg.pose.covariance = cv.planar_pose_covariance(*est.var)
         self.estimate_pub.publish(msg)
 
     def _on_timer(self) -> None:

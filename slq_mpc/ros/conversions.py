@@ -210,6 +210,19 @@ class BasePose:
     yaw: float
 
 
+#: variance given to the pose components a planar estimate does not observe (z, roll, pitch)
+UNOBSERVED_VARIANCE = 1e6
+
+
+def planar_pose_covariance(var_x: float, var_y: float, var_yaw: float) -> list[float]:
+    """Row-major 6x6 ``pose.covariance`` of a planar pose: x, y, yaw variances on the
+    diagonal [m^2, m^2, rad^2], z, roll and pitch unobserved (:data:`UNOBSERVED_VARIANCE`)."""
+    cov = [0.0] * 36
+    cov[0], cov[7], cov[35] = float(var_x), float(var_y), float(var_yaw)
+    cov[14] = cov[21] = cov[28] = UNOBSERVED_VARIANCE
+    return cov
+
+
 def odometry_to_msg(pose: BasePose, child_frame_id: str = 'base_link',
                     twist: tuple[float, float, float] | None = None) -> Odometry:
     """Planar pose (and optional body twist ``(vx, vy, wz)`` [m/s, rad/s]) -> Odometry."""

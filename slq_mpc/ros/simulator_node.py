@@ -44,6 +44,7 @@ from std_msgs.msg import Float64MultiArray
 from slq_mpc.core.errors import SimConfigError
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.models.if1 import If1Params
+from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.params import EXECUTORS, ros_args, run_node
 from slq_mpc.sim.world import SimConfig, Simulation
 
@@ -115,9 +116,7 @@ class SimulatorNode(Node):
         n = self.cfg.noise if self.cfg.noise_enabled else None
         sxy = (n.white_xy_std_m ** 2 + n.bias_clip_m ** 2) if n else 1e-9
         syaw = (n.white_yaw_std_rad ** 2 + n.bias_yaw_clip_rad ** 2) if n else 1e-9
-        cov = [0.0] * 36
-        cov[0], cov[7], cov[14], cov[21], cov[28], cov[35] = sxy, sxy, 1e6, 1e6, 1e6, syaw
-        self._odom.pose.covariance = cov
+        self._odom.pose.covariance = cv.planar_pose_covariance(sxy, sxy, syaw)
         self._joints = JointState()
         self._joints.name = list(self.model.arm.names)
         self._ee = PointStamped()
