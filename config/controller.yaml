@@ -11,8 +11,12 @@ controller:
     state_timeout_s: 0.5            # [s] no base pose / joint state for this long -> zero
     # base-pose estimator (docs/estimator.md): per axis (x, y, yaw) a Kalman filter on
     # [position, velocity scale error k, CoR offset c (x, y) / yaw-rate bias (yaw)], dead
-    # reckoning from the commands, 20 Hz poses gated against jumps. Tuned on experiment B
-    # seeds 0-2 (checked on A 0, C 0).
+    # reckoning from the track encoders (from the commands without them), 20 Hz poses gated
+    # against jumps. Tuned on experiment B seeds 0-2 (checked on A 0, C 0).
+    use_track_encoders: true        # dead-reckon from track_joint_names' velocities in
+                                    # /joint_states when present (else from the commands)
+    track_joint_names: [track_left, track_right]   # belt speed [m/s] as velocity
+    track_state_timeout_s: 0.05     # [s] older encoder speeds -> fall back to the commands
     pos_process_noise: 1.0e-8       # [m^2/s] position random walk
     yaw_process_noise: 1.0e-8       # [rad^2/s] yaw random walk
     pos_meas_noise: 6.25e-6         # [m^2] one 20 Hz pose (2.5 mm white noise)
@@ -23,7 +27,8 @@ controller:
     cor_init_std: 0.1               # [m] prior std of c (sideways drift per yaw rate)
     cor_process_noise: 1.0e-5       # [m^2/s] random walk of c (CoR moves with the arm)
     yaw_bias_process_noise: 0.0     # [rad^2/s^3] yaw-rate bias random walk (0 = off)
-    command_lag_s: 0.05             # [s] actuated velocity lags the command (track drives)
+    command_lag_s: 0.05             # [s] actuated velocity lags the command (track drives;
+                                    # used only without fresh track encoder speeds)
     command_lag_delay_s: 0.0        # [s] W: a command may take effect this much later (e.g.
                                     # 0.15 on a laggy link): a step du adds (du W)^2 of
                                     # position variance; 0 = off (docs/estimator.md)

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slq_mpc.core.policy import Policy
-from slq_mpc.models.if1 import tracks_from_base_velocity
+from slq_mpc.models.if1 import base_velocity_from_track_speeds, tracks_from_base_velocity
 
 N_BASE = 3
 N_ARM = 6
@@ -119,7 +119,8 @@ class EstimatorSettings:
 
 
 class BaseEstimator:
-    """Fuses 20 Hz noisy base poses with dead reckoning from the commanded velocities.
+    """Fuses 20 Hz noisy base poses with dead reckoning from the track encoders (or, without
+    them, the commanded velocities).
 
     Per axis ``i`` (x, y, yaw; world frame, independent linear filters) the state is
     ``s_i = [p_i, k_i, c_i]`` with covariance ``P_i`` (3x3). ``predict(dt, u)`` lags the
@@ -186,20 +187,24 @@ class BaseEstimator:
         return max(math.sqrt(nu[0] ** 2 / var[0] + nu[1] ** 2 / var[1]),
                    abs(nu[2]) / math.sqrt(var[2]))
 
-    def predict(self, dt: float, u_base: np.ndarray) -> None:
-        """Dead-reckon ``dt`` [s] with the commanded world-frame velocities ``u_base`` (3,)."""
+    def predict(self, dt: float, u_base: np.ndarray, measured: bool = False) -> None:
+        """Dead-reckon ``dt`` [s] with the world-frame base velocities ``u_base`` (3,):
+        commanded (lagged by ``command_lag_s``) or, if ``measured``, from the track encoders
+        (taken as they are: they already show the drives' lag and any late start)."""
         if self.pose is None or not dt > 0.0:
             return
         u = [float(w) for w in u_base[:3]]
         if not all(math.isfinite(w) for w in u):
             return
         s = self.settings
-        a = 1.0 if s.command_lag_s <= 0.0 else -math.expm1(-dt / s.command_lag_s)
+        a = 1.0 if s.command_lag_s <= 0.0 or measured else -math.expm1(-dt / s.command_lag_s)
         qp = (s.pos_process_noise, s.pos_process_noise, s.yaw_process_noise)
         qc = (s.cor_process_noise, s.cor_process_noise, s.yaw_bias_process_noise)
         qk = s.scale_process_noise
         pose, v_act, c = self.pose.tolist(), self.v_act.tolist(), self._c.tolist()
         jitter = self._delay_variance(dt, u)
+        if measured:
+            jitter = (0.0, 0.0, 0.0)
         v_act = [w + a * (ui - w) for w, ui in zip(v_act, u)]
         w = (1.0 + float(self.scale[2])) * v_act[2]          # estimated yaw rate [rad/s]
         h = (-math.sin(pose[2]) * w, math.cos(pose[2]) * w, 1.0)
@@ -305,6 +310,9 @@ class ControllerSettings:
     """Inner-loop settings.
 
     half_gauge_m:        b of eq. (10) [m]
+    cor_offset_m:        d of the two-wheel model (CoR -> reference point) [m]
+    track_state_timeout_s: track encoder speeds older than this are not used; dead reckoning
+                         then falls back to the commanded velocity [s]
     max_track_speed:     limit on |v_left|, |v_right| [m/s]
     max_joint_speeds:    limits on |qdot_i|, joints 1-6 [rad/s]
     plan_timeout_s:      a plan whose start time is older than this is stale [s]
@@ -315,6 +323,8 @@ class ControllerSettings:
     """
 
     half_gauge_m: float = 0.475
+    cor_offset_m: float = 0.0
+    track_state_timeout_s: float = 0.05
     max_track_speed: float = 0.5
     max_joint_speeds: tuple[float, ...] = tuple(
         math.radians(v) for v in (175.0, 175.0, 175.0, 250.0, 250.0, 360.0))
@@ -333,8 +343,10 @@ class ControllerSettings:
         if len(self.max_joint_speeds) != N_ARM or min(self.max_joint_speeds) <= 0:
             raise ValueError(f'max_joint_speeds must be {N_ARM} positive values, '
                              f'got {self.max_joint_speeds}')
+        if not math.isfinite(self.cor_offset_m):
+            raise ValueError(f'cor_offset_m must be finite, got {self.cor_offset_m}')
         for nm in ('plan_timeout_s', 'state_timeout_s', 'future_tolerance_s',
-                   'max_tracking_error_m'):
+                   'max_tracking_error_m', 'track_state_timeout_s'):
             if not getattr(self, nm) > 0:
                 raise ValueError(f'{nm} must be > 0, got {getattr(self, nm)}')
 
@@ -361,7 +373,8 @@ class Command:
 class Controller:
     """The 250 Hz inner loop: estimator + plan evaluation + eq. (10) + limits + safety.
 
-    Feed it with :meth:`set_plan`, :meth:`on_base_pose`, :meth:`on_joints`, then
+    Feed it with :meth:`set_plan`, :meth:`on_base_pose`, :meth:`on_joints` (and
+    :meth:`on_tracks` if the robot has track encoders), then
     call :meth:`step` with the current time; it never reads a clock. A plan is
     replaced as a whole (one reference assignment), never mutated.
     """
@@ -372,6 +385,8 @@ class Controller:
         self._plan: Policy | None = None
         self._q: np.ndarray | None = None
         self._t_q: float | None = None
+        self._tracks: tuple[float, float] | None = None   # encoder belt speeds [m/s]
+        self._t_tracks: float | None = None
         self._t_last: float | None = None
         self._u_last = np.zeros(N_BASE + N_ARM)
         self.rejected_inputs = 0
@@ -386,6 +401,7 @@ class Controller:
         self.estimator = BaseEstimator(self.settings.estimator)
         self._plan = None
         self._q, self._t_q, self._t_last = None, None, None
+        self._tracks, self._t_tracks = None, None
         self._u_last = np.zeros(N_BASE + N_ARM)
 
     # ----------------------------------------------------------------- inputs
@@ -437,6 +453,30 @@ class Controller:
         self._q, self._t_q = q.copy(), float(t)
         return True
 
+    def on_tracks(self, t: float, v_left: float, v_right: float) -> bool:
+        """Track encoder belt speeds [m/s] at ``t``; False if rejected (non-finite).
+
+        While fresh (``track_state_timeout_s``) they, not the commands, drive the
+        estimator's dead reckoning: a command that takes effect late (or not at all) then
+        does not move the estimate.
+        """
+        v = (float(v_left), float(v_right))
+        if not (math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(t)):
+            self.rejected_inputs += 1
+            return False
+        self._tracks, self._t_tracks = v, float(t)
+        return True
+
+    def _dead_reckoning_input(self, t: float) -> tuple[np.ndarray, bool]:
+        """World-frame base velocity (3,) for the estimator's predict and whether it is
+        measured (track encoders) or the last command."""
+        s, est = self.settings, self.estimator
+        if (self._tracks is not None and est.pose is not None
+                and t - self._t_tracks <= s.track_state_timeout_s):
+            return base_velocity_from_track_speeds(float(est.pose[2]), *self._tracks,
+                                                   s.half_gauge_m, s.cor_offset_m), True
+        return self._u_last[:N_BASE], False
+
     # ----------------------------------------------------------------- output
     def _zero(self, reason: str, x: np.ndarray | None = None) -> Command:
         self._u_last = np.zeros(N_BASE + N_ARM)
@@ -456,7 +496,7 @@ class Controller:
             return self._zero(f'clock jumped backwards by {jump:.3f} s: plan, base estimate '
                               'and joint state discarded')
         if self._t_last is not None:
-            self.estimator.predict(t - self._t_last, self._u_last[:N_BASE])
+            self.estimator.predict(t - self._t_last, *self._dead_reckoning_input(t))
         self._t_last = t
         est = self.estimator
         if est.pose is None:

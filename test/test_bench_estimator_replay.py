@@ -76,3 +76,17 @@ def test_estimator_resimulate_redrives_commands_with_fresh_noise():
     assert sum(k == 'cmd' for _, k, _ in ev_a) == len(tracks)
     r = replay(ev_c, tr_c, EstimatorSettings())
     assert max(r['rms'][:2]) < 8.0
+
+
+def test_estimator_resimulate_late_start_is_harmless_with_track_encoders():
+    """--command-delay: the robot starts 0.15 s after the commands say. The encoder speeds
+    ('enc' events) keep the estimate on the truth; dead reckoning from the commands runs
+    ahead by ~0.15 s x 0.3 m/s and the poses are gated out (a lockout)."""
+    tracks = [(0.004 * k, (0.0, 0.0) if k < 500 else (0.3, 0.3)) for k in range(1, 2000)]
+    arm = [(0.004 * k, (0.0,) * 6) for k in range(1, 2000, 5)]
+    ev, tr = resimulate(tracks, arm, seed=22, command_delay_s=0.15)
+    assert sum(k == 'enc' for _, k, _ in ev) > 1500
+    with_enc = replay(ev, tr, EstimatorSettings(), skip_s=1.0)
+    without = replay(ev, tr, EstimatorSettings(), skip_s=1.0, encoders=False)
+    assert with_enc['worst_position_mm'] < 8.0, with_enc
+    assert without['worst_position_mm'] > 2.0 * with_enc['worst_position_mm'], without

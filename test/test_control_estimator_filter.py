@@ -24,13 +24,15 @@ SLIP = np.array([1.0 - 0.03, 1.0 - 0.03, 0.97 / 1.3])   # true / commanded veloc
 
 
 def _run(settings=EstimatorSettings(), t_end=30.0, seed=0, offset=None, drop=None,
-         lag_s=0.05, sigma=SIGMA, start_delay_s=0.0):
+         lag_s=0.05, sigma=SIGMA, start_delay_s=0.0, encoders=False):
     """Drive the estimator along the slipping truth; returns (estimator, t, truth, est).
 
     offset(t) -> (3,) is added to the measurements (jumps, steps); drop(t) -> True skips a
     measurement (dropout); ``lag_s`` [s] lags the true velocity behind the command (the track
     drives; the estimator's default ``command_lag_s`` models the same lag); the truth starts
-    moving only ``start_delay_s`` after the command (a late command delivery).
+    moving only ``start_delay_s`` after the command (a late command delivery). With
+    ``encoders`` the estimator dead-reckons from the drives' speed (the true velocity without
+    the slip, as track encoders measure it) instead of the command.
     """
     rng = np.random.default_rng(seed)
     est = BaseEstimator(settings)
@@ -39,7 +41,10 @@ def _run(settings=EstimatorSettings(), t_end=30.0, seed=0, offset=None, drop=Non
     for k in range(int(round(t_end / DT)) + 1):
         t = k * DT
         if k:
-            est.predict(DT, CMD)
+            if encoders:
+                est.predict(DT, v / SLIP, measured=True)
+            else:
+                est.predict(DT, CMD)
             a = 1.0 if lag_s <= 0 else -math.expm1(-DT / lag_s)
             v = v + a * (CMD * SLIP * (t > start_delay_s) - v)
             truth = truth + v * DT
@@ -59,8 +64,8 @@ def test_control_estimator_defaults_match_config_and_params():
     yaml = node_params('controller', 'controller')
     fields = set(EstimatorSettings.__dataclass_fields__)
     assert fields <= set(yaml) and fields <= set(defaults)     # every field is configured
-    from_specs = settings_from_params(defaults, 0.475).estimator
-    from_yaml = settings_from_params(dict(defaults, **yaml), 0.475).estimator
+    from_specs = settings_from_params(defaults, 0.475, 0.0).estimator
+    from_yaml = settings_from_params(dict(defaults, **yaml), 0.475, 0.0).estimator
     assert from_yaml == EstimatorSettings()
     assert from_specs == EstimatorSettings()
 
@@ -207,3 +212,16 @@ def test_control_estimator_tolerates_a_late_start(delay_s):
         np.testing.assert_allclose(est.scale[:2], SLIP[:2] - 1.0, atol=0.01)
     est, t, truth, e = _run(t_end=12.0, seed=0, start_delay_s=0.15)
     assert est.n_forced >= 1 and np.abs(e - truth)[t > 1.0, :2].max() > 0.02
+
+
+@pytest.mark.parametrize('delay_s', [0.15, 0.5])
+def test_control_estimator_with_track_encoders_ignores_a_late_start(delay_s):
+    """Dead reckoning from the measured drive speeds: a start 0.15-0.5 s after the command
+    leaves no offset (the default settings, no command_lag_delay_s), and the slip is still
+    learnt (the encoders measure the belts, not the ground)."""
+    for seed in range(3):
+        est, t, truth, e = _run(t_end=12.0, seed=seed, start_delay_s=delay_s, encoders=True)
+        err = np.abs(e - truth)[:, :2].max(1)
+        assert err[t > 1.0].max() < 0.005, (seed, err[t > 1.0].max())
+        assert est.n_forced == 0
+        np.testing.assert_allclose(est.scale[:2], SLIP[:2] - 1.0, atol=0.01)

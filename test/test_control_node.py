@@ -1,6 +1,6 @@
 """Controller node over real rclpy/DDS, driven by /clock (use_sim_time) for exact times.
 
-Domains 10-14.
+Domains 10-14, 18.
 """
 from __future__ import annotations
 
@@ -270,6 +270,44 @@ def test_control_node_publishes_estimate_while_fresh(params_file_args):
             _tick(sp, h, ctrl, T0 + 0.71)
             sp.for_(0.2)
             assert len(h.estimates) == n, 'a stale estimate was published'
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+@pytest.mark.parametrize('use_encoders', [True, False])
+def test_control_node_dead_reckons_from_track_encoders(params_file_args, use_encoders):
+    """Track encoder speeds in /joint_states (track_left/right velocity) move the estimate
+    even with zero commands (no plan); with use_track_encoders off they are ignored; NaN
+    encoder speeds are rejected while the arm positions of the same message are kept."""
+    with ros_context(18, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx, estimate_rate_hz=250.0, use_track_encoders=use_encoders)
+        try:
+            names = JOINTS + ['track_left', 'track_right']
+            _tick(sp, h, ctrl, T0)
+            _send_state(sp, h, ctrl, T0, (0.4, -0.2, 0.0), np.zeros(6))
+            c = ctrl.controller
+            for k in range(1, 26):                  # 0.1 s at 250 Hz, belts at 0.2 m/s
+                t = T0 + 0.004 * k
+                _tick(sp, h, ctrl, t)               # predicts with the speeds received so far
+                h.js_pub.publish(cv.joint_state_to_msg(t, names, np.zeros(8),
+                                                       [0.0] * 6 + [0.2, 0.2]))
+                assert sp.until(lambda: abs(c._t_q - t) < 1e-9, 5.0)   # receipt time
+            assert all(np.all(v == 0.0) for v in h.tracks), 'commands without a plan'
+            moved = c.estimator.pose[0] - 0.4
+            if use_encoders:
+                assert moved == pytest.approx(0.2 * 0.096, abs=1e-9)   # 24 steps of 4 ms
+            else:
+                assert moved == 0.0
+            _tick(sp, h, ctrl, T0 + 0.2)
+            bad = cv.joint_state_to_msg(T0 + 0.2, names, np.full(8, 0.1),
+                                        [0.0] * 6 + [math.nan, 0.2])
+            n = c.rejected_inputs
+            h.js_pub.publish(bad)
+            assert sp.until(lambda: abs(c._t_q - (T0 + 0.2)) < 1e-9, 5.0)
+            np.testing.assert_array_equal(c._q, np.full(6, 0.1))
+            assert c.rejected_inputs == n + use_encoders
         finally:
             sp.shutdown()
             ctrl.destroy_node()

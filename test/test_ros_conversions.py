@@ -101,6 +101,18 @@ def test_ros_odometry_joint_goal_round_trips():
         cv.joint_positions_from_msg(js, ['joint_1', 'joint_2', 'joint_3']), [0.1, 0.2, 0.3])
     with pytest.raises(ValueError, match="'joint_4'"):
         cv.joint_positions_from_msg(js, ['joint_4'])
+    # optional velocities (track encoders): None when absent, by name when present
+    assert cv.joint_velocities_from_msg(js, ['joint_1']) is None          # no velocities
+    js = cv.joint_state_to_msg(1.0, names, [0.3, 0.1, 0.2], [3.0, 1.0, 2.0])
+    np.testing.assert_array_equal(cv.joint_velocities_from_msg(js, ['joint_2', 'joint_3']),
+                                  [2.0, 3.0])
+    assert cv.joint_velocities_from_msg(js, ['joint_2', 'track_left']) is None
+    js.velocity = [3.0, float('inf'), 2.0]
+    with pytest.raises(ValueError, match="'joint_1' is NaN/Inf"):
+        cv.joint_velocities_from_msg(js, ['joint_1'])
+    js.velocity = [3.0, 1.0]
+    with pytest.raises(ValueError, match='2 velocities'):
+        cv.joint_velocities_from_msg(js, ['joint_1'])
 
     g = cv.goal_pose_from_msg(cv.goal_pose_to_msg(3.0, 'map', 1.0, 2.0, -0.5))
     assert g.frame_id == 'map'

@@ -115,6 +115,24 @@ def test_sim_world_commands_time_out(if1):
     assert np.all(dq >= 0.1 * 0.5 - 1e-5) and np.all(dq <= 0.1 * (0.5 + 2 * w.dt) + 1e-5)
 
 
+def test_sim_world_track_encoders_measure_the_belts_not_the_ground(if1):
+    """track_states: belt speed follows the command with the drive lag; the travel is its
+    integral; with longitudinal slip the ground moves less than the belts."""
+    cfg = _exact_cfg(track=TrackParams(time_constant_s=0.05),
+                     slip=SlipParams(longitudinal=0.03))
+    with If1World(if1, cfg, np.random.default_rng(0)) as w:
+        travel, speed = w.track_states()
+        np.testing.assert_array_equal(np.r_[travel, speed], np.zeros(4))
+        _drive(w, 0.2, 0.2, 0.05)                    # one time constant
+        np.testing.assert_allclose(w.track_states()[1], 0.2 * (1 - math.exp(-1)), rtol=0.02)
+        _drive(w, 0.2, 0.2, 1.95)
+        travel, speed = w.track_states()
+        np.testing.assert_allclose(speed, 0.2, rtol=1e-9)
+        np.testing.assert_allclose(travel, 0.2 * (2.0 - 0.05), rtol=2e-3)   # lag: -0.2 tau
+        ground = math.hypot(w.pose[0] - X0[0], w.pose[1] - X0[1])
+        assert ground == pytest.approx(0.97 * travel[0], rel=1e-6)
+
+
 def test_sim_world_arm_servo_lag_and_accel_limit(if1):
     """Limited-gain servo: first-order velocity lag q(t) = q0 + c (t - tau (1 - e^-t/tau));
     with an acceleration limit a, q(t) = q0 + a t^2 / 2 until the speed is reached."""

@@ -1,17 +1,22 @@
-"""``slq-mpc bench estimator BAG... [--set NAME=VALUE ...] [--resimulate N [--seed S]]
-[--json PATH]``: open-loop replay of recorded closed-loop runs through the controller's
-base-pose estimator.
+"""``slq-mpc bench estimator BAG... [--set NAME=VALUE ...] [--resimulate N [--seed S]
+[--command-delay S]] [--no-encoders] [--json PATH]``: open-loop replay of recorded
+closed-loop runs through the controller's base-pose estimator.
 
-The recorded track commands (log time = sim time of receipt) drive ``predict`` (base
-velocity from eq. (10) inverted with the model's b and d at the estimated heading), the
-recorded 20 Hz ``/odom`` poses drive ``correct``, and the estimate is scored against
+The track encoder speeds in ``/joint_states`` (``track_left``, ``track_right``; bags from
+before the encoders have none) or, without fresh ones (as in the controller, and always with
+``--no-encoders``), the recorded track commands (log time = sim time of receipt) drive
+``predict`` (base velocity from eq. (10) inverted with the model's b and d at the estimated
+heading), the recorded 20 Hz ``/odom`` poses drive ``correct``, and the estimate is scored
+against
 ``/sim/ground_truth/odom``: seconds per candidate setting instead of a minute per closed-loop
 run (docs/estimator.md). The first ``skip_s`` of each bag (start-up) is not scored.
 
 ``--resimulate N`` scores fresh data instead, to check a tuning on noise it was not fitted to:
 each bag's recorded track and arm commands (at their log times) drive the ROS-free PyBullet
 simulation (``slq_mpc.sim.world.Simulation``, config/simulator.yaml) N times, with seeds
-``S + N * i + j`` (slip and pose noise), and the estimator replays the poses it produces.
+``S + N * i + j`` (slip and pose noise), and the estimator replays the poses and encoder
+speeds it produces. ``--command-delay`` makes the simulated robot apply each command that much
+later than the estimator sees it (a late start, as when the simulator is starved of CPU).
 """
 from __future__ import annotations
 
@@ -24,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-TOPICS = ('/odom', '/sim/ground_truth/odom', '/track_controller/commands')
+TOPICS = ('/odom', '/sim/ground_truth/odom', '/track_controller/commands', '/joint_states')
 COMMAND_TOPICS = ('/track_controller/commands', '/arm_controller/commands')
 
 
@@ -35,13 +40,27 @@ def _pose(msg) -> tuple[float, float, float, float]:
             2.0 * math.atan2(p.orientation.z, p.orientation.w))
 
 
+def _track_speeds(msg) -> tuple[float, float] | None:
+    """(left, right) belt speeds [m/s] of a sensor_msgs/JointState, or None without them."""
+    from slq_mpc.models.if1 import TRACK_JOINTS
+    names = list(msg.name)
+    if len(msg.velocity) != len(names) or not all(n in names for n in TRACK_JOINTS):
+        return None
+    return tuple(float(msg.velocity[names.index(n)]) for n in TRACK_JOINTS)
+
+
 def load_run(bag: str | Path) -> tuple[list, np.ndarray]:
-    """Time-ordered events ``(t, 'odom' | 'cmd', values)`` and ground truth (n, 4)."""
+    """Time-ordered events ``(t, 'odom' | 'cmd' | 'enc', values)`` and ground truth (n, 4)."""
     from slq_mpc.bags.bagfile import read_bag
     events, truth = [], []
     for bm, msg in read_bag(bag, TOPICS):
         if bm.topic == '/track_controller/commands':
             events.append((bm.log_time_s, 'cmd', tuple(msg.data)))
+        elif bm.topic == '/joint_states':
+            v = _track_speeds(msg)
+            if v is not None:
+                s = msg.header.stamp
+                events.append((s.sec + 1e-9 * s.nanosec, 'enc', v))
         elif bm.topic == '/odom':
             t, *z = _pose(msg)
             events.append((t, 'odom', tuple(z)))
@@ -64,23 +83,28 @@ def load_commands(bag: str | Path) -> tuple[list, list]:
     return out[COMMAND_TOPICS[0]], out[COMMAND_TOPICS[1]]
 
 
-def resimulate(tracks: list, arm: list, seed: int, config=None,
-               params=None) -> tuple[list, np.ndarray]:
+def resimulate(tracks: list, arm: list, seed: int, config=None, params=None,
+               command_delay_s: float = 0.0) -> tuple[list, np.ndarray]:
     """Events and ground truth (as :func:`load_run`) of the commands re-driven through the
-    ROS-free simulation with ``seed``."""
+    ROS-free simulation with ``seed``; the robot applies each command ``command_delay_s``
+    [s] after the estimator's 'cmd' event."""
     from slq_mpc.models.if1 import If1Params
     from slq_mpc.sim.world import SimConfig, Simulation
     params = params or If1Params.from_config()
     cfg = dataclasses.replace(config or SimConfig.from_config(), seed=int(seed))
-    events, truth, it, ia = [], [], 0, 0
+    events, truth, it, ia, ic = [], [], 0, 0, 0
     with Simulation(params, cfg) as sim:
         while sim.t < tracks[-1][0]:
             ev = sim.step()
             t = sim.t
-            while it < len(tracks) and tracks[it][0] <= t:
+            while ic < len(tracks) and tracks[ic][0] <= t:
+                events.append((t, 'cmd', tracks[ic][1]))
+                ic += 1
+            while it < len(tracks) and tracks[it][0] + command_delay_s <= t:
                 sim.world.set_track_command(*tracks[it][1])
-                events.append((t, 'cmd', tracks[it][1]))
                 it += 1
+            if ev.joint_states:
+                events.append((t, 'enc', tuple(sim.world.track_states()[1].tolist())))
             while ia < len(arm) and arm[ia][0] <= t:
                 sim.world.set_arm_command(arm[ia][1])
                 ia += 1
@@ -91,18 +115,30 @@ def resimulate(tracks: list, arm: list, seed: int, config=None,
     return events, np.array(truth)
 
 
-def replay(events: list, truth: np.ndarray, settings, params=None, skip_s: float = 3.0) -> dict:
-    """Run the estimator over ``events``; error statistics against ``truth`` [mm, mrad]."""
+def replay(events: list, truth: np.ndarray, settings, params=None, skip_s: float = 3.0,
+           encoders: bool = True, encoder_timeout_s: float = 0.05) -> dict:
+    """Run the estimator over ``events``; error statistics against ``truth`` [mm, mrad].
+
+    Dead reckoning as in :class:`slq_mpc.control.Controller`: from the last 'enc' speeds
+    while younger than ``encoder_timeout_s`` [s] (and ``encoders``), else the last 'cmd'."""
     from slq_mpc.control import BaseEstimator
     from slq_mpc.models.if1 import If1Params, base_velocity_from_tracks
     params = params or If1Params.from_config()
     est, u, t_last, rows = BaseEstimator(settings), np.zeros(3), None, []
+    enc, t_enc = None, -math.inf
     for t, kind, v in events:
         if t_last is not None:
-            est.predict(t - t_last, u)
+            if encoders and enc is not None and est.pose is not None \
+                    and t - t_enc <= encoder_timeout_s:
+                est.predict(t - t_last, base_velocity_from_tracks(
+                    params, float(est.pose[2]), *enc), measured=True)
+            else:
+                est.predict(t - t_last, u)
         t_last = t
         if kind == 'odom':
             est.correct(t, *v)
+        elif kind == 'enc':
+            enc, t_enc = v, t
         elif est.pose is not None and len(v) == 2:
             u = base_velocity_from_tracks(params, float(est.pose[2]), v[0], v[1])
         if est.pose is not None:
@@ -142,6 +178,10 @@ def main(argv: list[str] | None = None) -> int:
                     help='re-drive each bag\'s commands through the simulation N times with '
                     'fresh seeds and score those runs instead')
     ap.add_argument('--seed', type=int, default=1000, help='first seed of --resimulate')
+    ap.add_argument('--command-delay', type=float, default=0.0, metavar='S',
+                    help='with --resimulate: the robot applies each command S seconds late')
+    ap.add_argument('--no-encoders', action='store_true',
+                    help='dead-reckon from the commands even where track encoder speeds exist')
     ap.add_argument('--json', type=Path, help='write the rows as JSON')
     a = ap.parse_args(argv)
     settings = _settings(a.set)
@@ -154,14 +194,15 @@ def main(argv: list[str] | None = None) -> int:
             if a.resimulate > 0:
                 cmds = load_commands(bag)
                 seeds = [a.seed + a.resimulate * i + j for j in range(a.resimulate)]
-                runs = [(f'{bag}#seed{s}', resimulate(*cmds, s)) for s in seeds]
+                runs = [(f'{bag}#seed{s}', resimulate(*cmds, s, command_delay_s=a.command_delay))
+                        for s in seeds]
             else:
                 runs = [(str(bag), load_run(bag))]
         except (BagError, ValueError) as exc:
             print(f'slq-mpc bench estimator: {exc}', file=sys.stderr)
             return 2
         for name, run in runs:
-            rows.append(_row(name, run, settings))
+            rows.append(_row(name, run, settings, not a.no_encoders))
     if rows:
         xy = [max(r['minmax'][:2]) for r in rows]
         print(f'{len(rows)} runs: worst x/y min-max {max(xy):.1f} mm, mean {np.mean(xy):.1f} mm')
@@ -172,9 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _row(name: str, run: tuple, settings) -> dict:
+def _row(name: str, run: tuple, settings, encoders: bool) -> dict:
     """Replay one run, print its line, return the JSON row."""
-    r = dict(bag=name, **replay(*run, settings))
+    r = dict(bag=name, **replay(*run, settings, encoders=encoders))
     mm, rms = r['minmax'], r['rms']
     print(f'{name}  {mm[0]:6.1f} {mm[1]:6.1f} {mm[2]:6.2f}   {rms[0]:5.1f} {rms[1]:5.1f} '
           f'{rms[2]:5.2f}   {r["worst_position_mm"]:6.1f} at {r["worst_t_s"]:6.2f}   '

@@ -42,6 +42,8 @@ from slq_mpc.models import irb4600
 from slq_mpc.models.irb4600 import ArmParams
 
 NX = 9
+#: joint-state names of the track encoders (left, right): belt travel [m], belt speed [m/s]
+TRACK_JOINTS = ('track_left', 'track_right')
 NU = 9
 IX_X, IX_Y, IX_THETA = 0, 1, 2
 IX_Q = slice(3, 9)
@@ -211,15 +213,23 @@ def track_speeds(params: If1Params, x, u) -> tuple[float, float]:
 
 def base_velocity_from_tracks(params: If1Params, theta: float, v_left: float,
                               v_right: float) -> np.ndarray:
-    """Inverse of eq. (10) under the non-holonomic constraint: (xdot, ydot, thetadot).
+    """Inverse of eq. (10) under the non-holonomic constraint: (xdot, ydot, thetadot)
+    with the model's b and d (see :func:`base_velocity_from_track_speeds`)."""
+    return base_velocity_from_track_speeds(theta, v_left, v_right, params.b, params.d)
+
+
+def base_velocity_from_track_speeds(theta: float, v_left: float, v_right: float, b: float,
+                                    d: float) -> np.ndarray:
+    """Inverse of eq. (10): world-frame (xdot, ydot, thetadot) [m/s, m/s, rad/s].
 
     Forward speed ``(v_r + v_l)/2``, yaw rate ``(v_r - v_l)/(2b)`` and lateral velocity of
-    the reference point ``d * thetadot`` (body frame), rotated into the world frame.
+    the reference point ``d * thetadot`` (body frame), rotated by ``theta`` [rad] into the
+    world frame; ``b`` half gauge, ``d`` CoR offset [m].
     """
     v = 0.5 * (v_right + v_left)
-    w = (v_right - v_left) / (2.0 * params.b)
-    c, s = np.cos(theta), np.sin(theta)
-    lat = params.d * w
+    w = (v_right - v_left) / (2.0 * b)
+    c, s = math.cos(theta), math.sin(theta)
+    lat = d * w
     return np.array([v * c - lat * s, v * s + lat * c, w])
 
 

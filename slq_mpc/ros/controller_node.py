@@ -5,7 +5,10 @@ Node ``controller``; parameters in ``config/controller.yaml`` (see ``SPECS``).
 Subscriptions:
   ``plan_topic`` (/slq_mpc/plan, std_msgs/Float64MultiArray, reliable + transient local, depth 1)
   ``odom_topic`` (/odom, nav_msgs/Odometry, sensor-data QoS): base pose, world frame
-  ``joint_states_topic`` (/joint_states, sensor_msgs/JointState, sensor-data QoS)
+  ``joint_states_topic`` (/joint_states, sensor_msgs/JointState, sensor-data QoS): arm
+  joints by ``joint_names``; if it also carries ``track_joint_names`` (track encoders: belt
+  speed [m/s] as velocity) and ``use_track_encoders``, those drive the estimator's dead
+  reckoning instead of the commands (a late or lost command then does not move the estimate)
 Publishers (depth 1, reliable):
   ``track_command_topic`` (/track_controller/commands, Float64MultiArray): track speeds [m/s]
   in ``track_order`` (default [left, right])
@@ -46,6 +49,7 @@ from slq_mpc.control import (ClockWatch, Controller, ControllerSettings, Estimat
                              GateSettings, InputGate)
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.env import apply_ros_env_defaults
+from slq_mpc.models.if1 import TRACK_JOINTS
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.params import (EXECUTORS, ParamSpec, declare_all, help_text, ros_args,
                                 run_node, store_params, validator)
@@ -116,6 +120,13 @@ SPECS = (
               '(others are dropped with a logged reason)', read_only=True),
     ParamSpec('joint_names', DEFAULT_JOINTS, 'names of arm joints 1-6 in /joint_states',
               length=6, read_only=True),
+    ParamSpec('use_track_encoders', True, 'dead-reckon the base from the track encoder '
+              'speeds in joint states (when present and fresh) instead of the commands'),
+    ParamSpec('track_joint_names', list(TRACK_JOINTS), 'names of the (left, right) track '
+              'encoders in /joint_states (velocity = belt speed [m/s])', length=2,
+              read_only=True),
+    ParamSpec('track_state_timeout_s', 0.05, 'track encoder speeds older than this are not '
+              'used (dead reckoning falls back to the commands) [s]', 0.001, 10.0),
     ParamSpec('arm_command_joints', DEFAULT_JOINTS, 'order of joints in the arm command',
               length=6, read_only=True),
     ParamSpec('track_order', ['left', 'right'], 'order of tracks in the track command',
@@ -186,16 +197,19 @@ SAFETY_SPECS = GATE_SPECS + (
 SPECS = SPECS + SAFETY_SPECS
 
 
-def model_half_gauge() -> float:
-    """b [m] from config/if1.yaml (via the IF1 model parameters)."""
+def model_geometry() -> tuple[float, float]:
+    """(b, d) [m]: half gauge and CoR offset from config/if1.yaml (IF1 model parameters)."""
     from slq_mpc.models.if1 import If1Params
-    return float(If1Params.from_config().b)
+    p = If1Params.from_config()
+    return float(p.b), float(p.d)
 
 
-def settings_from_params(v: dict, half_gauge: float) -> ControllerSettings:
+def settings_from_params(v: dict, half_gauge: float, cor_offset: float) -> ControllerSettings:
     """Build :class:`ControllerSettings` from parameter values."""
     return ControllerSettings(
         half_gauge_m=half_gauge,
+        cor_offset_m=cor_offset,
+        track_state_timeout_s=float(v['track_state_timeout_s']),
         max_track_speed=float(v['max_track_speed']),
         max_joint_speeds=tuple(float(a) for a in v['max_joint_speeds']),
         plan_timeout_s=float(v['plan_timeout_s']),
@@ -214,8 +228,10 @@ class ControllerNode(Node):
             raise ValueError('arm_command_joints must be a permutation of joint_names')
         if sorted(v['track_order']) != ['left', 'right']:
             raise ValueError("track_order must contain 'left' and 'right'")
-        self._b_model = v['half_gauge_m'] if v['half_gauge_m'] > 0 else model_half_gauge()
-        self.controller = Controller(self._safety(settings_from_params(v, self._b_model)))
+        b, self._d_model = model_geometry()
+        self._b_model = v['half_gauge_m'] if v['half_gauge_m'] > 0 else b
+        self.controller = Controller(self._safety(settings_from_params(v, self._b_model,
+                                                                       self._d_model)))
         self._odom_gate = InputGate(gate_settings(v))
         self._js_gate = InputGate(gate_settings(v))
         self._clock_watch = ClockWatch()
@@ -261,7 +277,7 @@ class ControllerNode(Node):
         store_params(self._v, params)
         v = self._v
         b = v['half_gauge_m'] if v['half_gauge_m'] > 0 else self._b_model
-        self.controller.update_settings(self._safety(settings_from_params(v, b)))
+        self.controller.update_settings(self._safety(settings_from_params(v, b, self._d_model)))
         self._odom_gate.settings = self._js_gate.settings = gate_settings(v)
         if any(p.name == 'control_rate_hz' for p in params):
             self.destroy_timer(self._timer)
@@ -343,6 +359,14 @@ class ControllerNode(Node):
             self._reject_input('joint state', why)
             return
         self.controller.on_joints(t, q)
+        if self._v['use_track_encoders']:
+            try:
+                vt = cv.joint_velocities_from_msg(msg, self._v['track_joint_names'])
+            except ValueError as e:
+                self._reject_input('track encoders', str(e))
+                return
+            if vt is not None:
+                self.controller.on_tracks(t, vt[0], vt[1])
 
     def timing_stats(self) -> dict:
         """Wall-clock control period statistics over the last ~10 s [ms]."""

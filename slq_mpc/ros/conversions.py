@@ -296,6 +296,24 @@ def joint_positions_from_msg(msg: JointState, names: list[str]) -> np.ndarray:
     return out
 
 
+def joint_velocities_from_msg(msg: JointState, names: list[str]) -> np.ndarray | None:
+    """Velocities of ``names`` (in that order) from a JointState, mapped by name, or None if
+    the message does not carry them all (an optional sensor, e.g. track encoders).
+
+    ``ValueError`` for a name/velocity length mismatch or a non-finite value.
+    """
+    if not msg.velocity or not all(n in msg.name for n in names):
+        return None
+    if len(msg.velocity) != len(msg.name):
+        raise ValueError(f'joint_states has {len(msg.name)} names but '
+                         f'{len(msg.velocity)} velocities')
+    out = np.array([float(msg.velocity[list(msg.name).index(n)]) for n in names])
+    if not np.all(np.isfinite(out)):
+        bad = [n for n, v in zip(names, out) if not math.isfinite(v)]
+        raise ValueError(f'joint_states velocity of {bad[0]!r} is NaN/Inf')
+    return out
+
+
 def joint_state_stamp(msg: JointState) -> float:
     """Header stamp of a JointState [s]; ``ValueError`` naming the field if invalid."""
     try:

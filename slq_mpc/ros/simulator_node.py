@@ -11,7 +11,9 @@ Publishers (reliable, depth 10):
   /clock (rosgraph_msgs/Clock): at clock_rate_hz
   /odom (nav_msgs/Odometry, world -> base_link): noisy fiducial-style pose at odom_rate_hz
       (nothing during dropouts); twist = true body twist of base_link [m/s, rad/s]
-  /joint_states (sensor_msgs/JointState, joint_1..joint_6): encoders [rad, rad/s]
+  /joint_states (sensor_msgs/JointState): arm encoders joint_1..joint_6 [rad, rad/s] and
+      track encoders track_left, track_right: belt travel [m] and belt speed [m/s] (the
+      drives' lag and clip show, ground slip does not)
   /sim/ground_truth/odom (nav_msgs/Odometry): true base pose and body twist
   /sim/ground_truth/ee_point (geometry_msgs/PointStamped, world): true tool0 origin [m]
   /diagnostics (diagnostic_msgs/DiagnosticArray): status ``slq_mpc/simulator`` once per wall
@@ -43,7 +45,7 @@ from std_msgs.msg import Float64MultiArray
 
 from slq_mpc.core.errors import SimConfigError
 from slq_mpc.env import apply_ros_env_defaults
-from slq_mpc.models.if1 import If1Params
+from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.params import EXECUTORS, ros_args, run_node
 from slq_mpc.sim.world import SimConfig, Simulation
@@ -118,7 +120,7 @@ class SimulatorNode(Node):
         syaw = (n.white_yaw_std_rad ** 2 + n.bias_yaw_clip_rad ** 2) if n else 1e-9
         self._odom.pose.covariance = cv.planar_pose_covariance(sxy, sxy, syaw)
         self._joints = JointState()
-        self._joints.name = list(self.model.arm.names)
+        self._joints.name = list(self.model.arm.names) + list(TRACK_JOINTS)
         self._ee = PointStamped()
         self._ee.header.frame_id = WORLD_FRAME
         self._thread = threading.Thread(target=self._run, name='sim_step', daemon=True)
@@ -217,8 +219,9 @@ class SimulatorNode(Node):
                         q, qd = world.joint_states()
                     if ev.joint_states:
                         _set_stamp(self._joints.header.stamp, t_ns)
-                        self._joints.position = q.tolist()
-                        self._joints.velocity = qd.tolist()
+                        travel, belt = world.track_states()
+                        self._joints.position = q.tolist() + travel.tolist()
+                        self._joints.velocity = qd.tolist() + belt.tolist()
                         self.pub_joints.publish(self._joints)
                     if ev.odom:
                         _set_stamp(self._odom.header.stamp, t_ns)

@@ -312,6 +312,7 @@ class If1World:
         self._place_base()
         self.belt_cmd = np.zeros(2)       # latest command [m/s]
         self.belt = np.zeros(2)           # belt speeds after lag/clip [m/s]
+        self.belt_travel = np.zeros(2)    # integrated belt speeds (track encoders) [m]
         self.qd_cmd = np.zeros(6)
         self._t_track_cmd = -math.inf
         self._t_arm_cmd = -math.inf
@@ -366,6 +367,7 @@ class If1World:
             tau = cfg.track.time_constant_s
             self.belt = target if tau <= 0.0 else self.belt + (target - self.belt) * (
                 -math.expm1(-dt / tau))
+            self.belt_travel = self.belt_travel + self.belt * dt
             self.slip.advance(t)
             x_com = self.com_body_x() if self._need_com else 0.0
             self._belt_eff = self.slip.effective_speeds(self.belt[0], self.belt[1], t)
@@ -408,6 +410,14 @@ class If1World:
         """Encoder positions (6,) [rad] and velocities (6,) [rad/s] of joint_1..joint_6."""
         js = self._pb.getJointStates(self.robot, ARM_JOINTS, physicsClientId=self._cid)
         return np.array([s[0] for s in js]), np.array([s[1] for s in js])
+
+    def track_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """Track encoders (left, right): belt travel (2,) [m] and belt speed (2,) [m/s].
+
+        They measure the belts, not the ground: slip does not show in them, the lag and the
+        clip of the drives (and a command that arrived late) do.
+        """
+        return self.belt_travel.copy(), self.belt.copy()
 
     def state_vector(self) -> np.ndarray:
         """Planner state x (9,) [m, m, rad, rad x6] of the simulated robot."""
