@@ -55,7 +55,7 @@ def test_sim_node_publishes_and_obeys_commands():
     node.create_subscription(Odometry, '/odom', lambda m: got['odom'].append(
         (_stamp(m.header), m.header.frame_id, m.child_frame_id)), qos)
     node.create_subscription(JointState, '/joint_states', lambda m: got['js'].append(
-        (_stamp(m.header), list(m.name), np.array(m.position))), qos)
+        (_stamp(m.header), list(m.name), np.array(m.position), np.array(m.velocity))), qos)
     node.create_subscription(Odometry, '/sim/ground_truth/odom', lambda m: got['gt'].append(
         (_stamp(m.header), m.pose.pose.position.x, m.pose.pose.position.y,
          2 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w),
@@ -113,13 +113,17 @@ def test_sim_node_publishes_and_obeys_commands():
     assert {(o[1], o[2]) for o in got['odom']} == {('world', 'base_link')}
     np.testing.assert_allclose(np.median(np.diff(t_odom)), 0.05, atol=1e-9)
     assert len(t_odom) >= 0.9 * (t_odom[-1] - t_odom[0]) / 0.05
-    # /joint_states at 250 Hz, names joint_1..joint_6
+    # /joint_states at 250 Hz, names joint_1..joint_6 and the track encoders
     t_js = np.array([j[0] for j in got['js']])
-    assert got['js'][0][1] == [f'joint_{i}' for i in range(1, 7)]
+    assert got['js'][0][1] == [f'joint_{i}' for i in range(1, 7)] + ['track_left',
+                                                                       'track_right']
+    belt = np.array([j[3][6:] for j in got['js']])          # belt speeds [m/s]
+    assert np.isclose(belt, 0.2, atol=1e-9).all(axis=1).sum() > 100   # no slip in them
+    assert np.all(belt[t_js > t_cmd_stop + 0.5 + 0.5] == 0.0)       # timed out, stopped
     np.testing.assert_allclose(np.median(np.diff(t_js)), 0.004, atol=1e-9)
     # ground-truth end effector equals the planner's ee_position of truth pose + encoders
     params = If1Params.from_config()
-    js_by_t = {round(j[0], 6): j[2] for j in got['js']}
+    js_by_t = {round(j[0], 6): j[2][:6] for j in got['js']}
     gt_by_t = {round(g[0], 6): g for g in got['gt']}
     n_cmp = 0
     for t, frame, ee in got['ee']:
