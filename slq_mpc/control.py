@@ -391,6 +391,8 @@ class Controller:
         self._u_last = np.zeros(N_BASE + N_ARM)
         self.rejected_inputs = 0
         self.clock_resets = 0       #: backwards clock jumps seen by :meth:`step`
+        self.encoder_steps = 0      #: steps dead-reckoned from the track encoders
+        self.command_steps = 0      #: ... and from the last command (no fresh encoders)
 
     def reset(self) -> None:
         """Forget every time-dependent input: plan, base estimate, joint state, last time.
@@ -496,7 +498,10 @@ class Controller:
             return self._zero(f'clock jumped backwards by {jump:.3f} s: plan, base estimate '
                               'and joint state discarded')
         if self._t_last is not None:
-            self.estimator.predict(t - self._t_last, *self._dead_reckoning_input(t))
+            u, measured = self._dead_reckoning_input(t)
+            self.estimator.predict(t - self._t_last, u, measured)
+            self.encoder_steps += measured
+            self.command_steps += not measured
         self._t_last = t
         est = self.estimator
         if est.pose is None:

@@ -115,8 +115,8 @@ def test_sim_node_publishes_and_obeys_commands():
     assert len(t_odom) >= 0.9 * (t_odom[-1] - t_odom[0]) / 0.05
     # /joint_states at 250 Hz, names joint_1..joint_6 and the track encoders
     t_js = np.array([j[0] for j in got['js']])
-    assert got['js'][0][1] == [f'joint_{i}' for i in range(1, 7)] + ['track_left',
-                                                                       'track_right']
+    names = [f'joint_{i}' for i in range(1, 7)] + ['track_left', 'track_right']
+    assert got['js'][0][1] == names
     belt = np.array([j[3][6:] for j in got['js']])          # belt speeds [m/s]
     assert np.isclose(belt, 0.2, atol=1e-9).all(axis=1).sum() > 100   # no slip in them
     assert np.all(belt[t_js > t_cmd_stop + 0.5 + 0.5] == 0.0)       # timed out, stopped

@@ -386,7 +386,9 @@ class ControllerNode(Node):
         values = dict(self.timing_stats(), plan_seq=self.plan_seq,
                       rejected_inputs=self.controller.rejected_inputs, limit_scale=cmd.scale,
                       rejected_plans=self.rejected_plans,
-                      clock_resets=self.controller.clock_resets)
+                      clock_resets=self.controller.clock_resets,
+                      dead_reckoning_encoder_steps=self.controller.encoder_steps,
+                      dead_reckoning_command_steps=self.controller.command_steps)
         st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
                      for k, v in values.items()]
         msg = DiagnosticArray(status=[st])
