@@ -44,29 +44,81 @@ static void ensure_work(void) {
 }
 
 /* ---------------------------------------------------------------- small dense linear algebra */
-/* C[m x n] = A[m x k] * B[k x n] (+= if acc) */
-static inline void mm(int m, int k, int n, const double *A, const double *B, double *C, int acc) {
+/* The products below skip exact-zero left factors (the structural zeros of e.g. B, D, At):
+ * adding a * b = 0 leaves a finite sum unchanged, so the result is the same bit for bit. Each
+ * row of C is accumulated over p in increasing order with fused multiply-adds, as the plain
+ * triple loop compiled with -ffp-contract=fast does; rows of the compile-time length SLQ_NX
+ * are held in vector registers (row_fixed).
+ * acc: 0 for C = product, +1 for C += product, -1 for C -= product.
+ * The left factor of row i, column p is A[i * si + p * sp] (mm: si = k, sp = 1; mtm: si = 1,
+ * sp = m). */
+/* c[n] += a * b[n] */
+static inline void row_axpy(int n, double a, const double *restrict b, double *restrict c) {
+    for (int j = 0; j < n; ++j) c[j] += a * b[j];
+}
+#ifdef SLQ_NX
+typedef double v4d __attribute__((vector_size(32)));
+#define ROW_NV (SLQ_NX / 4)   /* full 4-vectors of a row */
+#define ROW_NR (SLQ_NX % 4)   /* the scalar tail */
+/* C[m x SLQ_NX] (acc)= sum_p a_ip B[p, :] */
+static inline void rows_fixed(int m, int k, const double *restrict A, int si, int sp,
+                              const double *restrict B, double *restrict C, int acc) {
+    const int n = SLQ_NX;
+    const double sign = acc < 0 ? -1.0 : 1.0;
+    for (int i = 0; i < m; ++i) {
+        double *ci = C + i * n;
+        v4d r[ROW_NV + 1];
+        double tail[ROW_NR + 1];
+#pragma GCC unroll 16
+        for (int v = 0; v < ROW_NV; ++v) {
+            if (acc) memcpy(&r[v], ci + 4 * v, sizeof(v4d)); else r[v] = (v4d){0, 0, 0, 0};
+        }
+        for (int q = 0; q < ROW_NR; ++q) tail[q] = acc ? ci[4 * ROW_NV + q] : 0.0;
+        for (int p = 0; p < k; ++p) {
+            const double a = sign * A[i * si + p * sp];
+            if (a == 0.0) continue;
+            const double *bp = B + p * n;
+            const v4d av = {a, a, a, a};
+#pragma GCC unroll 16
+            for (int v = 0; v < ROW_NV; ++v) {
+                v4d bv;
+                memcpy(&bv, bp + 4 * v, sizeof(v4d));
+                r[v] += av * bv;
+            }
+            for (int q = 0; q < ROW_NR; ++q) tail[q] += a * bp[4 * ROW_NV + q];
+        }
+#pragma GCC unroll 16
+        for (int v = 0; v < ROW_NV; ++v) memcpy(ci + 4 * v, &r[v], sizeof(v4d));
+        for (int q = 0; q < ROW_NR; ++q) ci[4 * ROW_NV + q] = tail[q];
+    }
+}
+#endif
+/* C[m x n] (acc)= sum_p a_ip B[p, :], any n */
+static inline void rows_any(int m, int k, int n, const double *restrict A, int si, int sp,
+                            const double *restrict B, double *restrict C, int acc) {
+#ifdef SLQ_NX
+    if (n == SLQ_NX) { rows_fixed(m, k, A, si, sp, B, C, acc); return; }
+#endif
+    const double sign = acc < 0 ? -1.0 : 1.0;
     for (int i = 0; i < m; ++i) {
         double *ci = C + i * n;
         if (!acc) memset(ci, 0, sizeof(double) * n);
         for (int p = 0; p < k; ++p) {
-            double a = A[i * k + p];
-            const double *bp = B + p * n;
-            for (int j = 0; j < n; ++j) ci[j] += a * bp[j];
+            const double a = sign * A[i * si + p * sp];
+            if (a == 0.0) continue;
+            row_axpy(n, a, B + p * n, ci);
         }
     }
 }
-/* C[m x n] = A^T * B with A [k x m], B [k x n] (+= if acc) */
-static inline void mtm(int k, int m, int n, const double *A, const double *B, double *C, int acc) {
-    if (!acc) memset(C, 0, sizeof(double) * m * n);
-    for (int p = 0; p < k; ++p) {
-        const double *ap = A + p * m, *bp = B + p * n;
-        for (int i = 0; i < m; ++i) {
-            double a = ap[i];
-            double *ci = C + i * n;
-            for (int j = 0; j < n; ++j) ci[j] += a * bp[j];
-        }
-    }
+/* C[m x n] (acc)= A[m x k] * B[k x n] */
+static inline void mm(int m, int k, int n, const double *restrict A, const double *restrict B,
+                      double *restrict C, int acc) {
+    rows_any(m, k, n, A, k, 1, B, C, acc);
+}
+/* C[m x n] (acc)= A^T * B with A [k x m], B [k x n] */
+static inline void mtm(int k, int m, int n, const double *restrict A, const double *restrict B,
+                       double *restrict C, int acc) {
+    rows_any(m, k, n, A, 1, m, B, C, acc);
 }
 /* y[m] = A[m x n] x (+= if acc) */
 static inline void mv(int m, int n, const double *A, const double *x, double *y, int acc) {
@@ -83,6 +135,11 @@ static inline void mtv(int m, int n, const double *A, const double *x, double *y
         double xi = x[i];
         for (int j = 0; j < n; ++j) y[j] += A[i * n + j] * xi;
     }
+}
+/* T[n x m] = A^T with A [m x n] */
+static inline void transpose(int m, int n, const double *restrict A, double *restrict T) {
+    for (int i = 0; i < m; ++i)
+        for (int j = 0; j < n; ++j) T[j * m + i] = A[i * n + j];
 }
 /* In-place Cholesky of SPD M (n x n) -> lower L. Returns 0 or the 1-based failing pivot. */
 static int chol(int n, double *M, double reltol) {
@@ -477,10 +534,11 @@ int slq_project(int nx_, int nu_, int n1, int n2, int np, int n, const double *l
     int sz = lq_size(&d), cs = slq_coef_size(nx, nu);
     int mx = nx > nu ? nx : nu, m1 = n1 > 0 ? n1 : 1;
     size_t ntmp = (size_t)mx * mx + (size_t)m1 * mx + mx;
-    double *ws = malloc(sizeof(double) * (2 * nu * nu + 2 * nu * m1 + m1 * m1 + ntmp + nu * nx + 8));
+    double *ws = malloc(sizeof(double) * (2 * nu * nu + 3 * nu * m1 + m1 * m1 + ntmp + nu * nx
+                                          + 8));
     double *Rc = ws, *Ri = Rc + nu * nu, *RiDt = Ri + nu * nu, *M = RiDt + nu * m1;
     double *Dd = M + m1 * m1, *tmp = Dd + nu * m1;
-    double *RCt = tmp + ntmp;
+    double *RCt = tmp + ntmp, *Dt = RCt + nu * nx;
     int rc = 0;
     for (int k = 0; k < n && rc == 0; ++k) {
         const double *b = lq + (size_t)k * sz;
@@ -503,21 +561,15 @@ int slq_project(int nx_, int nu_, int n1, int n2, int np, int n, const double *l
         memcpy(W, Ri, sizeof(double) * nu * nu);
         if (n1 > 0) {
             /* RiDt = R^-1 D^T (nu x n1) */
-            for (int i = 0; i < nu; ++i)
-                for (int j = 0; j < n1; ++j) {
-                    double s = 0.0;
-                    for (int a = 0; a < nu; ++a) s += Ri[i * nu + a] * D[j * nu + a];
-                    RiDt[i * n1 + j] = s;
-                }
+            transpose(n1, nu, D, Dt);
+            mm(nu, nu, n1, Ri, Dt, RiDt, 0);
             mm(n1, nu, n1, D, RiDt, M, 0);
             piv = chol(n1, M, rank_tol);
             if (piv) { info[0] = k; info[1] = piv; rc = SLQ_E_RANK; break; }
             /* Dd = RiDt M^-1  -> solve M Dd^T = RiDt^T */
-            for (int i = 0; i < n1; ++i)
-                for (int j = 0; j < nu; ++j) tmp[i * nu + j] = RiDt[j * n1 + i];
+            transpose(nu, n1, RiDt, tmp);
             chol_solve(n1, nu, M, tmp);
-            for (int i = 0; i < nu; ++i)
-                for (int j = 0; j < n1; ++j) Dd[i * n1 + j] = tmp[j * nu + i];
+            transpose(n1, nu, tmp, Dd);
             mm(nu, n1, nx, Dd, C, Ct, 0);
             mv(nu, n1, Dd, e, et, 0);
             /* W = R^-1 - Dd (R^-1 D^T)^T */
@@ -620,11 +672,7 @@ static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
     mtm(nx, nx, nx, At, S, M, 0);   /* S symmetric: S At = (At^T S)^T */
     for (int i = 0; i < nx; ++i)
         for (int j = 0; j < nx; ++j) dS[i * nx + j] = Qt[i * nx + j] + M[i * nx + j] + M[j * nx + i];
-    for (int p = 0; p < nu; ++p)
-        for (int i = 0; i < nx; ++i) {
-            double g = G[p * nx + i];
-            for (int j = 0; j < nx; ++j) dS[i * nx + j] -= g * WG[p * nx + j];
-        }
+    mtm(nu, nx, nx, G, WG, dS, -1);
     /* ds = qt + At^T s - G^T W (r + Bt s) */
     memcpy(v1, rv, sizeof(double) * nu);
     mv(nu, nx, Bt, s, v1, 1);
