@@ -141,6 +141,22 @@ static inline void transpose(int m, int n, const double *restrict A, double *res
     for (int i = 0; i < m; ++i)
         for (int j = 0; j < n; ++j) T[j * m + i] = A[i * n + j];
 }
+/* C[m x n] = A[m x k] * B[k x n] with every product rounded before it is added (no fused
+ * multiply-add), skipping exact-zero entries of A: bit for bit the plain dot-product loops
+ * of slq_project, which the compiler vectorises without contraction. */
+static void mm_unfused(int m, int k, int n, const double *restrict A, const double *restrict B,
+                       double *restrict C) {
+    memset(C, 0, sizeof(double) * m * n);
+    for (int i = 0; i < m; ++i)
+        for (int p = 0; p < k; ++p) {
+            const double a = A[i * k + p];
+            if (a == 0.0) continue;
+            for (int j = 0; j < n; ++j) {
+                volatile double ab = a * B[p * n + j];
+                C[i * n + j] += ab;
+            }
+        }
+}
 /* In-place Cholesky of SPD M (n x n) -> lower L. Returns 0 or the 1-based failing pivot. */
 static int chol(int n, double *M, double reltol) {
     double scale = 0.0;
@@ -162,7 +178,17 @@ static int chol(int n, double *M, double reltol) {
     return 0;
 }
 /* Solve (L L^T) X = B in place, B is n x m (row-major, columns are right-hand sides). */
+static int lower_is_diagonal(int n, const double *L) {
+    for (int i = 1; i < n; ++i)
+        for (int k = 0; k < i; ++k) if (L[i * n + k] != 0.0) return 0;
+    return 1;
+}
 static void chol_solve(int n, int m, const double *L, double *B) {
+    if (lower_is_diagonal(n, L)) {   /* e.g. a diagonal R: the substitutions only divide */
+        for (int i = 0; i < n; ++i)
+            for (int c = 0; c < m; ++c) B[i * m + c] = B[i * m + c] / L[i * n + i] / L[i * n + i];
+        return;
+    }
     for (int c = 0; c < m; ++c) {
         for (int i = 0; i < n; ++i) {
             double s = B[i * m + c];
@@ -573,21 +599,13 @@ int slq_project(int nx_, int nu_, int n1, int n2, int np, int n, const double *l
             mm(nu, n1, nx, Dd, C, Ct, 0);
             mv(nu, n1, Dd, e, et, 0);
             /* W = R^-1 - Dd (R^-1 D^T)^T */
-            for (int i = 0; i < nu; ++i)
-                for (int j = 0; j < nu; ++j) {
-                    double s = 0.0;
-                    for (int a = 0; a < n1; ++a) s += Dd[i * n1 + a] * RiDt[j * n1 + a];
-                    W[i * nu + j] -= s;
-                }
+            transpose(nu, n1, RiDt, Dt);                   /* Dt <- (R^-1 D^T)^T */
+            mm_unfused(nu, n1, nu, Dd, Dt, tmp);
+            for (int i = 0; i < nu * nu; ++i) W[i] -= tmp[i];
         }
         /* At = A - B Ct */
-        memcpy(At, A, sizeof(double) * nx * nx);
-        for (int i = 0; i < nx; ++i)
-            for (int j = 0; j < nx; ++j) {
-                double s = 0.0;
-                for (int a = 0; a < nu; ++a) s += B[i * nu + a] * Ct[a * nx + j];
-                At[i * nx + j] -= s;
-            }
+        mm_unfused(nx, nu, nx, B, Ct, tmp);
+        for (int i = 0; i < nx * nx; ++i) At[i] = A[i] - tmp[i];
         /* Qt = Q + Ct^T R Ct - P Ct - (P Ct)^T + rho F^T F */
         memcpy(Qt, Q, sizeof(double) * nx * nx);
         if (n1 > 0) {
@@ -647,6 +665,11 @@ typedef struct {
     double *G, *WG, *v1, *v2, *M;
 } ric_ctx;
 
+/* out[n] = (1 - w) a + w b */
+static inline void lerp(int n, double w, const double *a, const double *b, double *out) {
+    for (int i = 0; i < n; ++i) out[i] = (1 - w) * a[i] + w * b[i];
+}
+
 /* y = [S (nx*nx), s (nx), se (nx)], integrated in tau = -t, so dy/dtau = -dy/dt. */
 static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
     ric_ctx *c = (ric_ctx *)vc;
@@ -655,7 +678,9 @@ static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
     double w = (t - c->ta) / (c->tb - c->ta);
     if (w < 0) w = 0;
     if (w > 1) w = 1;
-    for (int i = 0; i < cs; ++i) c->cw[i] = (1 - w) * c->c0[i] + w * c->c1[i];
+    /* Ct is not needed here (only at the nodes) */
+    lerp(CO_CT, w, c->c0, c->c1, c->cw);
+    lerp(cs - CO_W, w, c->c0 + CO_W, c->c1 + CO_W, c->cw + CO_W);
     const double *co = c->cw;
     const double *At = co + CO_AT, *Qt = co + CO_QT, *Pt = co + CO_PT, *Bt = co + CO_BT;
     const double *W = co + CO_W, *qv = co + CO_QV, *ce = co + CO_CE, *rv = co + CO_R;
