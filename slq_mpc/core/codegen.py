@@ -147,7 +147,7 @@ def compile_problem(prob: OcpProblem) -> Path:
     with tempfile.TemporaryDirectory() as tmp:
         gen = Path(tmp) / 'slq_problem.c'
         _generate_c(prob, gen)
-        flags = CFLAGS + [f'-DSLQ_NX={prob.nx}', f'-DSLQ_NU={prob.nu}']
+        flags = CFLAGS + [f'-DSLQ_NX={prob.nx}', f'-DSLQ_NU={prob.nu}', f'-DSLQ_N1={prob.n1}']
         src = gen.read_bytes() + KERNELS.read_bytes() + ' '.join(flags).encode()
         key = hashlib.sha256(src).hexdigest()[:20]
         lib = _cache_dir() / f'{prob.name}_{key}.so'

@@ -47,8 +47,8 @@ static void ensure_work(void) {
 /* The products below skip exact-zero left factors (the structural zeros of e.g. B, D, At):
  * adding a * b = 0 leaves a finite sum unchanged, so the result is the same bit for bit. Each
  * row of C is accumulated over p in increasing order with fused multiply-adds, as the plain
- * triple loop compiled with -ffp-contract=fast does; rows of the compile-time length SLQ_NX
- * are held in vector registers (row_fixed).
+ * triple loop compiled with -ffp-contract=fast does; rows of the compile-time lengths SLQ_NX
+ * and SLQ_N1 are held in vector registers (rows_fixed).
  * acc: 0 for C = product, +1 for C += product, -1 for C -= product.
  * The left factor of row i, column p is A[i * si + p * sp] (mm: si = k, sp = 1; mtm: si = 1,
  * sp = m). */
@@ -56,48 +56,51 @@ static void ensure_work(void) {
 static inline void row_axpy(int n, double a, const double *restrict b, double *restrict c) {
     for (int j = 0; j < n; ++j) c[j] += a * b[j];
 }
-#ifdef SLQ_NX
+#define ROW_MAXV 8   /* rows_fixed holds rows of up to 4 * ROW_MAXV + 3 doubles */
 typedef double v4d __attribute__((vector_size(32)));
-#define ROW_NV (SLQ_NX / 4)   /* full 4-vectors of a row */
-#define ROW_NR (SLQ_NX % 4)   /* the scalar tail */
-/* C[m x SLQ_NX] (acc)= sum_p a_ip B[p, :] */
-static inline void rows_fixed(int m, int k, const double *restrict A, int si, int sp,
-                              const double *restrict B, double *restrict C, int acc) {
-    const int n = SLQ_NX;
+/* C[m x n] (acc)= sum_p a_ip B[p, :] for a compile-time n <= 4 * ROW_MAXV + 3 (always inlined
+ * with a constant n, so the row stays in vector registers) */
+static inline __attribute__((always_inline)) void rows_fixed(
+        int m, int k, const int n, const double *restrict A, int si, int sp,
+        const double *restrict B, double *restrict C, int acc) {
+    const int nv = n / 4, nr = n % 4;
     const double sign = acc < 0 ? -1.0 : 1.0;
     for (int i = 0; i < m; ++i) {
         double *ci = C + i * n;
-        v4d r[ROW_NV + 1];
-        double tail[ROW_NR + 1];
+        v4d r[ROW_MAXV];
+        double tail[3];
 #pragma GCC unroll 16
-        for (int v = 0; v < ROW_NV; ++v) {
+        for (int v = 0; v < nv; ++v) {
             if (acc) memcpy(&r[v], ci + 4 * v, sizeof(v4d)); else r[v] = (v4d){0, 0, 0, 0};
         }
-        for (int q = 0; q < ROW_NR; ++q) tail[q] = acc ? ci[4 * ROW_NV + q] : 0.0;
+        for (int q = 0; q < nr; ++q) tail[q] = acc ? ci[4 * nv + q] : 0.0;
         for (int p = 0; p < k; ++p) {
             const double a = sign * A[i * si + p * sp];
             if (a == 0.0) continue;
             const double *bp = B + p * n;
             const v4d av = {a, a, a, a};
 #pragma GCC unroll 16
-            for (int v = 0; v < ROW_NV; ++v) {
+            for (int v = 0; v < nv; ++v) {
                 v4d bv;
                 memcpy(&bv, bp + 4 * v, sizeof(v4d));
                 r[v] += av * bv;
             }
-            for (int q = 0; q < ROW_NR; ++q) tail[q] += a * bp[4 * ROW_NV + q];
+            for (int q = 0; q < nr; ++q) tail[q] += a * bp[4 * nv + q];
         }
 #pragma GCC unroll 16
-        for (int v = 0; v < ROW_NV; ++v) memcpy(ci + 4 * v, &r[v], sizeof(v4d));
-        for (int q = 0; q < ROW_NR; ++q) ci[4 * ROW_NV + q] = tail[q];
+        for (int v = 0; v < nv; ++v) memcpy(ci + 4 * v, &r[v], sizeof(v4d));
+        for (int q = 0; q < nr; ++q) ci[4 * nv + q] = tail[q];
     }
 }
-#endif
-/* C[m x n] (acc)= sum_p a_ip B[p, :], any n */
+/* C[m x n] (acc)= sum_p a_ip B[p, :], any n (the compile-time sizes SLQ_NX, SLQ_N1 of the
+ * problem in vector registers) */
 static inline void rows_any(int m, int k, int n, const double *restrict A, int si, int sp,
                             const double *restrict B, double *restrict C, int acc) {
-#ifdef SLQ_NX
-    if (n == SLQ_NX) { rows_fixed(m, k, A, si, sp, B, C, acc); return; }
+#if defined(SLQ_NX) && SLQ_NX <= 4 * ROW_MAXV + 3
+    if (n == SLQ_NX) { rows_fixed(m, k, SLQ_NX, A, si, sp, B, C, acc); return; }
+#endif
+#if defined(SLQ_N1) && SLQ_N1 <= 4 * ROW_MAXV + 3
+    if (n == SLQ_N1) { rows_fixed(m, k, SLQ_N1, A, si, sp, B, C, acc); return; }
 #endif
     const double sign = acc < 0 ? -1.0 : 1.0;
     for (int i = 0; i < m; ++i) {
