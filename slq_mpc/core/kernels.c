@@ -58,39 +58,57 @@ static inline void row_axpy(int n, double a, const double *restrict b, double *r
 }
 #define ROW_MAXV 8   /* rows_fixed holds rows of up to 4 * ROW_MAXV + 3 doubles */
 typedef double v4d __attribute__((vector_size(32)));
-/* C[m x n] (acc)= sum_p a_ip B[p, :] for a compile-time n <= 4 * ROW_MAXV + 3 (always inlined
- * with a constant n, so the row stays in vector registers) */
-static inline __attribute__((always_inline)) void rows_fixed(
-        int m, int k, const int n, const double *restrict A, int si, int sp,
+/* Rows i0 .. i0 + nrow - 1 (nrow = 1 or 2) of C[. x n] (acc)= sum_p a_ip B[p, :], for a
+ * compile-time n <= 4 * ROW_MAXV + 3: always inlined with constant n and nrow, so the rows stay
+ * in vector registers and each row of B is loaded once for both. A zero a_ip of one row beside
+ * a nonzero one of the other adds 0 * b: the same finite sum. */
+static inline __attribute__((always_inline)) void rows_block(
+        int i0, const int nrow, int k, const int n, const double *restrict A, int si, int sp,
         const double *restrict B, double *restrict C, int acc) {
     const int nv = n / 4, nr = n % 4;
     const double sign = acc < 0 ? -1.0 : 1.0;
-    for (int i = 0; i < m; ++i) {
-        double *ci = C + i * n;
-        v4d r[ROW_MAXV];
-        double tail[3];
+    v4d r[2][ROW_MAXV];
+    double tail[2][3];
+    for (int q = 0; q < nrow; ++q) {
+        const double *ci = C + (i0 + q) * n;
 #pragma GCC unroll 16
         for (int v = 0; v < nv; ++v) {
-            if (acc) memcpy(&r[v], ci + 4 * v, sizeof(v4d)); else r[v] = (v4d){0, 0, 0, 0};
+            if (acc) memcpy(&r[q][v], ci + 4 * v, sizeof(v4d)); else r[q][v] = (v4d){0, 0, 0, 0};
         }
-        for (int q = 0; q < nr; ++q) tail[q] = acc ? ci[4 * nv + q] : 0.0;
-        for (int p = 0; p < k; ++p) {
-            const double a = sign * A[i * si + p * sp];
-            if (a == 0.0) continue;
-            const double *bp = B + p * n;
-            const v4d av = {a, a, a, a};
-#pragma GCC unroll 16
-            for (int v = 0; v < nv; ++v) {
-                v4d bv;
-                memcpy(&bv, bp + 4 * v, sizeof(v4d));
-                r[v] += av * bv;
-            }
-            for (int q = 0; q < nr; ++q) tail[q] += a * bp[4 * nv + q];
-        }
-#pragma GCC unroll 16
-        for (int v = 0; v < nv; ++v) memcpy(ci + 4 * v, &r[v], sizeof(v4d));
-        for (int q = 0; q < nr; ++q) ci[4 * nv + q] = tail[q];
+        for (int e = 0; e < nr; ++e) tail[q][e] = acc ? ci[4 * nv + e] : 0.0;
     }
+    for (int p = 0; p < k; ++p) {
+        double a[2] = {0.0, 0.0};
+        int any = 0;
+        for (int q = 0; q < nrow; ++q) {
+            a[q] = sign * A[(i0 + q) * si + p * sp];
+            any |= a[q] != 0.0;
+        }
+        if (!any) continue;
+        const double *bp = B + p * n;
+#pragma GCC unroll 16
+        for (int v = 0; v < nv; ++v) {
+            v4d bv;
+            memcpy(&bv, bp + 4 * v, sizeof(v4d));
+            for (int q = 0; q < nrow; ++q) r[q][v] += a[q] * bv;
+        }
+        for (int q = 0; q < nrow; ++q)
+            for (int e = 0; e < nr; ++e) tail[q][e] += a[q] * bp[4 * nv + e];
+    }
+    for (int q = 0; q < nrow; ++q) {
+        double *ci = C + (i0 + q) * n;
+#pragma GCC unroll 16
+        for (int v = 0; v < nv; ++v) memcpy(ci + 4 * v, &r[q][v], sizeof(v4d));
+        for (int e = 0; e < nr; ++e) ci[4 * nv + e] = tail[q][e];
+    }
+}
+/* C[m x n] (acc)= sum_p a_ip B[p, :] for a compile-time n, two rows at a time */
+static inline __attribute__((always_inline)) void rows_fixed(
+        int m, int k, const int n, const double *restrict A, int si, int sp,
+        const double *restrict B, double *restrict C, int acc) {
+    int i = 0;
+    for (; i + 1 < m; i += 2) rows_block(i, 2, k, n, A, si, sp, B, C, acc);
+    if (i < m) rows_block(i, 1, k, n, A, si, sp, B, C, acc);
 }
 /* C[m x n] (acc)= sum_p a_ip B[p, :], any n (the compile-time sizes SLQ_NX, SLQ_N1 of the
  * problem in vector registers) */
