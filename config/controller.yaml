@@ -32,10 +32,14 @@ controller:
     command_lag_delay_s: 0.0        # [s] W: a command may take effect this much later (e.g.
                                     # 0.15 on a laggy link): a step du adds (du W)^2 of
                                     # position variance; 0 = off (docs/estimator.md)
-    gate_sigma: 3.5                 # [sigma] poses beyond this are rejected (jumps); 0 = off
+    gate_sigma: 3.0                 # [sigma] poses beyond this are rejected (jumps); 0 = off
     huber_sigma: 1.0                # [sigma] in-gate poses beyond this are down-weighted
     max_reject_s: 3.0               # [s] rejected this long -> offset taken as real, absorbed
     slip_hold_s: 1.0                # [s] poses this soon after a rejected one: position only
+    pose_bias_std: 0.0029           # [m] std of the pose source's wandering x/y bias (state b;
+                                    # the simulator's 1 mm/sqrt(s) walk clipped at 5 mm: 5/sqrt(3))
+    pose_bias_yaw_std: 0.0006       # [rad] the same for yaw (1 mrad clip)
+    pose_bias_time_s: 20.0          # [s] its correlation time (~clip^2 / (pi^2 D) of that walk)
     accepted_frames: [world, odom, map]
     joint_names: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]
     arm_command_joints: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]

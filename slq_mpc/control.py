@@ -84,6 +84,10 @@ class EstimatorSettings:
                             axis); <= 0 disables it [sigma]
     max_reject_s:           after this long of consecutive rejections the offset is taken as
                             real: the variances are inflated and it is absorbed [s]
+    pose_bias_std:          std of the pose source's slowly wandering position bias (x, y;
+                            first-order Gauss-Markov state b per axis; 0 = no bias state) [m]
+    pose_bias_yaw_std:      the same for yaw [rad]
+    pose_bias_time_s:       correlation time of that bias [s]
     slip_hold_s:            poses fused within this long after the last pose of a rejected jump
                             (a rejection run that began with an innovation step beyond
                             gate_sigma sigma of the difference of two measurements) correct the
@@ -104,10 +108,13 @@ class EstimatorSettings:
     yaw_bias_process_noise: float = 0.0
     command_lag_s: float = 0.05
     command_lag_delay_s: float = 0.0
-    gate_sigma: float = 3.5
+    gate_sigma: float = 3.0
     huber_sigma: float = 1.0
     max_reject_s: float = 3.0
     slip_hold_s: float = 1.0
+    pose_bias_std: float = 0.0029
+    pose_bias_yaw_std: float = 0.0006
+    pose_bias_time_s: float = 20.0
 
     def __post_init__(self):
         for nm in self.__dataclass_fields__:
@@ -116,6 +123,8 @@ class EstimatorSettings:
                 raise ValueError(f'estimator.{nm} must be finite and >= 0, got {v!r}')
         if not (self.pos_meas_noise > 0 and self.yaw_meas_noise > 0):
             raise ValueError('estimator measurement variances must be > 0')
+        if not self.pose_bias_time_s > 0:
+            raise ValueError('estimator.pose_bias_time_s must be > 0')
 
 
 class BaseEstimator:
@@ -123,17 +132,21 @@ class BaseEstimator:
     them, the commanded velocities).
 
     Per axis ``i`` (x, y, yaw; world frame, independent linear filters) the state is
-    ``s_i = [p_i, k_i, c_i]`` with covariance ``P_i`` (3x3). ``predict(dt, u)`` lags the
-    command, ``v += (u - v) (1 - exp(-dt / command_lag_s))``, then::
+    ``s_i = [p_i, k_i, c_i, b_i]`` with covariance ``P_i`` (4x4). ``predict(dt, u)`` takes
+    the measured velocity ``v = u`` or lags the command, ``v += (u - v) (1 - exp(-dt /
+    command_lag_s))``, then::
 
-        p_i += ((1 + k_i) v_i + h_i c_i) dt,   F_i = [[1, v_i dt, h_i dt], [0, 1, 0], [0, 0, 1]]
-        P_i  = F_i P_i F_i^T + diag(q_p, q_k, q_c) dt
+        p_i += ((1 + k_i) v_i + h_i c_i) dt,   b_i *= phi = exp(-dt / pose_bias_time_s)
+        F_i = [[1, v_i dt, h_i dt, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, phi]]
+        P_i = F_i P_i F_i^T + diag(q_p dt, q_k dt, q_c dt, sigma_b^2 (1 - phi^2))
 
     with ``h = (-sin(yaw) w, cos(yaw) w, 1)`` and ``w = (1 + k_yaw) v_yaw`` the estimated yaw
     rate: ``k`` learns a systematic speed loss (track slip, ICR expansion in yaw), ``c_x``,
-    ``c_y`` the sideways drift of the base point while turning (CoR offset) and ``c_yaw`` a
-    yaw-rate bias, so the position random walk ``q_p`` can be small. ``correct(t, x, y,
-    yaw)`` is a scalar update per axis (``H = [1, 0, 0]``) after a gate on the whole pose:
+    ``c_y`` the sideways drift of the base point while turning (CoR offset), ``c_yaw`` a
+    yaw-rate bias, and ``b`` the slowly wandering bias of the pose source (first-order
+    Gauss-Markov, std ``sigma_b`` = ``pose_bias_std`` / ``pose_bias_yaw_std``), so the
+    position random walk ``q_p`` can be small. ``correct(t, x, y, yaw)`` is a scalar update
+    per axis (``z = p + b + noise``, ``H = [1, 0, 0, 1]``) after a gate on the whole pose:
     if the 2-D position or the yaw Mahalanobis distance of the innovation exceeds
     ``gate_sigma``, the pose is rejected (a fiducial jump corrupts all three). After
     ``max_reject_s`` of consecutive rejections the offset is taken as real: each axis'
@@ -142,23 +155,23 @@ class BaseEstimator:
     variance scaled by ``(d / huber_sigma)^2`` (bounded pull). The first pose
     initialises the estimate. Yaw is kept continuous (not wrapped). Deterministic, no clock.
 
-    Attributes: ``pose`` (3,) or None; ``var`` (3,) position variances; ``cov`` (3, 3, 3)
-    covariances of ``[p, k, c]`` per axis; ``scale`` (3,) k [-]; ``aux`` (3,) c [m, m,
-    rad/s]; ``t_meas`` time of the last finite pose received (fused or gated) [s];
-    ``t_fused`` of the last fused one; ``n_gated``, ``n_forced`` counters of rejected poses
-    and of offsets absorbed after ``max_reject_s``.
+    Attributes: ``pose`` (3,) or None (``p``, without the pose-source bias); ``var`` (3,)
+    position variances; ``cov`` (3, 4, 4) covariances of ``[p, k, c, b]`` per axis;
+    ``scale`` (3,) k [-]; ``aux`` (3,) c [m, m, rad/s]; ``bias`` (3,) b [m, m, rad];
+    ``t_meas`` time of the last finite pose received (fused or gated) [s]; ``t_fused`` of
+    the last fused one; ``n_gated``, ``n_forced`` counters of rejected poses and of offsets
+    absorbed after ``max_reject_s``.
     """
 
-    # rows of self._c: the 6 distinct covariance entries, each (3,) over the axes
-    _PP, _PK, _PB, _KK, _KB, _BB = range(6)
+    _P, _K, _C, _B = range(4)       # state indices
+    _H = np.array([1.0, 0.0, 0.0, 1.0])     # z = p + b
 
     def __init__(self, settings: EstimatorSettings = EstimatorSettings()):
         self.settings = settings
         self.pose: np.ndarray | None = None        # (3,) x, y [m], yaw [rad] (continuous)
-        self.scale = np.zeros(3)
-        self.aux = np.zeros(3)
-        self._c = np.zeros((6, 3))
-        self.v_act = np.zeros(3)                   # (3,) lagged command [m/s, m/s, rad/s]
+        self._s = np.zeros((3, 4))                 # [p, k, c, b] per axis
+        self._cov = np.zeros((3, 4, 4))
+        self.v_act = np.zeros(3)                   # (3,) velocity used [m/s, m/s, rad/s]
         self._u_cmd = [0.0, 0.0, 0.0]               # command lagged by command_lag_delay_s
         self.t_meas: float | None = None
         self.t_fused: float | None = None
@@ -172,14 +185,31 @@ class BaseEstimator:
     @property
     def var(self) -> np.ndarray:
         """(3,) position / yaw variances [m^2, m^2, rad^2]."""
-        return self._c[self._PP].copy()
+        return self._cov[:, 0, 0].copy()
 
     @property
     def cov(self) -> np.ndarray:
-        """(3, 3, 3) covariance of ``[p, k, c]`` per axis (x, y, yaw)."""
-        c = self._c
-        return np.stack([np.array([[c[0, i], c[1, i], c[2, i]], [c[1, i], c[3, i], c[4, i]],
-                                   [c[2, i], c[4, i], c[5, i]]]) for i in range(3)])
+        """(3, 4, 4) covariance of ``[p, k, c, b]`` per axis (x, y, yaw)."""
+        return self._cov.copy()
+
+    @property
+    def scale(self) -> np.ndarray:
+        """(3,) velocity scale errors k [-]."""
+        return self._s[:, self._K].copy()
+
+    @property
+    def aux(self) -> np.ndarray:
+        """(3,) c: CoR offsets [m] (x, y) and yaw-rate bias [rad/s]."""
+        return self._s[:, self._C].copy()
+
+    @property
+    def bias(self) -> np.ndarray:
+        """(3,) estimated pose-source bias b [m, m, rad]."""
+        return self._s[:, self._B].copy()
+
+    def _bias_var(self) -> np.ndarray:
+        s = self.settings
+        return np.array([s.pose_bias_std, s.pose_bias_std, s.pose_bias_yaw_std]) ** 2
 
     @staticmethod
     def _sigmas(nu: np.ndarray, var: np.ndarray) -> float:
@@ -193,51 +223,91 @@ class BaseEstimator:
         (taken as they are: they already show the drives' lag and any late start)."""
         if self.pose is None or not dt > 0.0:
             return
-        u = [float(w) for w in u_base[:3]]
-        if not all(math.isfinite(w) for w in u):
+        u = np.array(u_base[:3], float)
+        if not np.all(np.isfinite(u)):
             return
         s = self.settings
         a = 1.0 if s.command_lag_s <= 0.0 or measured else -math.expm1(-dt / s.command_lag_s)
-        qp = (s.pos_process_noise, s.pos_process_noise, s.yaw_process_noise)
-        qc = (s.cor_process_noise, s.cor_process_noise, s.yaw_bias_process_noise)
-        qk = s.scale_process_noise
-        pose, v_act, c = self.pose.tolist(), self.v_act.tolist(), self._c.tolist()
-        jitter = self._delay_variance(dt, u)
-        if measured:
-            jitter = (0.0, 0.0, 0.0)
-        v_act = [w + a * (ui - w) for w, ui in zip(v_act, u)]
-        w = (1.0 + float(self.scale[2])) * v_act[2]          # estimated yaw rate [rad/s]
-        h = (-math.sin(pose[2]) * w, math.cos(pose[2]) * w, 1.0)
-        for i in range(3):        # scalar loop: ~10x faster than numpy on (3,) arrays
-            v = v_act[i]
-            pose[i] += ((1.0 + self.scale[i]) * v + h[i] * self.aux[i]) * dt
-            # P <- F P F^T + Q dt with F = I + f e0 e1^T + g e0 e2^T, entry by entry
-            f, g = v * dt, h[i] * dt
-            pp, pk, pb, kk, kb, bb = (row[i] for row in c)
-            c[0][i] = (pp + 2.0 * (f * pk + g * pb + f * g * kb) + f * f * kk
-                       + g * g * bb + dt * qp[i] + jitter[i])
-            c[1][i] = pk + f * kk + g * kb
-            c[2][i] = pb + f * kb + g * bb
-            c[3][i] = kk + dt * qk
-            c[5][i] = bb + dt * qc[i]
-        self.pose, self.v_act, self._c = np.array(pose), np.array(v_act), np.array(c)
+        jitter = self._delay_variance(dt, u.tolist())
+        v = self.v_act = self.v_act + a * (u - self.v_act)
+        st, P = self._s, self._cov
+        w = (1.0 + st[2, self._K]) * v[2]                    # estimated yaw rate [rad/s]
+        h = np.array([-math.sin(st[2, 0]) * w, math.cos(st[2, 0]) * w, 1.0])
+        phi = math.exp(-dt / s.pose_bias_time_s)
+        st[:, 0] += ((1.0 + st[:, self._K]) * v + h * st[:, self._C]) * dt
+        st[:, self._B] *= phi
+        # P <- F P F^T + Q with F = I + f e0 e1^T + g e0 e2^T + (phi - 1) e3 e3^T
+        f, g = (v * dt)[:, None], (h * dt)[:, None]
+        P[:, 0, :] += f * P[:, 1, :] + g * P[:, 2, :]
+        P[:, 3, :] *= phi
+        P[:, :, 0] += f * P[:, :, 1] + g * P[:, :, 2]
+        P[:, :, 3] *= phi
+        P[:, 0, 0] += dt * np.array([s.pos_process_noise, s.pos_process_noise,
+                                     s.yaw_process_noise]) + jitter
+        P[:, 1, 1] += dt * s.scale_process_noise
+        P[:, 2, 2] += dt * np.array([s.cor_process_noise, s.cor_process_noise,
+                                     s.yaw_bias_process_noise])
+        P[:, 3, 3] += self._bias_var() * (1.0 - phi * phi)
+        self.pose = st[:, 0].copy()
 
-    def _delay_variance(self, dt: float, u: list) -> list:
+    def _delay_variance(self, dt: float, u: list) -> np.ndarray:
         """Position variance added over ``dt`` for an unknown delivery delay of up to
         W = ``command_lag_delay_s`` (see EstimatorSettings): with u_W the command lagged by
         W, the rate is 2 W (u - u_W)^2, which after a step du adds (du W)^2 (1 - e^(-2 age/W))
         and for a command that only jitters about its mean next to nothing."""
         window = self.settings.command_lag_delay_s
         if window <= 0.0:
-            return [0.0, 0.0, 0.0]
+            return np.zeros(3)
         a = -math.expm1(-dt / window)
         out = [2.0 * window * dt * (ui - wi) ** 2 for ui, wi in zip(u, self._u_cmd)]
         self._u_cmd = [wi + a * (ui - wi) for ui, wi in zip(u, self._u_cmd)]
-        return out
+        return np.array(out)
 
     def _scale_prior(self) -> np.ndarray:
         s = self.settings
         return np.array([s.pos_scale_init_std, s.pos_scale_init_std, s.scale_init_std]) ** 2
+
+    def _initialise(self, t: float, z: np.ndarray, r: np.ndarray) -> None:
+        """First pose: p = z with variance r + sigma_b^2 (z = p + b + noise, b unknown)."""
+        s, b2 = self.settings, self._bias_var()
+        self._s = np.zeros((3, 4))
+        self._s[:, 0] = z
+        P = np.zeros((3, 4, 4))
+        P[:, 0, 0], P[:, 0, 3], P[:, 3, 0], P[:, 3, 3] = r + b2, -b2, -b2, b2
+        P[:, 1, 1] = self._scale_prior()
+        P[:, 2, 2] = (s.cor_init_std ** 2, s.cor_init_std ** 2, 0.0)
+        self._cov, self.v_act, self.pose, self.t_fused = P, np.zeros(3), z.copy(), float(t)
+
+    def _gated(self, t: float, nu: np.ndarray, S: np.ndarray, r: np.ndarray) -> bool:
+        """Jump gate: True if the pose is rejected; after ``max_reject_s`` of rejections the
+        offset is taken as real (position variance inflated, learnt slip forgotten)."""
+        s = self.settings
+        if s.gate_sigma <= 0.0 or self._sigmas(nu, S) <= s.gate_sigma:
+            self._t_reject = None
+            self._jump_run = False
+            return False
+        if self._t_reject is None:
+            self._t_reject = float(t)
+        if t - self._t_reject < s.max_reject_s:
+            self.n_gated += 1
+            # a step of the innovation beyond the gate for the difference of two white-noise
+            # samples is a jump of the pose source (not drift)
+            if math.hypot(*(nu[:2] - self._nu_prev[:2])) > s.gate_sigma * math.sqrt(2.0 * r[0]):
+                self._jump_run = True
+            if self._jump_run:         # the hold runs from the run's last pose
+                self._t_jump = float(t)
+            self._nu_prev = nu
+            return True
+        P = self._cov
+        P[:, 0, 0] += nu ** 2          # persistent: take the offset as real, absorb it
+        # ... and forget the learnt slip: a wrong scale (e.g. from the track lag at a start)
+        # is what lets dead reckoning drift out of the gate
+        kk = np.maximum(P[:, 1, 1], self._scale_prior())
+        P[:, 1, :] = P[:, :, 1] = 0.0
+        P[:, 1, 1] = kk
+        self.n_forced += 1
+        self._t_reject = None
+        return False
 
     def correct(self, t: float, x: float, y: float, yaw: float) -> bool:
         """Fuse (or gate) a pose measured at ``t`` [s]; False (ignored) if non-finite."""
@@ -248,61 +318,38 @@ class BaseEstimator:
         r = np.array([s.pos_meas_noise, s.pos_meas_noise, s.yaw_meas_noise])
         self.t_meas = float(t)
         if self.pose is None:
-            self.pose = z
-            self.scale, self.aux, self.v_act = np.zeros(3), np.zeros(3), np.zeros(3)
-            self._c = np.zeros((6, 3))
-            self._c[self._PP] = r
-            self._c[self._KK] = self._scale_prior()
-            self._c[self._BB] = (s.cor_init_std ** 2, s.cor_init_std ** 2, 0.0)
-            self.t_fused = float(t)
+            self._initialise(t, z, r)
             return True
-        z[2] = self.pose[2] + wrap_angle(z[2] - self.pose[2])
-        nu = z - self.pose
-        c = self._c
-        if s.gate_sigma > 0.0:
-            if self._sigmas(nu, c[0] + r) <= s.gate_sigma:
-                self._t_reject = None
-                self._jump_run = False
-            else:
-                if self._t_reject is None:
-                    self._t_reject = float(t)
-                if t - self._t_reject < s.max_reject_s:
-                    self.n_gated += 1
-                    # a step of the innovation beyond the gate for the difference of two
-                    # white-noise samples is a jump of the pose source (not drift)
-                    if math.hypot(*(nu[:2] - self._nu_prev[:2])) > \
-                            s.gate_sigma * math.sqrt(2.0 * r[0]):
-                        self._jump_run = True
-                    if self._jump_run:         # the hold runs from the run's last pose
-                        self._t_jump = float(t)
-                    self._nu_prev = nu
-                    return True
-                c[0] = c[0] + nu ** 2      # persistent: take the offset as real, absorb it
-                # ... and forget the learnt slip: a wrong scale (e.g. from the track lag at
-                # a start) is what lets dead reckoning drift out of the gate
-                c[self._PK] = c[self._PB] = c[self._KB] = 0.0
-                c[self._KK] = np.maximum(c[self._KK], self._scale_prior())
-                self.n_forced += 1
-                self._t_reject = None
-        pp, pk, pb, kk, kb, bb = c
+        st = self._s
+        zhat = st[:, 0] + st[:, self._B]
+        z[2] = zhat[2] + wrap_angle(z[2] - zhat[2])
+        nu = z - zhat
+        if self._gated(t, nu, self._innovation_var() + r, r):
+            return True
+        hp = self._cov[:, 0, :] + self._cov[:, 3, :]        # (3 axes, 4) rows of H P
+        S0 = hp[:, 0] + hp[:, 3]
         if s.huber_sigma > 0.0:
-            d = np.abs(nu) / np.sqrt(pp + r)
+            d = np.abs(nu) / np.sqrt(S0 + r)
             r = r * np.maximum(1.0, (d / s.huber_sigma) ** 2)
-        S = pp + r
-        g = np.stack([pp, pk, pb]) / S                    # (3 states, 3 axes) gains
+        g = hp / (S0 + r)[:, None]                          # (3 axes, 4 states) gains
         self._nu_prev = nu
         if t - self._t_jump < s.slip_hold_s:
             # soon after a rejected jump, a pose may be the jump's decaying tail: it
-            # corrects the position but does not teach slip (k) or CoR offset (c)
-            g[1:] = 0.0
-        self.pose = self.pose + g[0] * nu
-        self.scale = self.scale + g[1] * nu
-        self.aux = self.aux + g[2] * nu
-        # P <- P - g (H P): entry (i, j) loses g_i P_0j
-        self._c = np.stack([pp - g[0] * pp, pk - g[0] * pk, pb - g[0] * pb,
-                            kk - g[1] * pk, kb - g[1] * pb, bb - g[2] * pb])
-        self.t_fused = float(t)
+            # corrects the position (and bias) but does not teach slip (k) or CoR offset (c)
+            g[:, 1:3] = 0.0
+        st += g * nu[:, None]
+        # Joseph form P <- A P A^T + r g g^T, A = I - g H: valid (and PSD) for the held
+        # (suboptimal) gains too
+        A = np.eye(4) - g[:, :, None] * self._H
+        self._cov = A @ self._cov @ A.transpose(0, 2, 1) + r[:, None, None] * (
+            g[:, :, None] * g[:, None, :])
+        self.pose, self.t_fused = st[:, 0].copy(), float(t)
         return True
+
+    def _innovation_var(self) -> np.ndarray:
+        """(3,) prior variance of ``z - (p + b)`` without the measurement noise."""
+        P = self._cov
+        return P[:, 0, 0] + 2.0 * P[:, 0, 3] + P[:, 3, 3]
 
 
 @dataclass(frozen=True)

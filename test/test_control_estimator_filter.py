@@ -23,7 +23,11 @@ CMD = np.array([0.15, -0.10, 0.20])                 # commanded world velocity
 SLIP = np.array([1.0 - 0.03, 1.0 - 0.03, 0.97 / 1.3])   # true / commanded velocity
 
 
-def _run(settings=EstimatorSettings(), t_end=30.0, seed=0, offset=None, drop=None,
+#: the oracle's poses have white noise only: the filter without its pose-source bias state
+WHITE = replace(EstimatorSettings(), pose_bias_std=0.0, pose_bias_yaw_std=0.0)
+
+
+def _run(settings=WHITE, t_end=30.0, seed=0, offset=None, drop=None,
          lag_s=0.05, sigma=SIGMA, start_delay_s=0.0, encoders=False):
     """Drive the estimator along the slipping truth; returns (estimator, t, truth, est).
 
@@ -109,7 +113,7 @@ def test_control_estimator_rejects_a_decaying_jump():
     assert dev[2] < 0.2 * jump[2], dev
     assert est.n_gated > 0 and est.n_forced == 0
     # the same filter with a plain (non-robust) Kalman update takes in much more of it
-    no_gate = replace(EstimatorSettings(), gate_sigma=0.0, huber_sigma=0.0)
+    no_gate = replace(WHITE, gate_sigma=0.0, huber_sigma=0.0)
     _, _, _, f0 = _run(no_gate, t_end=26.0)
     _, _, _, f = _run(no_gate, t_end=26.0, offset=offset)
     dev_ungated = np.abs(f[win] - f0[win]).max(0)
@@ -173,7 +177,7 @@ def test_control_estimator_does_not_learn_slip_from_a_jump_tail():
     jump) moves the position but not the slip state k; with slip_hold_s = 0 it teaches k
     (the lockout of docs/estimator.md: a tail learnt as slip made dead reckoning drift)."""
     def run(hold: float):
-        est = BaseEstimator(replace(EstimatorSettings(), slip_hold_s=hold))
+        est = BaseEstimator(replace(WHITE, slip_hold_s=hold))
         x, t = 0.0, 0.0
         est.correct(t, x, 0.0, 0.0)
         for k in range(60):                  # 3 s at 0.2 m/s, exact poses every 50 ms
@@ -202,8 +206,9 @@ def test_control_estimator_tolerates_a_late_start(delay_s):
     """The base starts 0.1-0.15 s after the commanded velocity step (a late delivery): with
     ``command_lag_delay_s`` = 0.15 s the estimate runs 15-27 mm ahead, then the poses pull it
     back as position; no lockout, no slip learnt from the offset. Without it (the default)
-    the 0.15 s case locks out (every pose rejected until ``max_reject_s``, ~50 mm error)."""
-    on = replace(EstimatorSettings(), command_lag_delay_s=0.15)
+    the 0.15 s case is gated out: 23 poses rejected, 23 mm error (with the former 3.5-sigma
+    gate a lockout until ``max_reject_s``, ~50 mm). Track encoders remove the case (below)."""
+    on = replace(WHITE, command_lag_delay_s=0.15)
     for seed in range(3):
         est, t, truth, e = _run(on, t_end=12.0, seed=seed, start_delay_s=delay_s)
         err = np.abs(e - truth)[:, :2].max(1)
@@ -211,7 +216,7 @@ def test_control_estimator_tolerates_a_late_start(delay_s):
         assert est.n_forced == 0 and est.n_gated < 10
         np.testing.assert_allclose(est.scale[:2], SLIP[:2] - 1.0, atol=0.01)
     est, t, truth, e = _run(t_end=12.0, seed=0, start_delay_s=0.15)
-    assert est.n_forced >= 1 and np.abs(e - truth)[t > 1.0, :2].max() > 0.02
+    assert est.n_gated >= 10 and np.abs(e - truth)[t > 1.0, :2].max() > 0.02
 
 
 @pytest.mark.parametrize('delay_s', [0.15, 0.5])
@@ -225,3 +230,28 @@ def test_control_estimator_with_track_encoders_ignores_a_late_start(delay_s):
         assert err[t > 1.0].max() < 0.005, (seed, err[t > 1.0].max())
         assert est.n_forced == 0
         np.testing.assert_allclose(est.scale[:2], SLIP[:2] - 1.0, atol=0.01)
+
+
+def test_control_estimator_bias_state_keeps_a_wandering_pose_source_inside_the_gate():
+    """Poses with the simulator's bias (random walk 1 mm/sqrt(s) clipped at 5 mm per axis)
+    on top of the white noise, no jumps: with the Gauss-Markov bias state (the defaults) the
+    innovations are as large as the filter expects, so the 3-sigma gate rejects fewer of
+    these correct poses than without it (``pose_bias_std`` 0, same gate), for every seed, and
+    the x/y error min-max over 10-60 s is no worse on average (5 seeds)."""
+    def biased(seed):
+        rng = np.random.default_rng(100 + seed)
+        b, walk = np.zeros(3), {}
+        for k in range(0, int(60.0 / DT) + 1, N_MEAS):
+            b[:2] = np.clip(b[:2] + 0.001 * math.sqrt(N_MEAS * DT) * rng.normal(size=2),
+                            -0.005, 0.005)
+            walk[k] = b.copy()
+        return lambda t: walk[int(round(t / DT))]
+    gated, spread = {}, {}
+    for name, st in (('bias state', EstimatorSettings()), ('white only', WHITE)):
+        for seed in range(5):
+            est, t, truth, e = _run(st, t_end=60.0, seed=seed, offset=biased(seed))
+            err = (e - truth)[t > 10.0, :2]
+            gated.setdefault(name, []).append(est.n_gated)
+            spread.setdefault(name, []).append(float((err.max(0) - err.min(0)).max()))
+    assert all(a < b for a, b in zip(gated['bias state'], gated['white only'])), gated
+    assert np.mean(spread['bias state']) <= np.mean(spread['white only']), spread

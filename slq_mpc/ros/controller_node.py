@@ -63,7 +63,8 @@ _EST_PARAMS = ('pos_process_noise', 'yaw_process_noise', 'pos_meas_noise', 'yaw_
                'cor_process_noise',
                'yaw_bias_process_noise', 'command_lag_s', 'command_lag_delay_s', 'gate_sigma',
                'huber_sigma',
-               'max_reject_s', 'slip_hold_s')
+               'max_reject_s', 'slip_hold_s', 'pose_bias_std', 'pose_bias_yaw_std',
+               'pose_bias_time_s')
 
 SPECS = (
     ParamSpec('control_rate_hz', 250.0, 'control loop rate [Hz]', 1.0, 2000.0),
@@ -116,6 +117,13 @@ SPECS = (
     ParamSpec('slip_hold_s', _EST.slip_hold_s,
               'estimator: poses this soon after a rejected jump do not teach slip [s]',
               0.0, 60.0),
+    ParamSpec('pose_bias_std', _EST.pose_bias_std,
+              "estimator: std of the pose source's slowly wandering x/y bias (0 = no bias "
+              'state) [m]', 0.0, 1.0),
+    ParamSpec('pose_bias_yaw_std', _EST.pose_bias_yaw_std,
+              "estimator: std of the pose source's yaw bias [rad]", 0.0, 1.0),
+    ParamSpec('pose_bias_time_s', _EST.pose_bias_time_s,
+              'estimator: correlation time of the pose-source bias [s]', 0.01, 3600.0),
     ParamSpec('accepted_frames', ['world', 'odom', 'map'], 'odometry header frames accepted '
               '(others are dropped with a logged reason)', read_only=True),
     ParamSpec('joint_names', DEFAULT_JOINTS, 'names of arm joints 1-6 in /joint_states',
