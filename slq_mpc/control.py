@@ -223,45 +223,54 @@ class BaseEstimator:
         (taken as they are: they already show the drives' lag and any late start)."""
         if self.pose is None or not dt > 0.0:
             return
-        u = np.array(u_base[:3], float)
-        if not np.all(np.isfinite(u)):
+        u = [float(w) for w in u_base[:3]]
+        if not all(math.isfinite(w) for w in u):
             return
         s = self.settings
         a = 1.0 if s.command_lag_s <= 0.0 or measured else -math.expm1(-dt / s.command_lag_s)
-        jitter = self._delay_variance(dt, u.tolist())
-        v = self.v_act = self.v_act + a * (u - self.v_act)
-        st, P = self._s, self._cov
-        w = (1.0 + st[2, self._K]) * v[2]                    # estimated yaw rate [rad/s]
-        h = np.array([-math.sin(st[2, 0]) * w, math.cos(st[2, 0]) * w, 1.0])
+        jitter = self._delay_variance(dt, u)
+        v = [w + a * (ui - w) for w, ui in zip(self.v_act.tolist(), u)]
+        st, P = self._s.tolist(), self._cov.tolist()
+        qp = (s.pos_process_noise, s.pos_process_noise, s.yaw_process_noise)
+        qc = (s.cor_process_noise, s.cor_process_noise, s.yaw_bias_process_noise)
+        qk = s.scale_process_noise
+        qb = (s.pose_bias_std ** 2, s.pose_bias_std ** 2, s.pose_bias_yaw_std ** 2)
         phi = math.exp(-dt / s.pose_bias_time_s)
-        st[:, 0] += ((1.0 + st[:, self._K]) * v + h * st[:, self._C]) * dt
-        st[:, self._B] *= phi
-        # P <- F P F^T + Q with F = I + f e0 e1^T + g e0 e2^T + (phi - 1) e3 e3^T
-        f, g = (v * dt)[:, None], (h * dt)[:, None]
-        P[:, 0, :] += f * P[:, 1, :] + g * P[:, 2, :]
-        P[:, 3, :] *= phi
-        P[:, :, 0] += f * P[:, :, 1] + g * P[:, :, 2]
-        P[:, :, 3] *= phi
-        P[:, 0, 0] += dt * np.array([s.pos_process_noise, s.pos_process_noise,
-                                     s.yaw_process_noise]) + jitter
-        P[:, 1, 1] += dt * s.scale_process_noise
-        P[:, 2, 2] += dt * np.array([s.cor_process_noise, s.cor_process_noise,
-                                     s.yaw_bias_process_noise])
-        P[:, 3, 3] += self._bias_var() * (1.0 - phi * phi)
-        self.pose = st[:, 0].copy()
+        w = (1.0 + st[2][1]) * v[2]                          # estimated yaw rate [rad/s]
+        yaw = st[2][0]
+        h = (-math.sin(yaw) * w, math.cos(yaw) * w, 1.0)
+        for i in range(3):        # scalar loop: several times faster than numpy on 4x4
+            x, c = st[i], P[i]
+            x[0] += ((1.0 + x[1]) * v[i] + h[i] * x[2]) * dt
+            x[3] *= phi
+            # P <- F P F^T + Q, F = I + f e0 e1^T + g e0 e2^T + (phi - 1) e3 e3^T
+            f, g = v[i] * dt, h[i] * dt
+            r1, r2 = c[1], c[2]
+            p00 = (c[0][0] + 2.0 * (f * r1[0] + g * r2[0]) + f * f * r1[1]
+                   + 2.0 * f * g * r1[2] + g * g * r2[2] + dt * qp[i] + jitter[i])
+            p01 = c[0][1] + f * r1[1] + g * r1[2]
+            p02 = c[0][2] + f * r1[2] + g * r2[2]
+            p03 = phi * (c[0][3] + f * r1[3] + g * r2[3])
+            p13, p23, p33 = phi * r1[3], phi * r2[3], phi * phi * c[3][3] + qb[i] * (
+                1.0 - phi * phi)
+            p11, p22 = r1[1] + dt * qk, r2[2] + dt * qc[i]
+            P[i] = [[p00, p01, p02, p03], [p01, p11, r1[2], p13],
+                    [p02, r1[2], p22, p23], [p03, p13, p23, p33]]
+        self._s, self._cov, self.v_act = np.array(st), np.array(P), np.array(v)
+        self.pose = self._s[:, 0].copy()
 
-    def _delay_variance(self, dt: float, u: list) -> np.ndarray:
+    def _delay_variance(self, dt: float, u: list) -> list:
         """Position variance added over ``dt`` for an unknown delivery delay of up to
         W = ``command_lag_delay_s`` (see EstimatorSettings): with u_W the command lagged by
         W, the rate is 2 W (u - u_W)^2, which after a step du adds (du W)^2 (1 - e^(-2 age/W))
         and for a command that only jitters about its mean next to nothing."""
         window = self.settings.command_lag_delay_s
         if window <= 0.0:
-            return np.zeros(3)
+            return [0.0, 0.0, 0.0]
         a = -math.expm1(-dt / window)
         out = [2.0 * window * dt * (ui - wi) ** 2 for ui, wi in zip(u, self._u_cmd)]
         self._u_cmd = [wi + a * (ui - wi) for ui, wi in zip(u, self._u_cmd)]
-        return np.array(out)
+        return out
 
     def _scale_prior(self) -> np.ndarray:
         s = self.settings
