@@ -84,6 +84,9 @@ class EstimatorSettings:
                             axis); <= 0 disables it [sigma]
     max_reject_s:           after this long of consecutive rejections the offset is taken as
                             real: the variances are inflated and it is absorbed [s]
+    jump_release_sigma:     after a rejected jump, poses stay rejected until their innovation
+                            is back below this many sigma (hysteresis for the jump's decaying
+                            tail; bounded by max_reject_s); 0 = gate_sigma (off) [sigma]
     pose_bias_std:          std of the pose source's slowly wandering position bias (x, y;
                             first-order Gauss-Markov state b per axis; 0 = no bias state) [m]
     pose_bias_yaw_std:      the same for yaw [rad]
@@ -112,6 +115,7 @@ class EstimatorSettings:
     huber_sigma: float = 1.0
     max_reject_s: float = 3.0
     slip_hold_s: float = 1.0
+    jump_release_sigma: float = 0.0
     pose_bias_std: float = 0.0029
     pose_bias_yaw_std: float = 0.0006
     pose_bias_time_s: float = 20.0
@@ -291,7 +295,10 @@ class BaseEstimator:
         """Jump gate: True if the pose is rejected; after ``max_reject_s`` of rejections the
         offset is taken as real (position variance inflated, learnt slip forgotten)."""
         s = self.settings
-        if s.gate_sigma <= 0.0 or self._sigmas(nu, S) <= s.gate_sigma:
+        gate = s.gate_sigma
+        if self._jump_run and 0.0 < s.jump_release_sigma < gate:
+            gate = s.jump_release_sigma     # hysteresis: a jump's tail stays rejected
+        if s.gate_sigma <= 0.0 or self._sigmas(nu, S) <= gate:
             self._t_reject = None
             self._jump_run = False
             return False

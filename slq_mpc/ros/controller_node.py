@@ -60,10 +60,9 @@ DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
 _EST = EstimatorSettings()
 _EST_PARAMS = ('pos_process_noise', 'yaw_process_noise', 'pos_meas_noise', 'yaw_meas_noise',
                'scale_init_std', 'pos_scale_init_std', 'scale_process_noise', 'cor_init_std',
-               'cor_process_noise',
-               'yaw_bias_process_noise', 'command_lag_s', 'command_lag_delay_s', 'gate_sigma',
-               'huber_sigma',
-               'max_reject_s', 'slip_hold_s', 'pose_bias_std', 'pose_bias_yaw_std',
+               'cor_process_noise', 'yaw_bias_process_noise', 'command_lag_s',
+               'command_lag_delay_s', 'gate_sigma', 'huber_sigma', 'max_reject_s',
+               'slip_hold_s', 'jump_release_sigma', 'pose_bias_std', 'pose_bias_yaw_std',
                'pose_bias_time_s')
 
 SPECS = (
@@ -117,6 +116,9 @@ SPECS = (
     ParamSpec('slip_hold_s', _EST.slip_hold_s,
               'estimator: poses this soon after a rejected jump do not teach slip [s]',
               0.0, 60.0),
+    ParamSpec('jump_release_sigma', _EST.jump_release_sigma,
+              'estimator: after a rejected jump, poses stay rejected until back below this '
+              'many sigma (0 = gate_sigma)', 0.0, 100.0),
     ParamSpec('pose_bias_std', _EST.pose_bias_std,
               "estimator: std of the pose source's slowly wandering x/y bias (0 = no bias "
               'state) [m]', 0.0, 1.0),
