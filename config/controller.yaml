@@ -36,7 +36,7 @@ controller:
     huber_sigma: 1.0                # [sigma] in-gate poses beyond this are down-weighted
     max_reject_s: 3.0               # [s] rejected this long -> offset taken as real, absorbed
     slip_hold_s: 1.0                # [s] poses this soon after a rejected one: position only
-    jump_release_sigma: 0.0         # [sigma] a jump's tail stays rejected until below this (0 = off)
+    jump_release_sigma: 2.0         # [sigma] a jump's tail stays rejected until below this (0 = off)
     pose_bias_std: 0.0029           # [m] std of the pose source's wandering x/y bias (state b;
                                     # the simulator's 1 mm/sqrt(s) walk clipped at 5 mm: 5/sqrt(3))
     pose_bias_yaw_std: 0.0006       # [rad] the same for yaw (1 mrad clip)

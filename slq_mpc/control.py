@@ -115,7 +115,7 @@ class EstimatorSettings:
     huber_sigma: float = 1.0
     max_reject_s: float = 3.0
     slip_hold_s: float = 1.0
-    jump_release_sigma: float = 0.0
+    jump_release_sigma: float = 2.0
     pose_bias_std: float = 0.0029
     pose_bias_yaw_std: float = 0.0006
     pose_bias_time_s: float = 20.0

@@ -255,3 +255,36 @@ def test_control_estimator_bias_state_keeps_a_wandering_pose_source_inside_the_g
             spread.setdefault(name, []).append(float((err.max(0) - err.min(0)).max()))
     assert all(a < b for a, b in zip(gated['bias state'], gated['white only'])), gated
     assert np.mean(spread['bias state']) <= np.mean(spread['white only']), spread
+
+
+@pytest.mark.parametrize('release', [0.0, 2.0])
+def test_control_estimator_keeps_rejecting_a_jump_tail_until_it_is_small(release):
+    """A 30-mm jump of the pose source at rest, then its tail at 2.8-2.5 sigma (inside the
+    3-sigma gate, beyond 2 sigma; no Huber weighting): with ``jump_release_sigma`` 2 (the
+    default) the tail stays rejected and the estimate stays put; with 0 (release at the
+    gate) the tail is fused and pulls the estimate. A small innovation releases it."""
+    # a fast position random walk keeps the position variance as large as at a start
+    est = BaseEstimator(replace(WHITE, jump_release_sigma=release, pos_process_noise=1e-4,
+                                huber_sigma=0.0))
+
+    def sd():
+        return math.sqrt(est.var[0] + est.settings.pos_meas_noise)
+
+    t = 0.0
+    for _ in range(40):                                      # 2 s of exact poses at rest
+        est.predict(0.05, np.zeros(3), measured=True)
+        est.correct(t, 0.0, 0.0, 0.0)
+        t += 0.05
+    tail = (2.8, 2.7, 2.6, 2.5)                              # [sigma] at each pose
+    for k in range(2 + len(tail)):
+        est.predict(0.05, np.zeros(3), measured=True)
+        est.correct(t, (0.030, 0.026)[k] if k < 2 else tail[k - 2] * sd(), 0.0, 0.0)
+        t += 0.05
+    moved = abs(est.pose[0])
+    if release:
+        assert moved < 1e-4 and est.n_gated == 2 + len(tail)
+    else:
+        assert moved > 1e-3 and est.n_gated == 2
+    est.correct(t, est.pose[0] + 0.5 * sd(), 0.0, 0.0)       # back near the estimate
+    assert est.n_gated == (2 + len(tail) if release else 2)  # fused, hysteresis released
+    assert not est._jump_run
