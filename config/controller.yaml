@@ -12,7 +12,8 @@ controller:
     # base-pose estimator (docs/estimator.md): per axis (x, y, yaw) a Kalman filter on
     # [position, velocity scale error k, CoR offset c (x, y) / yaw-rate bias (yaw)], dead
     # reckoning from the track encoders (from the commands without them), 20 Hz poses gated
-    # against jumps. Tuned on experiment B seeds 0-2 (checked on A 0, C 0).
+    # against jumps, a state for the pose source's wandering bias. Tuned on recorded and
+    # re-simulated experiment-B runs (docs/estimator.md, sessions 3-5).
     use_track_encoders: true        # dead-reckon from track_joint_names' velocities in
                                     # /joint_states when present (else from the commands)
     track_joint_names: [track_left, track_right]   # belt speed [m/s] as velocity
