@@ -42,6 +42,9 @@ controller:
                                     # the simulator's 1 mm/sqrt(s) walk clipped at 5 mm: 5/sqrt(3))
     pose_bias_yaw_std: 0.0006       # [rad] the same for yaw (1 mrad clip)
     pose_bias_time_s: 20.0          # [s] its correlation time (~clip^2 / (pi^2 D) of that walk)
+    accel_std: 0.1                  # [m/s^2] unmodelled acceleration over a dead-reckoning step:
+                                    # variance accel_std^2 dt^3/3 (grows over a controller stall)
+    yaw_accel_std: 0.02             # [rad/s^2] the same for yaw
     accepted_frames: [world, odom, map]
     joint_names: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]
     arm_command_joints: [joint_1, joint_2, joint_3, joint_4, joint_5, joint_6]

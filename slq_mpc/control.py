@@ -91,6 +91,11 @@ class EstimatorSettings:
                             first-order Gauss-Markov state b per axis; 0 = no bias state) [m]
     pose_bias_yaw_std:      the same for yaw [rad]
     pose_bias_time_s:       correlation time of that bias [s]
+    accel_std:              std of the unmodelled base acceleration while dead-reckoning one
+                            step [m/s^2]: the velocity used is held over the step, so the
+                            position variance grows by accel_std^2 dt^3 / 3 (nothing at the
+                            4-ms tick, ~(10 mm)^2 over a 0.5-s stall of the controller)
+    yaw_accel_std:          the same for yaw [rad/s^2]
     slip_hold_s:            poses fused within this long after the last pose of a rejected jump
                             (a rejection run that began with an innovation step beyond
                             gate_sigma sigma of the difference of two measurements) correct the
@@ -119,6 +124,8 @@ class EstimatorSettings:
     pose_bias_std: float = 0.0029
     pose_bias_yaw_std: float = 0.0006
     pose_bias_time_s: float = 20.0
+    accel_std: float = 0.1
+    yaw_accel_std: float = 0.02
 
     def __post_init__(self):
         for nm in self.__dataclass_fields__:
@@ -176,6 +183,7 @@ class BaseEstimator:
         self._s = np.zeros((3, 4))                 # [p, k, c, b] per axis
         self._cov = np.zeros((3, 4, 4))
         self.v_act = np.zeros(3)                   # (3,) velocity used [m/s, m/s, rad/s]
+        self.rate = [0.0, 0.0, 0.0]                 # pose rate of the last predict [m/s, rad/s]
         self._u_cmd = [0.0, 0.0, 0.0]               # command lagged by command_lag_delay_s
         self.t_meas: float | None = None
         self.t_fused: float | None = None
@@ -239,6 +247,8 @@ class BaseEstimator:
         qc = (s.cor_process_noise, s.cor_process_noise, s.yaw_bias_process_noise)
         qk = s.scale_process_noise
         qb = (s.pose_bias_std ** 2, s.pose_bias_std ** 2, s.pose_bias_yaw_std ** 2)
+        d3 = dt * dt * dt / 3.0
+        qa = (s.accel_std ** 2 * d3, s.accel_std ** 2 * d3, s.yaw_accel_std ** 2 * d3)
         phi = math.exp(-dt / s.pose_bias_time_s)
         w = (1.0 + st[2][1]) * v[2]                          # estimated yaw rate [rad/s]
         yaw = st[2][0]
@@ -251,7 +261,7 @@ class BaseEstimator:
             f, g = v[i] * dt, h[i] * dt
             r1, r2 = c[1], c[2]
             p00 = (c[0][0] + 2.0 * (f * r1[0] + g * r2[0]) + f * f * r1[1]
-                   + 2.0 * f * g * r1[2] + g * g * r2[2] + dt * qp[i] + jitter[i])
+                   + 2.0 * f * g * r1[2] + g * g * r2[2] + dt * qp[i] + qa[i] + jitter[i])
             p01 = c[0][1] + f * r1[1] + g * r1[2]
             p02 = c[0][2] + f * r1[2] + g * r2[2]
             p03 = phi * (c[0][3] + f * r1[3] + g * r2[3])
@@ -262,6 +272,7 @@ class BaseEstimator:
                     [p02, r1[2], p22, p23], [p03, p13, p23, p33]]
         self._s, self._cov, self.v_act = np.array(st), np.array(P), np.array(v)
         self.pose = self._s[:, 0].copy()
+        self.rate = [(1.0 + st[i][1]) * v[i] + h[i] * st[i][2] for i in range(3)]
 
     def _delay_variance(self, dt: float, u: list) -> list:
         """Position variance added over ``dt`` for an unknown delivery delay of up to
@@ -290,6 +301,7 @@ class BaseEstimator:
         P[:, 1, 1] = self._scale_prior()
         P[:, 2, 2] = (s.cor_init_std ** 2, s.cor_init_std ** 2, 0.0)
         self._cov, self.v_act, self.pose, self.t_fused = P, np.zeros(3), z.copy(), float(t)
+        self.rate = [0.0, 0.0, 0.0]
 
     def _gated(self, t: float, nu: np.ndarray, S: np.ndarray, r: np.ndarray) -> bool:
         """Jump gate: True if the pose is rejected; after ``max_reject_s`` of rejections the
@@ -503,9 +515,28 @@ class Controller:
         """(3,) base velocity of the last command (world frame) [m/s, m/s, rad/s]."""
         return self._u_last[:N_BASE].copy()
 
-    def on_base_pose(self, t: float, x: float, y: float, yaw: float) -> bool:
-        """A base pose measurement (world frame); False if rejected (non-finite)."""
-        ok = self.estimator.correct(t, x, y, yaw)
+    def on_base_pose(self, t: float, x: float, y: float, yaw: float,
+                     stamp: float | None = None) -> bool:
+        """A base pose measurement (world frame) received at ``t`` and measured at ``stamp``
+        (its header stamp; default ``t``) [s]; False if rejected (non-finite).
+
+        The pose is fused at the estimate's time (the last :meth:`step`): moved along the
+        estimate's velocity by the difference to its stamp, so poses queued behind a stall
+        of this process, or delivered late, count where they were measured and do not drag
+        the estimate back. The estimate itself advances only in :meth:`step`, so a stall is
+        one long dead-reckoning step (whose variance grows with ``accel_std``).
+        """
+        ts = t if stamp is None else float(stamp)
+        if not (math.isfinite(t) and math.isfinite(ts)):
+            self.rejected_inputs += 1
+            return False
+        est = self.estimator
+        if est.pose is not None and self._t_last is not None:
+            lag = self._t_last - ts
+            if lag != 0.0:
+                rate = est.rate
+                x, y, yaw = x + rate[0] * lag, y + rate[1] * lag, yaw + rate[2] * lag
+        ok = est.correct(ts, x, y, yaw)
         self.rejected_inputs += not ok
         return ok
 
@@ -542,6 +573,15 @@ class Controller:
                                                    s.half_gauge_m, s.cor_offset_m), True
         return self._u_last[:N_BASE], False
 
+    def _advance(self, t: float) -> None:
+        """Dead-reckon the estimate from the last step's time to ``t`` [s]."""
+        if self._t_last is not None and t > self._t_last:
+            u, measured = self._dead_reckoning_input(t)
+            self.estimator.predict(t - self._t_last, u, measured)
+            self.encoder_steps += measured
+            self.command_steps += not measured
+        self._t_last = t
+
     # ----------------------------------------------------------------- output
     def _zero(self, reason: str, x: np.ndarray | None = None) -> Command:
         self._u_last = np.zeros(N_BASE + N_ARM)
@@ -560,12 +600,7 @@ class Controller:
             self._t_last = t
             return self._zero(f'clock jumped backwards by {jump:.3f} s: plan, base estimate '
                               'and joint state discarded')
-        if self._t_last is not None:
-            u, measured = self._dead_reckoning_input(t)
-            self.estimator.predict(t - self._t_last, u, measured)
-            self.encoder_steps += measured
-            self.command_steps += not measured
-        self._t_last = t
+        self._advance(t)
         est = self.estimator
         if est.pose is None:
             return self._zero('no base pose received')

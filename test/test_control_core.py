@@ -6,6 +6,8 @@ import math
 import numpy as np
 import pytest
 
+from dataclasses import replace
+
 from slq_mpc.control import (BaseEstimator, Controller, ControllerSettings, EstimatorSettings,
                              track_speeds)
 from slq_mpc.core.policy import Policy
@@ -120,3 +122,73 @@ def test_control_estimator_fuses_noisy_pose_with_dead_reckoning():
     rms_raw = np.sqrt(np.mean(np.square(raw)))
     assert rms_raw == pytest.approx(sigma, rel=0.15)
     assert rms_est < 0.8 * rms_raw, (rms_est, rms_raw)
+
+
+def _stalled_drive(stamped: bool, settings: EstimatorSettings, order: str,
+                   v_after: float = 0.05, seed: int = 0):
+    """Straight drive at 0.11 m/s (track encoders at the true speed, 20 Hz poses with 2.5 mm
+    noise). From t = 4 s the controller is stalled for 0.5 s (no callbacks) while the base
+    slows to ``v_after``; then the queued poses and the newest encoder speed are delivered at
+    the resume time, before (``'poses_first'``) or after (``'step_first'``) the first step.
+    Returns (t, |x error|) [s, m] from the resume on."""
+    rng = np.random.default_rng(seed)
+    dt, t0, stall = 1.0 / 250.0, 4.0, 0.5
+    c = Controller(ControllerSettings(half_gauge_m=0.475, estimator=settings))
+    speed = lambda t: 0.11 if t < t0 + 0.1 else v_after                         # noqa: E731
+    x, queued, out = 0.0, [], []
+
+    def pose(now, ts, z):
+        if stamped:
+            c.on_base_pose(now, z, 0.0, 0.0, stamp=ts)
+        else:       # the former rule: fused as if measured now, against the estimate as is
+            c.estimator.correct(now, z, 0.0, 0.0)
+
+    for k in range(int(7.0 / dt)):
+        t = k * dt
+        x += speed(t) * dt
+        meas = (t, x + rng.normal(0.0, 0.0025)) if k % 12 == 0 else None
+        if t0 <= t < t0 + stall:
+            if meas:
+                queued.append(meas)
+            continue
+        c.on_tracks(t, speed(t), speed(t))
+        if order == 'poses_first':
+            for m in queued:
+                pose(t, *m)
+        c.step(t)
+        if order == 'step_first':
+            for m in queued:
+                pose(t, *m)
+        queued = []
+        if meas:
+            pose(t, *meas)
+        if t >= t0 + stall:
+            out.append((t, abs(float(c.estimator.pose[0]) - x)))
+    return np.array(out)
+
+
+def _err_at(run, dts):
+    return np.interp(4.5 + np.asarray(dts), run[:, 0], run[:, 1])
+
+
+@pytest.mark.parametrize('order', ['poses_first', 'step_first'])
+def test_control_stall_poses_fused_at_their_stamps_and_gap_uncertainty(order):
+    """A 0.5-s stall of the controller while the base changes speed (a closed-loop run
+    showed a 517-ms timer gap, then a 3-s estimator lockout). Dead reckoning held the last
+    encoder speed over the gap, so the estimate is ~10 mm off at the resume. With the
+    defaults (queued poses fused at their header stamps; position variance
+    accel_std^2 dt^3/3 over the gap) the poses pull it back within 0.5 s. The former rule
+    (poses fused as if measured at their receipt, against the estimate as it is; no gap
+    variance) keeps the offset for 1-2 s or more; with the gap variance but that rule, the
+    stale poses drag the estimate 19-28 mm off when they arrive after the first step."""
+    base = EstimatorSettings()
+    old = replace(base, accel_std=0.0, yaw_accel_std=0.0)
+    for seed in range(3):
+        for v_after in (0.2, 0.0):
+            new = _stalled_drive(True, base, order, v_after=v_after, seed=seed)
+            assert _err_at(new, [0.5, 1.0, 2.0]).max() < 0.003, (seed, v_after)
+            was = _stalled_drive(False, old, order, v_after=v_after, seed=seed)
+            assert _err_at(was, [0.1, 0.3, 0.5]).min() > 0.004, (seed, v_after)
+        if order == 'step_first':
+            receipt = _stalled_drive(False, base, order, v_after=0.2, seed=seed)
+            assert _err_at(receipt, [0.5, 1.0]).min() > 0.012, seed

@@ -63,7 +63,7 @@ _EST_PARAMS = ('pos_process_noise', 'yaw_process_noise', 'pos_meas_noise', 'yaw_
                'cor_process_noise', 'yaw_bias_process_noise', 'command_lag_s',
                'command_lag_delay_s', 'gate_sigma', 'huber_sigma', 'max_reject_s',
                'slip_hold_s', 'jump_release_sigma', 'pose_bias_std', 'pose_bias_yaw_std',
-               'pose_bias_time_s')
+               'pose_bias_time_s', 'accel_std', 'yaw_accel_std')
 
 SPECS = (
     ParamSpec('control_rate_hz', 250.0, 'control loop rate [Hz]', 1.0, 2000.0),
@@ -126,6 +126,11 @@ SPECS = (
               "estimator: std of the pose source's yaw bias [rad]", 0.0, 1.0),
     ParamSpec('pose_bias_time_s', _EST.pose_bias_time_s,
               'estimator: correlation time of the pose-source bias [s]', 0.01, 3600.0),
+    ParamSpec('accel_std', _EST.accel_std, 'estimator: std of the unmodelled acceleration '
+              'over a dead-reckoning step (variance accel_std^2 dt^3/3: grows over a stall) '
+              '[m/s^2]', 0.0, 100.0),
+    ParamSpec('yaw_accel_std', _EST.yaw_accel_std, 'estimator: the same for yaw [rad/s^2]',
+              0.0, 100.0),
     ParamSpec('accepted_frames', ['world', 'odom', 'map'], 'odometry header frames accepted '
               '(others are dropped with a logged reason)', read_only=True),
     ParamSpec('joint_names', DEFAULT_JOINTS, 'names of arm joints 1-6 in /joint_states',
@@ -353,7 +358,7 @@ class ControllerNode(Node):
             return
         if self._odom_gate.note:
             self.get_logger().warning(f'odometry: {self._odom_gate.note}')
-        if self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw):
+        if self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw, stamp=pose.t):
             self._odom_frame = pose.frame_id
 
     def _on_joints(self, msg: JointState) -> None:
