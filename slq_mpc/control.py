@@ -149,7 +149,8 @@ class BaseEstimator:
 
         p_i += ((1 + k_i) v_i + h_i c_i) dt,   b_i *= phi = exp(-dt / pose_bias_time_s)
         F_i = [[1, v_i dt, h_i dt, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, phi]]
-        P_i = F_i P_i F_i^T + diag(q_p dt, q_k dt, q_c dt, sigma_b^2 (1 - phi^2))
+        P_i = F_i P_i F_i^T + diag(q_p dt + a_i dt^3 / 3, q_k dt, q_c dt,
+                                   sigma_b^2 (1 - phi^2)),   a_i = accel_std^2 (yaw: yaw_)
 
     with ``h = (-sin(yaw) w, cos(yaw) w, 1)`` and ``w = (1 + k_yaw) v_yaw`` the estimated yaw
     rate: ``k`` learns a systematic speed loss (track slip, ICR expansion in yaw), ``c_x``,
@@ -169,6 +170,7 @@ class BaseEstimator:
     Attributes: ``pose`` (3,) or None (``p``, without the pose-source bias); ``var`` (3,)
     position variances; ``cov`` (3, 4, 4) covariances of ``[p, k, c, b]`` per axis;
     ``scale`` (3,) k [-]; ``aux`` (3,) c [m, m, rad/s]; ``bias`` (3,) b [m, m, rad];
+    ``rate`` (3,) the pose rate of the last predict, ``(1 + k) v + h c`` [m/s, m/s, rad/s];
     ``t_meas`` time of the last finite pose received (fused or gated) [s]; ``t_fused`` of
     the last fused one; ``n_gated``, ``n_forced`` counters of rejected poses and of offsets
     absorbed after ``max_reject_s``.

@@ -258,8 +258,8 @@ def test_control_node_publishes_estimate_while_fresh(params_file_args):
             np.testing.assert_array_equal(np.diag(cov)[2:5], [1e6] * 3)   # z, roll, pitch
             assert np.count_nonzero(cov - np.diag(np.diag(cov))) == 0
             assert np.all(est.var > 0)
-            # body twist = the world-frame command rotated by -yaw
-            u = ctrl.controller.last_base_velocity
+            # body twist = the estimator's world-frame velocity rotated by -yaw
+            u = est.rate
             c, s = math.cos(pose.yaw), math.sin(pose.yaw)
             np.testing.assert_allclose(
                 [m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z],

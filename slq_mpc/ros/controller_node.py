@@ -16,7 +16,7 @@ Publishers (depth 1, reliable):
   in ``arm_command_joints`` order
   ``estimate_topic`` (/slq_mpc/base_estimate, nav_msgs/Odometry, depth 10, reliable): the
   filtered base pose (world frame, continuous yaw wrapped into the quaternion), its
-  covariance (x, y, yaw; z, roll, pitch unobserved) and the commanded body twist, at
+  covariance (x, y, yaw; z, roll, pitch unobserved) and the estimated body twist, at
   ``estimate_rate_hz``; published only while the last accepted pose is younger than
   ``state_timeout_s``. The planner plans from it (measurements -> estimate -> planner ->
   plan -> controller).
@@ -415,7 +415,7 @@ class ControllerNode(Node):
         if est.pose is None or not t - est.t_meas <= s.state_timeout_s:
             return      # no (fresh) estimate: the planner sees the dropout
         x, y, yaw = (float(a) for a in est.pose)
-        v = self.controller.last_base_velocity      # world [m/s, m/s, rad/s]
+        v = est.rate            # estimated world velocity [m/s, m/s, rad/s] (slip included)
         c, sn = math.cos(yaw), math.sin(yaw)
         msg = cv.odometry_to_msg(cv.BasePose(t, self._odom_frame, x, y, yaw),
                                  twist=(c * v[0] + sn * v[1], -sn * v[0] + c * v[1], v[2]))
