@@ -512,11 +512,6 @@ class Controller:
     def plan(self) -> Policy | None:
         return self._plan
 
-    @property
-    def last_base_velocity(self) -> np.ndarray:
-        """(3,) base velocity of the last command (world frame) [m/s, m/s, rad/s]."""
-        return self._u_last[:N_BASE].copy()
-
     def on_base_pose(self, t: float, x: float, y: float, yaw: float,
                      stamp: float | None = None) -> bool:
         """A base pose measurement (world frame) received at ``t`` and measured at ``stamp``
@@ -575,15 +570,6 @@ class Controller:
                                                    s.half_gauge_m, s.cor_offset_m), True
         return self._u_last[:N_BASE], False
 
-    def _advance(self, t: float) -> None:
-        """Dead-reckon the estimate from the last step's time to ``t`` [s]."""
-        if self._t_last is not None and t > self._t_last:
-            u, measured = self._dead_reckoning_input(t)
-            self.estimator.predict(t - self._t_last, u, measured)
-            self.encoder_steps += measured
-            self.command_steps += not measured
-        self._t_last = t
-
     # ----------------------------------------------------------------- output
     def _zero(self, reason: str, x: np.ndarray | None = None) -> Command:
         self._u_last = np.zeros(N_BASE + N_ARM)
@@ -602,7 +588,12 @@ class Controller:
             self._t_last = t
             return self._zero(f'clock jumped backwards by {jump:.3f} s: plan, base estimate '
                               'and joint state discarded')
-        self._advance(t)
+        if self._t_last is not None:
+            u, measured = self._dead_reckoning_input(t)
+            self.estimator.predict(t - self._t_last, u, measured)
+            self.encoder_steps += measured
+            self.command_steps += not measured
+        self._t_last = t
         est = self.estimator
         if est.pose is None:
             return self._zero('no base pose received')

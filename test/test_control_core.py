@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
-
-from dataclasses import replace
 
 from slq_mpc.control import (BaseEstimator, Controller, ControllerSettings, EstimatorSettings,
                              track_speeds)
