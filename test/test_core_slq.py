@@ -225,6 +225,26 @@ def test_rollout_node_cap_raises():
                                 np.zeros(3), 5.0, 1e-6, 1e-6, 0.1, 1e-9, max_nodes=10)
 
 
+def test_rollout_interval_node_cap_counts_nodes_per_policy_interval():
+    """The per-interval cap rejects a rollout that crowds nodes into one interval of the policy
+    grid and leaves one spreading the same nodes over the grid alone."""
+    prob = unicycle_problem()
+    solver = SlqSolver(prob, SlqSettings())
+
+    def roll(n_pol, cap):
+        t = np.linspace(0.0, 5.0, n_pol)
+        pol = Policy(t, np.zeros((n_pol, 3)), np.zeros((n_pol, 3)), np.zeros((n_pol, 3)),
+                     np.zeros((n_pol, 3, 3)))
+        return solver.compiled.rollout(pol.times, pol.u_ff, pol.K, prob.p_default, 0.0,
+                                       np.zeros(3), 5.0, 1e-6, 1e-6, 0.1, 1e-9,
+                                       max_interval_nodes=cap)
+
+    assert len(roll(2, 0).t) > 40                  # max step 0.1 s: ~50 nodes in 5 s
+    with pytest.raises(NumericalError, match='more than 20 nodes in one policy interval'):
+        roll(2, 20)                                # one interval holds them all
+    assert len(roll(51, 20).t) == len(roll(2, 0).t)   # 0.1-s grid: ~1 node per interval
+
+
 def test_tighter_tolerances_give_more_nodes():
     prob = unicycle_problem()
     nodes = []

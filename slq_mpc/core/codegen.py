@@ -28,7 +28,7 @@ KERNELS = Path(__file__).with_name('kernels.c')
 CFLAGS = ['-O3', '-march=native', '-ffp-contract=fast', '-fPIC', '-shared', '-fno-math-errno']
 
 BACKWARD_METHODS = {'dp5': 0, 'bs3': 1}  #: Dormand-Prince 5(4) or Bogacki-Shampine 3(2)
-E_NONFINITE, E_MAXNODES, E_RANK, E_RNOTPD, E_STEP = -1, -2, -3, -4, -5
+E_NONFINITE, E_MAXNODES, E_RANK, E_RNOTPD, E_STEP, E_DENSE = -1, -2, -3, -4, -5, -6
 
 _dp = ctypes.POINTER(ctypes.c_double)
 _i = ctypes.c_int
@@ -194,7 +194,7 @@ class CompiledProblem:
         L = self._lib
         L.slq_rollout.restype = _i
         L.slq_rollout.argtypes = [_i] * 5 + [_i, _dp, _dp, _dp, _dp, _d, _dp, _d, _d, _d, _d, _d,
-                                             _i, _i, _dp, _dp, _dp, _dp]
+                                             _i, _i, _i, _dp, _dp, _dp, _dp]
         L.slq_lq_all.restype = _i
         L.slq_lq_all.argtypes = [_i] * 6 + [_dp] * 6
         L.slq_eval_all.restype = _i
@@ -229,11 +229,13 @@ class CompiledProblem:
         return np.asarray(out).reshape(nz, n, nz).transpose(1, 0, 2)
 
     def rollout(self, times, uff, K, p, t0, x0, tf, rtol, atol, hmax, hmin,
-                project: bool = False, max_nodes: int | None = None) -> Trajectory:
+                project: bool = False, max_nodes: int | None = None,
+                max_interval_nodes: int = 0) -> Trajectory:
         """Closed-loop adaptive rollout under u = u_ff(t) + K(t) x; with ``project`` the input
         is projected onto g1(x, u, t) = 0 at every evaluation (one Newton step, see
         kernels.c ``project_input``). Raises NumericalError beyond ``max_nodes`` nodes
-        (default and upper bound: the buffer size)."""
+        (default and upper bound: the buffer size) or, if ``max_interval_nodes`` > 0, beyond
+        that many nodes inside one interval of the policy grid ``times``."""
         cap = self.max_nodes if max_nodes is None else max(2, min(int(max_nodes),
                                                                   self.max_nodes))
         times = np.ascontiguousarray(times, float)
@@ -244,11 +246,14 @@ class CompiledProblem:
         n = self._lib.slq_rollout(*self.dims, len(times), _ptr(times), _ptr(uff), _ptr(K),
                                   _ptr(p), t0, _ptr(x0), tf, rtol, atol, hmax, hmin,
                                   int(bool(project) and self.prob.n1 > 0), cap,
-                                  _ptr(self._tbuf), _ptr(self._xbuf),
-                                  _ptr(self._ubuf), _ptr(self._info))
+                                  max(0, int(max_interval_nodes)), _ptr(self._tbuf),
+                                  _ptr(self._xbuf), _ptr(self._ubuf), _ptr(self._info))
         if n == E_MAXNODES:
             raise NumericalError(f'forward pass needed more than {cap} nodes; '
                                  'loosen the tolerances or raise max_nodes')
+        if n == E_DENSE:
+            raise NumericalError(f'forward pass needed more than {max_interval_nodes} nodes in '
+                                 f'one policy interval (t = {self._info[0]:.6g} s)')
         if n < 0:
             raise NumericalError(f'NaN/Inf in the forward pass at t = {self._info[0]:.6g} s')
         i = self._info

@@ -27,6 +27,7 @@ int slq_g1_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
 #define SLQ_E_RANK -3
 #define SLQ_E_RNOTPD -4
 #define SLQ_E_STEP -5
+#define SLQ_E_DENSE -6      /* rollout: more nodes in one policy interval than allowed */
 
 /* ---------------------------------------------------------------- work areas */
 static casadi_real *g_w = 0;
@@ -434,6 +435,7 @@ typedef struct {
     double *tout, *xout, *uout; int nout, maxout;
     double *u; double viol2;
     int project; double *pw;   /* projection on/off, its workspace */
+    int max_interval, cur_idx, in_idx;  /* node cap per policy interval (0: none), counter */
 } roll_ctx;
 
 /*
@@ -490,6 +492,10 @@ static int roll_cb(void *vc, double t, const double *x) {
     c->tout[c->nout] = t;
     memcpy(c->xout + (size_t)c->nout * nx, x, sizeof(double) * nx);
     policy_eval(&c->pol, &c->d, t, x, u);
+    if (c->max_interval > 0) {
+        if (c->pol.idx != c->cur_idx) { c->cur_idx = c->pol.idx; c->in_idx = 0; }
+        if (++c->in_idx > c->max_interval) return SLQ_E_DENSE;
+    }
     if (c->project) project_input(c, t, x, u);
     if (!allfinite(nu, u)) return SLQ_E_NONFINITE;
     const double *arg[4] = {x, u, &t, c->p};
@@ -503,15 +509,19 @@ static int roll_cb(void *vc, double t, const double *x) {
 /*
  * Closed-loop rollout x' = f(x, u_ff(t) + K(t) x) from (t0, x0) to tf with adaptive DP5.
  * Accepted steps are the new nodes: tout (maxout), xout (maxout*nx), uout (maxout*nu).
+ * max_interval > 0 stops with SLQ_E_DENSE once more than that many nodes fall into one
+ * interval of the policy grid (a line-search candidate gone stiff or divergent).
  * Returns the number of nodes or an error code; info[0] = failing time.
  */
 int slq_rollout(int nx, int nu, int n1, int n2, int np,
                 int npol, const double *pt, const double *puff, const double *pK,
                 const double *p, double t0, const double *x0, double tf,
                 double rtol, double atol, double hmax, double hmin, int project,
-                int maxout, double *tout, double *xout, double *uout, double *info) {
+                int maxout, int max_interval, double *tout, double *xout, double *uout,
+                double *info) {
     ensure_work();
     roll_ctx c;
+    c.max_interval = max_interval; c.cur_idx = -1; c.in_idx = 0;
     c.project = project && n1 > 0;
     c.pw = c.project ? malloc(sizeof(double) * (2 * n1 + 2 * n1 * nu + nu + n1 * n1 + 4)) : 0;
     c.d.nx = nx; c.d.nu = nu; c.d.n1 = n1; c.d.n2 = n2; c.d.np = np;

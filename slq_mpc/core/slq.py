@@ -50,6 +50,8 @@ class SlqSettings:
     max_nodes: int = 20000              #: node buffer size
     candidate_node_growth: float = 8.0  #: a line-search candidate needing more than this
     #: many times the current nodes (and > 500) is rejected unfinished (a diverging step)
+    candidate_interval_nodes: int = 64  #: ... or more than this many nodes inside one
+    #: interval of the current grid (a step gone stiff or divergent there; 0: no such cap)
     alpha_min: float = 1.0 / 64         #: smallest line-search step
     alpha_contraction: float = 0.5      #: backtracking factor
     penalty_initial: float = 100.0      #: rho_0 of the state-only constraint penalty
@@ -162,11 +164,12 @@ class SlqSolver:
         self.compiled = CompiledProblem(problem, self.settings.max_nodes)
 
     # ------------------------------------------------------------------ passes
-    def _rollout(self, pol_t, uff, K, p, t0, x0, tf, max_nodes=None) -> Trajectory:
+    def _rollout(self, pol_t, uff, K, p, t0, x0, tf, max_nodes=None,
+                 max_interval_nodes=0) -> Trajectory:
         s = self.settings
         return self.compiled.rollout(pol_t, uff, K, p, t0, x0, tf, s.rtol_forward,
                                      s.atol_forward, s.max_step_s, s.min_step_s,
-                                     s.project_rollout, max_nodes)
+                                     s.project_rollout, max_nodes, max_interval_nodes)
 
     def _evaluate(self, traj: Trajectory, p) -> _Eval:
         phi, _, _ = self.compiled.terminal(traj.x[-1], p)
@@ -384,8 +387,8 @@ class SlqSolver:
                 alpha_e = alpha if joint else 1.0
                 uff = self._controller(cur.traj, L, l_ff, l_e, alpha, alpha_e)
                 try:
-                    cand = self._evaluate(
-                        self._rollout(cur.traj.t, uff, L, p, t0, x0, tf, cap), p)
+                    cand = self._evaluate(self._rollout(cur.traj.t, uff, L, p, t0, x0, tf,
+                                                        cap, s.candidate_interval_nodes), p)
                 except NumericalError:
                     cand = None
                 if cand is not None and acceptable(cand):
