@@ -366,3 +366,34 @@ def test_lagrangian_hessian_option_reaches_the_ipopt_optimum():
     assert lh.ise_g1 < 1e-6
     assert lh.cost == pytest.approx(ref.cost, rel=1e-2)
     assert lh.cost == pytest.approx(gn.cost, rel=1e-3)
+
+
+def test_interp_rows_matches_numpy_interp_per_column():
+    from slq_mpc.core.slq import _interp_rows
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        tp = np.unique(rng.uniform(0.0, 5.0, rng.integers(2, 40)))
+        if len(tp) < 2:
+            continue
+        yp = rng.standard_normal((len(tp), 4))
+        t = np.concatenate([rng.uniform(-1.0, 6.0, 30), tp])   # outside, inside, on nodes
+        ref = np.column_stack([np.interp(t, tp, yp[:, i]) for i in range(4)])
+        np.testing.assert_allclose(_interp_rows(t, tp, yp), ref, rtol=0, atol=1e-12)
+
+
+def test_compiled_terminal_cost_matches_casadi():
+    prob = unicycle_problem()
+    cp = SlqSolver(prob, SlqSettings()).compiled
+    s = prob.sym
+    H, g = ca.hessian(s['Phi'], s['x'])
+    ref = ca.Function('ref', [s['x'], s['p']], [s['Phi'], g, ca.densify(H)])
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        x, p = rng.standard_normal(3), rng.standard_normal(prob.np_)
+        v, gv, Hv = cp.terminal(x, p)
+        v_ref, g_ref, H_ref = (np.asarray(a, float) for a in ref(x, p))
+        assert abs(v - v_ref.item()) < 1e-12
+        np.testing.assert_allclose(gv, g_ref.ravel(), atol=1e-12)
+        np.testing.assert_allclose(Hv, H_ref, atol=1e-12)
+    with pytest.raises(ValueError, match='do not match'):
+        cp.terminal(np.zeros(4), np.zeros(prob.np_))

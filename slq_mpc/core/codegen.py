@@ -116,6 +116,13 @@ def g1_expressions(prob: OcpProblem) -> ca.SX:
     return ca.vertcat(_rowmajor(g1), _rowmajor(D), Ruu)
 
 
+def terminal_expressions(prob: OcpProblem) -> ca.SX:
+    """[Phi, dPhi/dx (nx), d2Phi/dx2 (nx x nx, row-major)] at the final state."""
+    s = prob.sym
+    H, g = ca.hessian(s['Phi'], s['x'])
+    return ca.densify(ca.vertcat(s['Phi'], g, _rowmajor(H)))
+
+
 def _cache_dir() -> Path:
     d = Path(os.environ.get('SLQ_MPC_CACHE', Path.home() / '.cache' / 'slq_mpc'))
     d.mkdir(parents=True, exist_ok=True)
@@ -130,6 +137,7 @@ def _generate_c(prob: OcpProblem, path: Path) -> None:
         ca.Function('slq_lq', [x, u, t, p], [lq_expressions(prob)]),
         ca.Function('slq_ev', [x, u, t, p], [eval_expressions(prob)]),
         ca.Function('slq_g1', [x, u, t, p], [ca.densify(g1_expressions(prob))]),
+        ca.Function('slq_phi', [x, p], [terminal_expressions(prob)]),
     ]
     cg = ca.CodeGenerator(path.name, {'with_header': False, 'casadi_real': 'double',
                                       'casadi_int': 'long long int'})
@@ -208,9 +216,9 @@ class CompiledProblem:
         self._xbuf = np.empty((self.max_nodes, nx))
         self._ubuf = np.empty((self.max_nodes, nu))
         self._info = np.zeros(8)
-        H, g = ca.hessian(prob.sym['Phi'], prob.sym['x'])
-        self._phi = ca.Function('phi_d', [prob.sym['x'], prob.sym['p']],
-                                [prob.sym['Phi'], g, ca.densify(H)])
+        L.slq_terminal.restype = _i
+        L.slq_terminal.argtypes = [_dp, _dp, _dp]
+        self._phibuf = np.empty(1 + nx + nx * nx)
         self._lh = None     # lambda' d2g1/dz2, built on first use (lagrangian_hessian)
 
     def constraint_curvature(self, traj: Trajectory, p, lam: np.ndarray) -> np.ndarray:
@@ -310,5 +318,12 @@ class CompiledProblem:
 
     def terminal(self, xf, p) -> tuple[float, np.ndarray, np.ndarray]:
         """Phi, its gradient (nx,) and Hessian (nx, nx) at xf."""
-        v, g, H = self._phi(xf, p)
-        return float(v), np.asarray(g).reshape(-1), np.asarray(H)
+        nx = self.prob.nx
+        xf = np.ascontiguousarray(xf, float).reshape(-1)
+        p = np.ascontiguousarray(p, float).reshape(-1)
+        if xf.shape != (nx,) or p.shape != (self.prob.np_,):
+            raise ValueError(f'terminal: xf {xf.shape} / p {p.shape} do not match '
+                             f'(nx, np) = ({nx}, {self.prob.np_})')
+        out = self._phibuf
+        self._lib.slq_terminal(_ptr(xf), _ptr(p), _ptr(out))
+        return float(out[0]), out[1:1 + nx].copy(), out[1 + nx:].reshape(nx, nx).copy()

@@ -21,6 +21,8 @@ int slq_lq_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
 int slq_ev_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
 int slq_g1(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 int slq_g1_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
+int slq_phi(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+int slq_phi_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
 
 #define SLQ_E_NONFINITE -1
 #define SLQ_E_MAXNODES -2
@@ -40,6 +42,7 @@ static void ensure_work(void) {
     slq_lq_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
     slq_ev_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
     slq_g1_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
+    slq_phi_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
     if ((size_t)wmax + 1 > g_wsz) { free(g_w); g_wsz = wmax + 1; g_w = malloc(g_wsz * sizeof(double)); }
     if ((size_t)iwmax + 1 > g_iwsz) { free(g_iw); g_iwsz = iwmax + 1; g_iw = malloc(g_iwsz * sizeof(casadi_int)); }
 }
@@ -560,6 +563,15 @@ int slq_lq_all(int nx, int nu, int n1, int n2, int np, int n, const double *t, c
         slq_lq(arg, res, g_iw, g_w, 0);
         if (!allfinite(sz, out + (size_t)k * sz)) { info[0] = k; return SLQ_E_NONFINITE; }
     }
+    return 0;
+}
+
+/* Terminal cost at xf: out = [Phi, dPhi/dx (nx), d2Phi/dx2 (nx*nx, row-major)]. */
+int slq_terminal(const double *xf, const double *p, double *out) {
+    ensure_work();
+    const double *arg[2] = {xf, p};
+    double *res[1] = {out};
+    slq_phi(arg, res, g_iw, g_w, 0);
     return 0;
 }
 

@@ -155,6 +155,14 @@ class _Eval:
         return self.ise1 + self.ise2
 
 
+def _interp_rows(t: np.ndarray, tp: np.ndarray, yp: np.ndarray) -> np.ndarray:
+    """Rows of ``yp`` (N, m) at node times ``tp`` linearly interpolated to ``t`` (end rows
+    held outside [tp[0], tp[-1]], like np.interp per column)."""
+    i = np.clip(np.searchsorted(tp, t, side='right') - 1, 0, len(tp) - 2)
+    w = np.clip((t - tp[i]) / (tp[i + 1] - tp[i]), 0.0, 1.0)[:, None]
+    return (1.0 - w) * yp[i] + w * yp[i + 1]
+
+
 class SlqSolver:
     """Constrained SLQ for one :class:`OcpProblem`; build once, solve many times."""
 
@@ -266,7 +274,7 @@ class SlqSolver:
         """Policy on the LQ grid with the nominal of the accepted rollout."""
         tr = ev.traj
         t = traj_lq.t
-        x_nom = np.column_stack([np.interp(t, tr.t, tr.x[:, i]) for i in range(tr.x.shape[1])])
+        x_nom = _interp_rows(t, tr.t, tr.x)
         u_nom = uff + np.einsum('kij,kj->ki', K, x_nom)
         return Policy(t, x_nom, u_nom, uff, K)
 
