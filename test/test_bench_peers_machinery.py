@@ -153,3 +153,22 @@ def test_bench_peers_cli_writes_json_png_and_markdown(bench_problem, tmp_path):
     lines = md.read_text().splitlines()
     assert sum(ln.startswith('| slq_mpc |') for ln in lines) == 1      # one problem row
     assert sum(ln.startswith('| 2 | 20 |') or ln.startswith('| 4 | 40 |') for ln in lines) == 2
+
+
+def test_timed_solves_run_round_robin():
+    """Solvers are timed in alternation (so a change of machine load hits all of them),
+    each for its own number of runs; the last result is returned."""
+    calls = []
+
+    def solver(name):
+        def solve():
+            calls.append(name)
+            return len(calls)
+        return solve
+
+    out = peers._interleaved({'a': solver('a'), 'b': solver('b'), 'c': solver('c')},
+                             {'a': 3, 'b': 1, 'c': 2})
+    assert calls == ['a', 'b', 'c', 'a', 'c', 'a']
+    assert [len(out[k][1]) for k in 'abc'] == [3, 1, 2]
+    assert [len(out[k][2]) for k in 'abc'] == [3, 1, 2]
+    assert out['a'][0] == 6 and out['b'][0] == 2 and out['c'][0] == 5

@@ -201,17 +201,24 @@ def zoh_signal(t_nodes: np.ndarray, u_steps: np.ndarray) -> Callable:
 
 
 # ----------------------------------------------------------------------------- solvers
-def _median_solve(solve, runs: int, warm_up: bool = True):
-    """Optional warm-up solve, then ``runs`` timed solves; returns (last result, walls, cpus):
-    wall = ``time.perf_counter``, cpu = ``time.process_time`` (this process, all threads)."""
-    res = solve() if warm_up else None
-    walls, cpus = [], []
-    for _ in range(max(1, runs)):
-        t_s, c_s = time.perf_counter(), time.process_time()
-        res = solve()
-        cpus.append(time.process_time() - c_s)
-        walls.append(time.perf_counter() - t_s)
-    return res, walls, cpus
+def _interleaved(solves: dict, runs: dict) -> dict:
+    """Time every solver round-robin: round r times one solve of each solver that still has
+    runs left (``runs[name]``), so all of them see the same machine load; returns
+    {name: (last result, walls, cpus)}. wall = ``time.perf_counter``, cpu =
+    ``time.process_time`` (this process, all threads). Warm-up solves are the callers'."""
+    out = {name: [None, [], []] for name in solves}
+    for r in range(max(runs.values(), default=0)):
+        for name, solve in solves.items():
+            if r >= runs[name]:
+                continue
+            t_s, c_s = time.perf_counter(), time.process_time()
+            res = solve()
+            cpu, wall = time.process_time() - c_s, time.perf_counter() - t_s
+            o = out[name]
+            o[0] = res
+            o[1].append(wall)
+            o[2].append(cpu)
+    return {name: tuple(v) for name, v in out.items()}
 
 
 def _timing(walls: list, cpus: list) -> dict:
@@ -240,11 +247,12 @@ def _cold_build_s(problem: OcpProblem, settings) -> float:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def run_slq(bp: BenchProblem, runs: int, horizon_s: float | None = None,
-            section: str | None = None, cold_build: bool = False) -> tuple[dict, object]:
-    """Time slq_mpc on ``bp`` (settings ``section``, default ``bp.settings_section``);
-    returns (row without grid evaluation, SolveResult). ``build_s`` is the construction with
-    the compiled code cached (the normal case), ``build_cold_s`` with an empty cache."""
+def build_slq(bp: BenchProblem, horizon_s: float | None = None, section: str | None = None,
+              cold_build: bool = False) -> tuple[dict, Callable, object]:
+    """Build slq_mpc for ``bp`` (settings ``section``, default ``bp.settings_section``) and
+    solve once (warm-up); returns (row without timing, solve, warm-up result). ``build_s``
+    is the construction with the compiled code cached (the normal case), ``build_cold_s``
+    with an empty cache."""
     from slq_mpc.core.slq import SlqSettings, SlqSolver
     T = bp.horizon_s if horizon_s is None else horizon_s
     section = section or bp.settings_section
@@ -253,15 +261,21 @@ def run_slq(bp: BenchProblem, runs: int, horizon_s: float | None = None,
     t_b = time.perf_counter()
     solver = SlqSolver(bp.problem, settings)
     build = time.perf_counter() - t_b
-    res, walls, cpus = _median_solve(lambda: solver.solve(bp.x0, 0.0, T, p=bp.p), runs)
-    ise2 = float(res.ise_g2) if np.isfinite(res.ise_g2) else 0.0
+
+    def solve():
+        return solver.solve(bp.x0, 0.0, T, p=bp.p)
+
+    res = solve()
     row = dict(solver='slq_mpc' if section == bp.settings_section else f'slq_mpc-{section}',
-               **_timing(walls, cpus), build_s=build, build_cold_s=build_cold,
-               iterations=int(res.n_iterations), converged=bool(res.converged),
-               status=res.status.value, nodes=int(len(res.policy.times)),
-               cost_native=float(res.cost), ise_native=float(res.ise_g1) + ise2,
-               settings=section)
-    return row, res
+               build_s=build, build_cold_s=build_cold, settings=section)
+    return row, solve, res
+
+
+def _slq_result_fields(res) -> dict:
+    ise2 = float(res.ise_g2) if np.isfinite(res.ise_g2) else 0.0
+    return dict(iterations=int(res.n_iterations), converged=bool(res.converged),
+                status=res.status.value, nodes=int(len(res.policy.times)),
+                cost_native=float(res.cost), ise_native=float(res.ise_g1) + ise2)
 
 
 def peer_configs(modes: tuple[str, ...]) -> list[tuple[str, str, str, bool, bool]]:
@@ -276,18 +290,22 @@ def peer_configs(modes: tuple[str, ...]) -> list[tuple[str, str, str, bool, bool
     return out
 
 
-def run_peer(bp: BenchProblem, cfg, n: int, runs: int, tol: float,
-             horizon_s: float | None = None) -> tuple[dict, object]:
-    """Build and time one peer; returns (row without grid evaluation, NlpSolution)."""
+def build_peer(bp: BenchProblem, cfg, n: int, tol: float, horizon_s: float | None = None,
+               croc_penalty: float = 1e3) -> tuple[dict, Callable]:
+    """Build one peer and solve once (warm-up; Crocoddyl: none, its CasADi callbacks are
+    compiled at build time); returns (row without timing and results, solve)."""
     name, solver, tr, jit, expand = cfg
     T = bp.horizon_s if horizon_s is None else horizon_s
+    if solver == 'crocoddyl':
+        peer = CrocoddylPeer(bp.problem, bp.x0, 0.0, T, n, bp.p, penalty=croc_penalty, jit=jit)
+        row = dict(solver='crocoddyl-fddp' + ('-jit' if jit else ''), build_s=peer.build_s,
+                   intervals=n, transcription='ms-penalty', jit=jit, penalty=croc_penalty)
+        return row, peer.solve
     peer = NlpPeer(bp.problem, bp.x0, 0.0, T, n, bp.p, solver=solver, transcription=tr,
                    tol=tol, jit=jit, expand=expand)
-    sol, walls, cpus = _median_solve(peer.solve, runs)
-    row = dict(solver=name, **_timing(walls, cpus), build_s=peer.build_s,
-               iterations=int(sol.iterations), converged=sol.success, intervals=n,
-               cost_native=sol.cost, transcription=tr, jit=jit, tol=tol)
-    return row, sol
+    peer.solve()
+    return dict(solver=name, build_s=peer.build_s, intervals=n, transcription=tr, jit=jit,
+                tol=tol), peer.solve
 
 
 def _grid_steps(n: int, horizon_s: float, h_target: float = 2e-3) -> int:
@@ -308,67 +326,65 @@ def _eval_slq(bp: BenchProblem, T: float, res, m: int, row: dict) -> GridEval:
     return ev
 
 
-def run_crocoddyl(bp: BenchProblem, n: int, runs: int, horizon_s: float, penalty: float,
-                  jit: bool) -> tuple[dict, object]:
-    """Build and time the Crocoddyl FDDP peer (at most 3 timed solves, no warm-up needed:
-    its CasADi callbacks are compiled at build time)."""
-    peer = CrocoddylPeer(bp.problem, bp.x0, 0.0, horizon_s, n, bp.p, penalty=penalty, jit=jit)
-    sol, walls, cpus = _median_solve(peer.solve, min(max(1, runs), 3), warm_up=False)
-    row = dict(solver='crocoddyl-fddp' + ('-jit' if jit else ''),
-               **_timing(walls, cpus), build_s=peer.build_s,
-               iterations=int(sol.iterations), converged=sol.success, intervals=n,
-               cost_native=sol.cost, transcription='ms-penalty', jit=jit, penalty=penalty)
-    return row, sol
-
-
 def bench_problem(bp: BenchProblem, runs: int, modes: tuple[str, ...], tol: float,
                   horizon_s: float | None = None, log=print, crocoddyl: bool = False,
                   croc_penalty: float = 1e3, cold_build: bool = False) -> dict:
-    """All solvers on one problem; rows carry fine-grid cost/ISE and ratios to slq_mpc."""
+    """All solvers on one problem; rows carry fine-grid cost/ISE and ratios to slq_mpc.
+
+    Everything is built (and warmed up) first; then the timed solves run round-robin
+    (:func:`_interleaved`), so a change of machine load hits every solver alike."""
     T = bp.horizon_s if horizon_s is None else horizon_s
-    slq_row, res = run_slq(bp, runs, T, cold_build=cold_build)
-    n = bp.n_intervals if bp.n_intervals is not None else slq_row['nodes'] - 1
+    slq_row, slq_solve, res = build_slq(bp, T, cold_build=cold_build)
+    n = bp.n_intervals if bp.n_intervals is not None else len(res.policy.times) - 1
     if horizon_s is not None and bp.n_intervals is not None:
         n = int(round(T / SCALING_DT_S))
     m = _grid_steps(n, T)
-    ev = _eval_slq(bp, T, res, m, slq_row)
-    rows = [slq_row]
-    log(f'  {bp.name} T={T:g}s slq_mpc: {slq_row["wall_s"]:.4f} s, '
-        f'{slq_row["iterations"]} it, J={ev.cost:.6g}, ISE={ev.ise:.3g}')
+    entries = {slq_row['solver']: ('slq', slq_row, slq_solve, None)}
     for sec in bp.extra_sections:
-        row, r2 = run_slq(bp, runs, T, sec)
-        _eval_slq(bp, T, r2, m, row)
-        rows.append(row)
+        row, solve, _ = build_slq(bp, T, sec)
+        entries[row['solver']] = ('slq', row, solve, None)
     cfgs = peer_configs(modes)
     if crocoddyl and crocoddyl_available():
         cfgs.append(('crocoddyl-fddp', 'crocoddyl', 'ms', 'jit' in modes, False))
+    failed = []
     for cfg in cfgs:
         try:
-            if cfg[1] == 'crocoddyl':
-                row, sol = run_crocoddyl(bp, n, runs, T, croc_penalty, cfg[3])
-            else:
-                row, sol = run_peer(bp, cfg, n, runs, tol, T)
+            row, solve = build_peer(bp, cfg, n, tol, T, croc_penalty)
         except Exception as exc:  # a peer that cannot be built or run is reported, not fatal
-            rows.append(dict(solver=cfg[0], error=f'{type(exc).__name__}: {exc}'[:500]))
+            failed.append(dict(solver=cfg[0], error=f'{type(exc).__name__}: {exc}'[:500]))
             log(f'  {cfg[0]}: FAILED {exc}')
             continue
-        cfg = (row['solver'],) + cfg[1:]
-        sig = zoh_signal(sol.t, sol.u) if cfg[2] == 'ms' else linear_signal(sol.t, sol.u)
-        e = evaluate_on_grid(bp.problem, bp.x0, 0.0, T, bp.p, sig, m)
-        row.update(cost=e.cost, constraint_ise=e.ise, ise_g1=e.ise_g1, ise_g2=e.ise_g2)
+        entries[row['solver']] = ('peer', row, solve, cfg)
+    runs_of = {name: (min(max(1, runs), 3) if e[3] is not None and e[3][1] == 'crocoddyl'
+                      else max(1, runs)) for name, e in entries.items()}
+    timed = _interleaved({name: e[2] for name, e in entries.items()}, runs_of)
+    rows = []
+    for name, (kind, row, _, cfg) in entries.items():
+        out, walls, cpus = timed[name]
+        row.update(_timing(walls, cpus))
+        if kind == 'slq':
+            row.update(_slq_result_fields(out))
+            _eval_slq(bp, T, out, m, row)
+        else:
+            row.update(iterations=int(out.iterations), converged=out.success,
+                       cost_native=out.cost)
+            sig = zoh_signal(out.t, out.u) if cfg[2] == 'ms' else linear_signal(out.t, out.u)
+            e = evaluate_on_grid(bp.problem, bp.x0, 0.0, T, bp.p, sig, m)
+            row.update(cost=e.cost, constraint_ise=e.ise, ise_g1=e.ise_g1, ise_g2=e.ise_g2)
         rows.append(row)
-        log(f'  {cfg[0]}: {row["wall_s"]:.4f} s (build {row["build_s"]:.1f} s), '
-            f'{row["iterations"]} it, J={e.cost:.6g}, ISE={e.ise:.3g}, ok={row["converged"]}')
+        log(f'  {bp.name} T={T:g}s {name}: {row["cpu_s"]:.4f} s CPU (build '
+            f'{row["build_s"]:.1f} s), {row["iterations"]} it, J={row["cost"]:.6g}, '
+            f'ISE={row["constraint_ise"]:.3g}, ok={row["converged"]}')
+    slq_row = rows[0]
     for r in rows:
-        if 'error' in r:
-            continue
         r['speedup_of_slq'] = r['wall_s'] / slq_row['wall_s']
         r['cpu_speedup_of_slq'] = r['cpu_s'] / slq_row['cpu_s']
         r['cost_ratio_to_slq'] = r['cost'] / slq_row['cost']
         r['ise_ratio_to_slq'] = (r['constraint_ise'] / slq_row['constraint_ise']
                                  if slq_row['constraint_ise'] > 0 else float('inf'))
     return dict(name=bp.name, horizon_s=T, nx=bp.problem.nx, nu=bp.problem.nu,
-                n1=bp.problem.n1, n2=bp.problem.n2, intervals=n, fine_steps=m, solvers=rows)
+                n1=bp.problem.n1, n2=bp.problem.n2, intervals=n, fine_steps=m,
+                solvers=rows + failed)
 
 
 # ----------------------------------------------------------------------------- crocoddyl
