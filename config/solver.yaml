@@ -33,6 +33,17 @@ table1_if1:
   cost_tol: 1.0e-4
   ise_tol: 1.0e-6
 
+# IF1 repositioning with the end effector held (bench peers IF1-hold): the projected forward
+# pass, as for IF2, keeps every iterate exactly on the non-holonomic and end-effector
+# constraints. 15 s: 11 iterations instead of 16, 17 % less CPU. On the fine grid its cost
+# (0.383557) is within 1e-4 of trapezoidal collocation (0.383517, ISE 3e-10); without the
+# projection (table1_if1), the solver ends 0.25 % lower, at 1.6x the ISE (4.6e-8).
+if1_hold:
+  max_iterations: 30
+  cost_tol: 1.0e-4
+  ise_tol: 1.0e-6
+  project_rollout: true
+
 # IF1-inf with the end-effector velocity constraint (eq. 11, g1): 0.025-s nodes put the
 # interpolation floor of ISE(g1) at ~2.4e-6, so convergence asks for 1e-5 (bound: 1e-4).
 table1_if1_inf:

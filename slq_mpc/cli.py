@@ -6,6 +6,7 @@ Each subcommand lives in its own module, imported only when used, with a
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 from slq_mpc.env import apply_ros_env_defaults
@@ -21,6 +22,12 @@ SUBCOMMANDS = {
     'regress': ('slq_mpc.bags.regress', 'replay a bag through the planner and compare plans'),
     'soak': ('slq_mpc.soak', 'long closed-loop run of the nodes: memory, deaths, deadlines'),
 }
+
+
+#: Benchmarks time single-threaded solvers (the paper: one core): one BLAS / OpenMP thread
+#: unless the user set otherwise. Otherwise a peer's BLAS pool spins on the second core and
+#: process CPU time no longer measures one solver's work.
+BENCH_ENV = {'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1'}
 
 
 def _usage() -> str:
@@ -39,6 +46,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f'slq-mpc: unknown command {cmd!r}\n\n{_usage()}', file=sys.stderr)
         return 2
     apply_ros_env_defaults()
+    if cmd == 'bench':
+        for k, v in BENCH_ENV.items():
+            os.environ.setdefault(k, v)
     module = importlib.import_module(SUBCOMMANDS[cmd][0])
     return int(module.main(rest) or 0)
 

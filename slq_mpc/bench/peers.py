@@ -78,8 +78,8 @@ def if1_hold_problem(horizon_s: float = 15.0) -> BenchProblem:
     xg[:3] = [2.0, 0.5, 0.0]
     p = if1.if1_parameters(xg, if1.ee_position(prm, x0), params=prm)
     prob = if1.if1_problem(prm, ee_mode='hold', ee_form='velocity', name='IF1-hold')
-    return BenchProblem('IF1-hold', prob, x0, horizon_s, p, 'table1_if1',
-                        int(round(horizon_s / SCALING_DT_S)), ('receding_horizon',))
+    return BenchProblem('IF1-hold', prob, x0, horizon_s, p, 'if1_hold',
+                        int(round(horizon_s / SCALING_DT_S)), ('table1_if1', 'receding_horizon'))
 
 
 def default_problems() -> list[BenchProblem]:
