@@ -625,7 +625,8 @@ def main(argv: list[str] | None = None, problems: list[BenchProblem] | None = No
     out = dict(problems=[], scaling=[], setup=dict(
         runs=args.runs, modes=list(modes), scaling_modes=list(smodes), tol=args.tol,
         initial_guess='x = x0, u = 0',
-        timing='median CPU (process_time) and wall time after one warm-up solve',
+        timing='median CPU (process_time) and wall time; all solvers built and warmed up '
+               'first, then timed round-robin; one BLAS/OpenMP thread',
         evaluation='re-simulated with RK4 on a uniform fine grid (<= 2 ms), midpoint rule',
         casadi=ca.__version__, crocoddyl=croc, croc_penalty=args.croc_penalty))
     for bp in problems:
