@@ -382,7 +382,13 @@ def test_reliability_solver_divergence_keeps_last_good_plan():
             raise RankDeficiencyError('forced by the test')
 
         solver.solve = diverging
-        _run(sp, robot, 0.1)            # a solve that was already running may still publish
+        # A solve that was already running may still publish. The worker solves one at a time,
+        # so once a diverging solve has been rejected no good one is left in flight.
+        rejected0 = plan.rejected_solves
+        for _ in range(40):
+            _run(sp, robot, 0.05)
+            if plan.rejected_solves > rejected0:
+                break
         seq = plan.seq
         _run(sp, robot, 0.5)
         assert plan.seq == seq and plan.rejected_solves > 0   # nothing published
