@@ -226,16 +226,14 @@ class SlqSolver:
         predicted = 0.5 * float(np.sum(0.5 * (lRl[1:] + lRl[:-1]) * np.diff(traj.t)))
         return (L, l_ff, l_e, steps, predicted), ''
 
-    def _add_constraint_curvature(self, lq, coef, traj: Trajectory, p, g_T) -> np.ndarray:
-        """LQ blocks with [Q P; P' R] replaced by the Lagrangian Hessian d2(L + lambda' g1)/dz2,
-        eigenvalues floored at lagrangian_hessian_floor * min diag(R).
+    def _multipliers(self, lq, coef, traj: Trajectory, g_T) -> np.ndarray:
+        """(N, n1) first-order multipliers of g1 at the nodes of ``traj``.
 
         Costate of the projected problem, nu' = -(At' nu + qt), nu(T) = dPhi/dx (implicit
         trapezoid backwards over the nodes); least-squares multipliers of g1 from
         stationarity of the Hamiltonian, lambda = -(D R^-1 D')^-1 D R^-1 (r + B' nu).
         """
         nx, n = self.problem.nx, len(traj.t)
-        lb = self.compiled.lq_blocks
         At = block(coef, self.compiled.coef_blocks, 'At')
         qv = block(coef, self.compiled.coef_blocks, 'qv')
         costate = np.empty((n, nx))
@@ -245,11 +243,20 @@ class SlqSolver:
             h = traj.t[k] - traj.t[k - 1]
             rhs = costate[k] + 0.5 * h * (At[k].T @ costate[k] + qv[k] + qv[k - 1])
             costate[k - 1] = np.linalg.solve(eye - 0.5 * h * At[k - 1].T, rhs)
-        B, r, R, D = (block(lq, lb, name) for name in ('B', 'r', 'R', 'D'))
+        B, r, R, D = (block(lq, self.compiled.lq_blocks, name) for name in ('B', 'r', 'R', 'D'))
         RiDt = np.linalg.solve(R, D.transpose(0, 2, 1))                  # (n, nu, n1)
         M = D @ RiDt                                                      # (n, n1, n1)
         grad = r + np.einsum('kij,ki->kj', B, costate)                    # r + B' nu
-        lam = -np.linalg.solve(M, np.einsum('kij,ki->kj', RiDt, grad)[..., None])[..., 0]
+        return -np.linalg.solve(M, np.einsum('kij,ki->kj', RiDt, grad)[..., None])[..., 0]
+
+    def _add_constraint_curvature(self, lq, coef, traj: Trajectory, p, g_T) -> np.ndarray:
+        """LQ blocks with [Q P; P' R] replaced by the Lagrangian Hessian d2(L + lambda' g1)/dz2
+        (lambda from :meth:`_multipliers`), eigenvalues floored at
+        lagrangian_hessian_floor * min diag(R)."""
+        nx = self.problem.nx
+        lb = self.compiled.lq_blocks
+        R = block(lq, lb, 'R')
+        lam = self._multipliers(lq, coef, traj, g_T)
         Hz = self.compiled.constraint_curvature(traj, p, lam)
         Q, P = block(lq, lb, 'Q'), block(lq, lb, 'P')
         Hl = np.block([[Q, P], [P.transpose(0, 2, 1), R]])
