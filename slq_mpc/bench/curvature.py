@@ -67,12 +67,20 @@ class CurvatureProbe(SlqSolver):
 
     def _measure(self, cur, L, l_ff, l_e, p, rho, t0, x0, tf) -> dict:
         mu, pred = self.settings.merit_g1_weight, self._predicted
+        cands: dict = {}
+
+        def cand(alpha):
+            """The candidate at ``alpha`` (None if its rollout failed), rolled out once."""
+            if alpha not in cands:
+                try:
+                    cands[alpha] = self._candidate(cur, L, l_ff, l_e, p, t0, x0, tf, alpha)
+                except NumericalError:
+                    cands[alpha] = None
+            return cands[alpha]
 
         def merit(alpha):
-            try:
-                return self._candidate(cur, L, l_ff, l_e, p, t0, x0, tf, alpha).merit(rho, mu)
-            except NumericalError:
-                return float('nan')
+            c = cand(alpha)
+            return float('nan') if c is None else c.merit(rho, mu)
 
         m0 = merit(0.0)
 
@@ -85,16 +93,16 @@ class CurvatureProbe(SlqSolver):
                    curvature=(dm(2 * a) - 2 * dm(a)) / a ** 2, curvature_model=2.0 * pred,
                    ratio_at={str(al): dm(al) / (-pred * (2 * al - al * al))
                              for al in (0.25, 0.5, 1.0)})
-        rec.update(self._forms(cur, L, l_ff, l_e, p, rho, t0, x0, tf))
+        rec.update(self._forms(cur, p, rho, cand(0.0), cand(self.eps)))
         return rec
 
-    def _forms(self, cur, L, l_ff, l_e, p, rho, t0, x0, tf) -> dict:
+    def _forms(self, cur, p, rho, e0, e1) -> dict:
+        """GN form and constraint-curvature term along dz = (z(eps) - z(0)) / eps, from the
+        candidates ``e0`` (alpha = 0) and ``e1`` (alpha = eps)."""
         tr, cp, nx = cur.traj, self.compiled, self.problem.nx
-        try:
-            c0, c1 = (self._candidate(cur, L, l_ff, l_e, p, t0, x0, tf, a).traj
-                      for a in (0.0, self.eps))
-        except NumericalError:
+        if e0 is None or e1 is None:
             return dict(gn_fd=float('nan'), lh_fd=float('nan'))
+        c0, c1 = e0.traj, e1.traj
         dz = np.hstack([_interp_rows(tr.t, c1.t, c1.x) - _interp_rows(tr.t, c0.t, c0.x),
                         _interp_rows(tr.t, c1.t, c1.u) - _interp_rows(tr.t, c0.t, c0.u)])
         dz /= self.eps

@@ -339,10 +339,10 @@ def bench_problem(bp: BenchProblem, runs: int, modes: tuple[str, ...], tol: floa
     if horizon_s is not None and bp.n_intervals is not None:
         n = int(round(T / SCALING_DT_S))
     m = _grid_steps(n, T)
-    entries = {slq_row['solver']: ('slq', slq_row, slq_solve, None)}
+    entries = {slq_row['solver']: (slq_row, slq_solve, None)}   # name: (row, solve, peer cfg)
     for sec in bp.extra_sections:
         row, solve, _ = build_slq(bp, T, sec)
-        entries[row['solver']] = ('slq', row, solve, None)
+        entries[row['solver']] = (row, solve, None)
     cfgs = peer_configs(modes)
     if crocoddyl and crocoddyl_available():
         cfgs.append(('crocoddyl-fddp', 'crocoddyl', 'ms', 'jit' in modes, False))
@@ -354,15 +354,15 @@ def bench_problem(bp: BenchProblem, runs: int, modes: tuple[str, ...], tol: floa
             failed.append(dict(solver=cfg[0], error=f'{type(exc).__name__}: {exc}'[:500]))
             log(f'  {cfg[0]}: FAILED {exc}')
             continue
-        entries[row['solver']] = ('peer', row, solve, cfg)
-    runs_of = {name: (min(max(1, runs), 3) if e[3] is not None and e[3][1] == 'crocoddyl'
-                      else max(1, runs)) for name, e in entries.items()}
-    timed = _interleaved({name: e[2] for name, e in entries.items()}, runs_of)
+        entries[row['solver']] = (row, solve, cfg)
+    runs_of = {name: min(max(1, runs), 3) if cfg and cfg[1] == 'crocoddyl' else max(1, runs)
+               for name, (_, _, cfg) in entries.items()}
+    timed = _interleaved({name: solve for name, (_, solve, _) in entries.items()}, runs_of)
     rows = []
-    for name, (kind, row, _, cfg) in entries.items():
+    for name, (row, _, cfg) in entries.items():
         out, walls, cpus = timed[name]
         row.update(_timing(walls, cpus))
-        if kind == 'slq':
+        if cfg is None:     # slq_mpc
             row.update(_slq_result_fields(out))
             _eval_slq(bp, T, out, m, row)
         else:
