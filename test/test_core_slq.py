@@ -355,17 +355,28 @@ def test_core_does_not_import_rclpy():
             assert not any(n.split('.')[0] == 'rclpy' for n in names), f
 
 
-def test_lagrangian_hessian_option_reaches_the_ipopt_optimum():
-    """lagrangian_hessian: the LQ model with lambda' d2g1/dz2 (multipliers from the costate)
-    converges on the non-holonomic base to IPOPT's cost, like the Gauss-Newton model."""
+def test_lagrangian_hessian_model_reaches_the_ipopt_optimum():
+    """hessian_model: lagrangian (the LQ model with lam' d2f/dz2 + nu' d2g1/dz2) converges on
+    the non-holonomic base to IPOPT's cost, like the Gauss-Newton model, and takes its
+    exact-Hessian steps with the smallest state shift that keeps the sweep finite."""
     prob = unicycle_problem()
     ref = solve_nlp(prob, [0, 0, 0], 0.0, 5.0, n=400)
     gn = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
-    lh = SlqSolver(prob, SlqSettings(lagrangian_hessian=True)).solve([0, 0, 0], 0.0, 5.0)
+    lh = SlqSolver(prob, SlqSettings(hessian_model='lagrangian')).solve([0, 0, 0], 0.0, 5.0)
     assert lh.converged, lh.reason
     assert lh.ise_g1 < 1e-6
     assert lh.cost == pytest.approx(ref.cost, rel=1e-2)
     assert lh.cost == pytest.approx(gn.cost, rel=1e-3)
+    shifts = [st.hessian_shift for st in lh.iterations]
+    assert any(np.isfinite(m) for m in shifts), shifts          # Newton steps were taken
+    assert all(np.isnan(st.hessian_shift) for st in gn.iterations)
+
+
+def test_settings_reject_unknown_hessian_model_and_backward_method():
+    with pytest.raises(ProblemDefinitionError, match='hessian_model'):
+        SlqSettings(hessian_model='newton')
+    with pytest.raises(ProblemDefinitionError, match='backward_method'):
+        SlqSettings(backward_method='rk4')
 
 
 def test_interp_rows_matches_numpy_interp_per_column():
@@ -397,3 +408,104 @@ def test_compiled_terminal_cost_matches_casadi():
         np.testing.assert_allclose(Hv, H_ref, atol=1e-12)
     with pytest.raises(ValueError, match='do not match'):
         cp.terminal(np.zeros(4), np.zeros(prob.np_))
+
+
+class _TinyStep(SlqSolver):
+    """Accepts, at every iteration, the alpha = 0 rollout with its cost lowered by 1e-9 and
+    reported as the step ``alpha``: a step that changes J by (almost) nothing."""
+
+    alpha = 0.5
+
+    def _line_search(self, cur, L, l_ff, l_e, p, rho, t0, x0, tf, filt):
+        from dataclasses import replace
+        uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
+        cand = self._evaluate(self._rollout(cur.traj.t, uff, L, p, t0, x0, tf), p)
+        return replace(cand, cost=cur.cost - 1e-9), self.alpha, 1.0, uff
+
+
+@pytest.mark.parametrize('alpha, converged', [(0.5, False), (1.0, True)])
+def test_small_cost_change_converges_only_after_a_full_step(alpha, converged):
+    """A backtracked step that changes J by little is not convergence (IF2-B stopped 16 %
+    above a local optimum that way); the same change after a full step is."""
+    prob = unicycle_problem()
+    solver = _TinyStep(prob, SlqSettings(max_iterations=4))
+    solver.alpha = alpha
+    res = solver.solve([0, 0, 0], 0.0, 5.0)
+    assert res.converged is converged, res.reason
+    assert res.n_iterations == (1 if converged else 4)
+    if not converged:
+        assert res.status is Status.MAX_ITERATIONS
+
+
+def test_lagrangian_curvature_matches_casadi_hessian_of_the_lagrangian():
+    """slq_lh (generated C) against CasADi's own Hessian of lam' f + nu' g1 at random points,
+    on a problem whose dynamics and constraint are both nonlinear."""
+    from slq_mpc.core.codegen import CompiledProblem, CurvatureModel, Trajectory
+    x, u, t, p = _syms(3, 2, 1)
+    f = ca.vertcat(u[0] * ca.cos(x[2]), u[0] * ca.sin(x[2]) * x[1], u[1] * p[0])
+    g1 = ca.vertcat(x[0] * u[1] - ca.sin(x[1]) * u[0] * t)
+    prob = OcpProblem.from_expressions('lh_check', x, u, t, p, f, ca.sumsqr(u) + ca.sumsqr(x),
+                                       ca.sumsqr(x), g1=g1, p_default=[0.7])
+    cm = CurvatureModel(CompiledProblem(prob))
+    rng = np.random.default_rng(3)
+    n = 7
+    traj = Trajectory(np.linspace(0, 1, n), rng.standard_normal((n, 3)),
+                      rng.standard_normal((n, 2)))
+    lam, nu = rng.standard_normal((n, 3)), rng.standard_normal((n, 1))
+    H = cm.hessian(traj, [0.7], lam, nu)
+    ls, ns = ca.SX.sym('l', 3), ca.SX.sym('n', 1)
+    z = ca.vertcat(x, u)
+    ref = ca.Function('ref', [x, u, t, ls, ns],
+                      [ca.hessian(ca.dot(ls, ca.substitute(f, p, ca.DM([0.7])))
+                                  + ca.dot(ns, g1), z)[0]])
+    for k in range(n):
+        Hk = np.array(ref(traj.x[k], traj.u[k], traj.t[k], lam[k], nu[k]))
+        np.testing.assert_allclose(H[k], Hk, rtol=1e-12, atol=1e-12)
+    assert np.abs(H[:, :3, :3]).max() > 0.1    # the dynamics term is there, not only g1's
+
+
+def test_costate_matches_an_independent_integration():
+    """CurvatureModel.costate: -dlam/dt = At' lam + qt, lam(T) = g_T on the LQ problem (At = A,
+    qt = Q x_bar): against scipy's solve_ivp of the same linear ODE."""
+    from slq_mpc.core.codegen import CurvatureModel, block
+    prob, (A, B, Q, R, Qf) = lq_problem('lq_costate')
+    solver = SlqSolver(prob, TIGHT)
+    cm = CurvatureModel(solver.compiled)
+    traj = solver.compiled.rollout(np.array([0.0, 4.0]), np.zeros((2, 1)), np.zeros((2, 1, 2)),
+                                   np.zeros(0), 0.0, np.array([1.0, 0.0]), 4.0, 1e-10, 1e-10,
+                                   0.01, 1e-9)
+    lq = solver.compiled.lq(traj, np.zeros(0))
+    coef, rc, _ = solver.compiled.project(lq, 0.0, 1e-10)
+    gT = Qf @ traj.x[-1]
+    lam = cm.costate(traj.t, coef, gT)
+    np.testing.assert_allclose(block(coef, solver.compiled.coef_blocks, 'At')[0], A)
+
+    def xbar(tt):
+        return np.array([np.interp(tt, traj.t, traj.x[:, i]) for i in range(2)])
+    ref = solve_ivp(lambda tt, y: -(A.T @ y + Q @ xbar(tt)), (4.0, 0.0), gT, rtol=1e-10,
+                    atol=1e-12, dense_output=True)
+    err = np.abs(lam - ref.sol(traj.t).T).max()
+    assert err < 1e-4 * np.abs(lam).max(), err   # implicit trapezoid on 0.01-s nodes: O(h^2)
+
+
+def test_capped_sweep_stops_an_escaping_riccati_equation():
+    """With Q indefinite enough the LQ problem has a conjugate point: the capped sweep stops
+    (instead of taking tiny steps until NaN), a shift of Q restores a finite sweep."""
+    from slq_mpc.core.codegen import E_DENSE, E_NONFINITE
+    prob, (A, B, Q, R, Qf) = lq_problem('lq_escape')
+    solver = SlqSolver(prob, TIGHT)
+    cp = solver.compiled
+    t = np.linspace(0.0, 10.0, 101)
+    traj = cp.rollout(t, np.zeros((101, 1)), np.zeros((101, 1, 2)), np.zeros(0), 0.0,
+                      np.array([1.0, 0.0]), 10.0, 1e-8, 1e-8, 0.1, 1e-9)
+    lq = cp.lq(traj, np.zeros(0))
+    from slq_mpc.core.codegen import set_block
+    set_block(lq, cp.lq_blocks, 'Q', np.tile(np.diag([-20.0, -20.0]), (len(traj.t), 1, 1)))
+    coef, rc, _ = cp.project(lq, 0.0, 1e-10)
+    args = (traj.t, coef, np.zeros((2, 2)), np.zeros(2), 1e-6, 1e-6, 0.1)
+    *_, rc_free, k_free, _ = cp.riccati(*args)
+    assert rc_free == E_NONFINITE          # uncapped: tiny steps until S overflows
+    *_, rc, k, _ = cp.riccati(*args, max_interval_steps=32)
+    assert rc == E_DENSE and k == k_free   # capped: stopped in the same interval
+    *_, rc_shift, _, _ = cp.riccati(*args, max_interval_steps=32, q_shift=40.0)
+    assert rc_shift == 0

@@ -26,7 +26,8 @@ def test_models_table1_task_below_paper_ise_bound(name):
 @pytest.mark.parametrize('name', [
     'IF2-A', 'IF1-inf',
     pytest.param('IF2-B', marks=pytest.mark.xfail(
-        strict=True, reason='known gap: IF2-B takes 23 iterations, the paper 17 (issue 3)'))])
+        strict=True, reason='known gap: IF2-B does not converge in 40 Gauss-Newton iterations, '
+        'the paper takes 17 (issue 3, docs/algorithm.md)'))])
 def test_models_table1_task_converges_within_paper_iterations(name):
     task, res = _solve(name)
     assert res.converged, res.reason
@@ -34,10 +35,14 @@ def test_models_table1_task_converges_within_paper_iterations(name):
 
 
 @pytest.mark.slow
-def test_models_table1_if2b_converges_on_the_constraints():
-    """With the projected forward pass IF2-B converges (it used to stall at 40 iterations)
-    and every iterate rolls: ISE(g1) is round-off."""
+def test_models_table1_if2b_rolls_and_descends_without_a_false_convergence():
+    """IF2-B with the projected forward pass: every iterate rolls (ISE(g1) is round-off), the
+    cost falls at every iteration, and no convergence is claimed on a backtracked step
+    (until session 7 it stopped at 23 iterations that way, 16 % above a local optimum)."""
     task, res = _solve('IF2-B')
-    assert res.converged, res.reason
     assert res.ise_g1 < 1e-20
     assert all(it.ise_g1 < 1e-20 for it in res.iterations)
+    costs = [it.cost for it in res.iterations]
+    assert all(b < a for a, b in zip(costs, costs[1:]))
+    assert not res.converged or res.iterations[-1].alpha == 1.0, res.reason
+    assert res.cost < 43.2     # at least as low as the former (false) stopping point

@@ -12,9 +12,10 @@ current trajectory: re-rolling it under the interpolated policy shifts the merit
 * ``ratio_at``: the actual merit change at alpha = 0.25, 0.5, 1 over the model's,
   ``-predicted (2 alpha - alpha^2)``;
 * ``gn_fd`` and ``lh_fd``: the Gauss-Newton form ``int dz' [Q P; P' R] dz dt`` and the
-  constraint-curvature term ``int dz' (lambda' d2g1/dz2) dz dt`` along the direction. Here
-  dz = (z(eps) - z(0)) / eps comes from a rollout at alpha = ``eps``, interpolated onto the
-  current nodes, and lambda from the costate (:meth:`SlqSolver._multipliers`).
+  Lagrangian's second-order term ``int dz' (lam' d2f/dz2 + nu' d2g1/dz2) dz dt`` along the
+  direction, which ``hessian_model: lagrangian`` adds to the model. Here dz = (z(eps) -
+  z(0)) / eps comes from a rollout at alpha = ``eps``, interpolated onto the current nodes,
+  lam is the costate and nu the multipliers of :meth:`SlqSolver._multipliers`.
 
 The solve itself is the plain one: the measurements only add rollouts. See docs/algorithm.md,
 "Why IF2-B converges linearly".
@@ -28,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slq_mpc.core.codegen import block
+from slq_mpc.core.codegen import CurvatureModel, block
 from slq_mpc.core.errors import NumericalError
 from slq_mpc.core.slq import SlqSettings, SlqSolver, _interp_rows
 
@@ -97,8 +98,8 @@ class CurvatureProbe(SlqSolver):
         return rec
 
     def _forms(self, cur, p, rho, e0, e1) -> dict:
-        """GN form and constraint-curvature term along dz = (z(eps) - z(0)) / eps, from the
-        candidates ``e0`` (alpha = 0) and ``e1`` (alpha = eps)."""
+        """GN form and the Lagrangian's second-order term along dz = (z(eps) - z(0)) / eps,
+        from the candidates ``e0`` (alpha = 0) and ``e1`` (alpha = eps)."""
         tr, cp, nx = cur.traj, self.compiled, self.problem.nx
         if e0 is None or e1 is None:
             return dict(gn_fd=float('nan'), lh_fd=float('nan'))
@@ -111,12 +112,13 @@ class CurvatureProbe(SlqSolver):
         _, g_T, H_T = cp.terminal(tr.x[-1], p)
         dxT = dz[-1, :nx]
         gn = _integral(tr.t, dz, np.block([[Q, P], [P.transpose(0, 2, 1), R]])) + dxT @ H_T @ dxT
-        if self.problem.n1 == 0:
-            return dict(gn_fd=gn, lh_fd=0.0)
         coef, rc, _ = cp.project(lq, rho, self.settings.rank_tol)
         if rc != 0:
             return dict(gn_fd=gn, lh_fd=float('nan'))
-        Hz = cp.constraint_curvature(tr, p, self._multipliers(lq, coef, tr, g_T))
+        if self._curvature is None:
+            self._curvature = CurvatureModel(cp)
+        lam = self._curvature.costate(tr.t, coef, g_T)
+        Hz = self._curvature.hessian(tr, p, lam, self._multipliers(lq, lam))
         return dict(gn_fd=gn, lh_fd=_integral(tr.t, dz, 0.5 * (Hz + Hz.transpose(0, 2, 1))))
 
 

@@ -25,6 +25,7 @@ from slq_mpc.core.errors import NumericalError, SlqError
 from slq_mpc.core.problem import OcpProblem
 
 KERNELS = Path(__file__).with_name('kernels.c')
+CURVATURE = Path(__file__).with_name('curvature.c')
 CFLAGS = ['-O3', '-march=native', '-ffp-contract=fast', '-fPIC', '-shared', '-fno-math-errno']
 
 BACKWARD_METHODS = {'dp5': 0, 'bs3': 1}  #: Dormand-Prince 5(4) or Bogacki-Shampine 3(2)
@@ -129,45 +130,71 @@ def _cache_dir() -> Path:
     return d
 
 
-def _generate_c(prob: OcpProblem, path: Path) -> None:
+def problem_functions(prob: OcpProblem) -> list[ca.Function]:
+    """The CasADi functions compiled into the problem library (called by kernels.c)."""
     s = prob.sym
     x, u, t, p = s['x'], s['u'], s['t'], s['p']
-    funcs = [
+    return [
         ca.Function('slq_f', [x, u, p], [ca.densify(s['f'])]),
         ca.Function('slq_lq', [x, u, t, p], [lq_expressions(prob)]),
         ca.Function('slq_ev', [x, u, t, p], [eval_expressions(prob)]),
         ca.Function('slq_g1', [x, u, t, p], [ca.densify(g1_expressions(prob))]),
         ca.Function('slq_phi', [x, p], [terminal_expressions(prob)]),
     ]
-    cg = ca.CodeGenerator(path.name, {'with_header': False, 'casadi_real': 'double',
-                                      'casadi_int': 'long long int'})
-    for fn in funcs:
-        cg.add(fn)
-    cg.generate(str(path.parent) + os.sep)
 
 
-def compile_problem(prob: OcpProblem) -> Path:
-    """Return the path of the compiled shared library for ``prob`` (compiling if needed)."""
+def lagrangian_curvature_function(prob: OcpProblem) -> ca.Function:
+    """slq_lh(x, u, t, p, lam, nu) = d2(lam' f + nu' g1)/dz2, z = (x, u), dense row-major:
+    the second-order terms of the dynamics and the state-input constraints that the
+    Gauss-Newton LQ model leaves out (the cost Hessian is already exact in slq_lq)."""
+    s = prob.sym
+    x, u, t, p = s['x'], s['u'], s['t'], s['p']
+    lam = ca.SX.sym('lam', prob.nx)
+    nu = ca.SX.sym('nu', max(prob.n1, 1))
+    expr = ca.dot(lam, s['f'])
+    if prob.n1 > 0:
+        expr = expr + ca.dot(nu, s['g1'])
+    H, _ = ca.hessian(expr, ca.vertcat(x, u))
+    return ca.Function('slq_lh', [x, u, t, p, lam, nu], [ca.densify(_rowmajor(H))])
+
+
+def _compile(prob: OcpProblem, tag: str, funcs: list, kernels: Path) -> Path:
+    """Generate ``funcs``, compile them with ``kernels`` and return the cached library."""
     cc = os.environ.get('CC') or shutil.which('gcc') or shutil.which('cc')
     if cc is None:
         raise SlqError('no C compiler found (set CC or install gcc): slq_mpc compiles each '
                        'problem\'s derivative code for speed')
     with tempfile.TemporaryDirectory() as tmp:
-        gen = Path(tmp) / 'slq_problem.c'
-        _generate_c(prob, gen)
+        gen = Path(tmp) / f'slq_{tag}.c'
+        cg = ca.CodeGenerator(gen.name, {'with_header': False, 'casadi_real': 'double',
+                                         'casadi_int': 'long long int'})
+        for fn in funcs:
+            cg.add(fn)
+        cg.generate(str(gen.parent) + os.sep)
         flags = CFLAGS + [f'-DSLQ_NX={prob.nx}', f'-DSLQ_NU={prob.nu}', f'-DSLQ_N1={prob.n1}']
-        src = gen.read_bytes() + KERNELS.read_bytes() + ' '.join(flags).encode()
+        src = gen.read_bytes() + kernels.read_bytes() + ' '.join(flags).encode()
         key = hashlib.sha256(src).hexdigest()[:20]
-        lib = _cache_dir() / f'{prob.name}_{key}.so'
+        lib = _cache_dir() / f'{prob.name}_{tag}_{key}.so'
         if lib.exists():
             return lib
         tmp_lib = Path(tmp) / lib.name
-        cmd = [cc, *flags, str(gen), str(KERNELS), '-o', str(tmp_lib), '-lm']
+        cmd = [cc, *flags, str(gen), str(kernels), '-o', str(tmp_lib), '-lm']
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
-            raise SlqError(f'compiling problem {prob.name!r} failed:\n{res.stderr[-2000:]}')
+            raise SlqError(f'compiling problem {prob.name!r} ({tag}) failed:\n'
+                           f'{res.stderr[-2000:]}')
         shutil.move(str(tmp_lib), str(lib))  # atomic enough for a cache
         return lib
+
+
+def compile_problem(prob: OcpProblem) -> Path:
+    """Return the path of the compiled shared library for ``prob`` (compiling if needed)."""
+    return _compile(prob, 'problem', problem_functions(prob), KERNELS)
+
+
+def compile_curvature(prob: OcpProblem) -> Path:
+    """The library of :class:`CurvatureModel` for ``prob`` (compiled on first use)."""
+    return _compile(prob, 'curvature', [lagrangian_curvature_function(prob)], CURVATURE)
 
 
 def _ptr(a: np.ndarray):
@@ -210,7 +237,7 @@ class CompiledProblem:
         L.slq_project.restype = _i
         L.slq_project.argtypes = [_i] * 6 + [_dp, _d, _d, _dp, _dp]
         L.slq_riccati.restype = _i
-        L.slq_riccati.argtypes = [_i, _i, _i, _dp, _dp, _dp, _dp, _d, _d, _d, _i,
+        L.slq_riccati.argtypes = [_i, _i, _i, _dp, _dp, _dp, _dp, _d, _d, _d, _i, _i, _d,
                                   _dp, _dp, _dp, _dp, _dp]
         self._tbuf = np.empty(self.max_nodes)
         self._xbuf = np.empty((self.max_nodes, nx))
@@ -219,22 +246,6 @@ class CompiledProblem:
         L.slq_terminal.restype = _i
         L.slq_terminal.argtypes = [_dp, _dp, _dp]
         self._phibuf = np.empty(1 + nx + nx * nx)
-        self._lh = None     # lambda' d2g1/dz2, built on first use (lagrangian_hessian)
-
-    def constraint_curvature(self, traj: Trajectory, p, lam: np.ndarray) -> np.ndarray:
-        """(N, nx+nu, nx+nu): sum_i lam_i(t_k) d2 g1_i / dz2 at every node, z = (x, u)."""
-        s = self.prob.sym
-        n = len(traj.t)
-        if self._lh is None:
-            lam_s = ca.SX.sym('lam', self.prob.n1)
-            z = ca.vertcat(s['x'], s['u'])
-            Hz, _ = ca.hessian(ca.dot(lam_s, s['g1']), z)
-            self._lh = ca.Function('lh', [s['x'], s['u'], s['t'], s['p'], lam_s],
-                                   [ca.densify(Hz)])
-        nz = self.prob.nx + self.prob.nu
-        out = self._lh.map(n)(traj.x.T, traj.u.T, traj.t.reshape(1, -1),
-                              np.tile(np.asarray(p, float).reshape(-1, 1), (1, n)), lam.T)
-        return np.asarray(out).reshape(nz, n, nz).transpose(1, 0, 2)
 
     def rollout(self, times, uff, K, p, t0, x0, tf, rtol, atol, hmax, hmin,
                 project: bool = False, max_nodes: int | None = None,
@@ -297,8 +308,11 @@ class CompiledProblem:
                                    _ptr(self._info))
         return coef, rc, int(self._info[0])
 
-    def riccati(self, t, coef, Qf, qf, rtol, atol, hmax, method: str = 'dp5'):
-        """Backward sweep.
+    def riccati(self, t, coef, Qf, qf, rtol, atol, hmax, method: str = 'dp5',
+                max_interval_steps: int = 0, q_shift: float = 0.0):
+        """Backward sweep of the coefficients ``coef`` with Qt + ``q_shift`` I; with
+        ``max_interval_steps`` > 0 it stops (rc E_DENSE) once one node interval needs more
+        steps than that.
 
         Returns (S (N,nx,nx), L (N,nu,nx), l (N,nu), le (N,nu), rc, failing node, steps).
         """
@@ -312,8 +326,8 @@ class CompiledProblem:
         qf = np.ascontiguousarray(qf, float)
         rc = self._lib.slq_riccati(nx, nu, n, _ptr(np.ascontiguousarray(t)), _ptr(coef), _ptr(Qf),
                                    _ptr(qf), rtol, atol, hmax, BACKWARD_METHODS[method],
-                                   _ptr(S), _ptr(L), _ptr(lff),
-                                   _ptr(le), _ptr(self._info))
+                                   int(max_interval_steps), float(q_shift), _ptr(S), _ptr(L),
+                                   _ptr(lff), _ptr(le), _ptr(self._info))
         return S, L, lff, le, rc, int(self._info[0]), int(self._info[1])
 
     def terminal(self, xf, p) -> tuple[float, np.ndarray, np.ndarray]:
@@ -327,3 +341,52 @@ class CompiledProblem:
         out = self._phibuf
         self._lib.slq_terminal(_ptr(xf), _ptr(p), _ptr(out))
         return float(out[0]), out[1:1 + nx].copy(), out[1 + nx:].reshape(nx, nx).copy()
+
+
+class CurvatureModel:
+    """ctypes front end of the curvature library: the costate and the second-order terms
+    d2(lam' f + nu' g1)/dz2 of the exact-Hessian LQ model (``hessian_model: lagrangian``)."""
+
+    def __init__(self, compiled: CompiledProblem):
+        prob = compiled.prob
+        self.prob, self.compiled = prob, compiled
+        self._lib = ctypes.CDLL(str(compile_curvature(prob)))
+        self._lib.slq_costate.restype = _i
+        self._lib.slq_costate.argtypes = [_i, _i, _dp, _dp, _i, _i, _i, _dp, _dp, _dp]
+        self._lib.slq_lh_all.restype = _i
+        self._lib.slq_lh_all.argtypes = [_i] * 5 + [_dp] * 8
+        self._info = np.zeros(4)
+        at, qv = compiled.coef_blocks['At'][0], compiled.coef_blocks['qv'][0]
+        self._offsets = (at.start, qv.start)
+
+    def costate(self, t: np.ndarray, coef: np.ndarray, g_T: np.ndarray) -> np.ndarray:
+        """(N, nx) costate of the projected problem at the nominal: -dlam/dt = At' lam + qt,
+        lam(t_f) = dPhi/dx, implicit trapezoid backwards over the nodes ``t`` [s]."""
+        n, nx = len(t), self.prob.nx
+        lam = np.empty((n, nx))
+        t = np.ascontiguousarray(t, float)
+        coef = np.ascontiguousarray(coef)
+        g_T = np.ascontiguousarray(g_T, float)
+        rc = self._lib.slq_costate(nx, n, _ptr(t), _ptr(coef), coef.shape[1], *self._offsets,
+                                   _ptr(g_T), _ptr(lam), _ptr(self._info))
+        if rc < 0:
+            k = int(self._info[0])
+            raise NumericalError(f'costate: singular or non-finite step at node {k} '
+                                 f'(t = {t[k]:.6g} s)')
+        return lam
+
+    def hessian(self, traj: Trajectory, p, lam: np.ndarray, nu: np.ndarray) -> np.ndarray:
+        """(N, nx+nu, nx+nu): d2(lam' f + nu' g1)/dz2, z = (x, u), at every node."""
+        pr = self.prob
+        n, nz = len(traj.t), pr.nx + pr.nu
+        out = np.empty((n, nz, nz))
+        nu = np.ascontiguousarray(nu if pr.n1 > 0 else np.zeros((n, 1)), float)
+        lam = np.ascontiguousarray(lam, float)
+        rc = self._lib.slq_lh_all(pr.nx, pr.nu, pr.n1, pr.np_, n, _ptr(traj.t), _ptr(traj.x),
+                                  _ptr(traj.u), _ptr(np.ascontiguousarray(p, float)),
+                                  _ptr(lam), _ptr(nu), _ptr(out), _ptr(self._info))
+        if rc < 0:
+            k = int(self._info[0])
+            raise NumericalError(f'NaN/Inf in the Lagrangian curvature at node {k} '
+                                 f'(t = {traj.t[k]:.6g} s)')
+        return out

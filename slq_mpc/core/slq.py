@@ -15,11 +15,14 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from slq_mpc.core.codegen import (E_RANK, E_RNOTPD, CompiledProblem, Trajectory, block,
-                                  set_block)
+from slq_mpc.core.codegen import (BACKWARD_METHODS, E_RANK, E_RNOTPD, CompiledProblem,
+                                  CurvatureModel, Trajectory, block, set_block)
 from slq_mpc.core.errors import NumericalError, ProblemDefinitionError
 from slq_mpc.core.policy import Policy
 from slq_mpc.core.problem import OcpProblem
+
+
+HESSIAN_MODELS = ('gauss_newton', 'lagrangian')
 
 
 class Status(enum.Enum):
@@ -63,10 +66,24 @@ class SlqSettings:
     rank_tol: float = 1e-10             #: relative pivot tolerance of D R^-1 D^T
     project_rollout: bool = False       #: forward pass projects u onto g1 = 0 at every
     #: evaluation (second-order correction; kernels.c project_input)
-    lagrangian_hessian: bool = False    #: LQ model with the Hessian of the Lagrangian,
-    #: L + lambda' g1 (constraint curvature weighted by first-order multipliers), its
-    #: eigenvalues floored at lagrangian_hessian_floor * min diag(R) (Riccati needs PD)
-    lagrangian_hessian_floor: float = 0.01
+    hessian_model: str = 'gauss_newton'  #: 'gauss_newton' (cost Hessian only) or
+    #: 'lagrangian': + d2(lam' f + nu' g1)/dz2 with first-order multipliers, the state block
+    #: shifted by mu I until the Riccati sweep has no conjugate point (docs/algorithm.md)
+    hessian_shift_initial: float = 1e-2  #: first nonzero mu (units of the cost Hessian)
+    hessian_shift_growth: float = 8.0    #: mu <- growth * mu while the sweep escapes
+    hessian_shift_decrease: float = 3.0  #: next solve step starts from mu_last / decrease
+    hessian_shift_max: float = 10.0      #: above this mu the step is Gauss-Newton
+    hessian_sweep_interval_steps: int = 32  #: a Lagrangian sweep needing more steps than
+    #: this in one node interval is escaping (treated like an infinite one)
+
+    def __post_init__(self):
+        if self.hessian_model not in HESSIAN_MODELS:
+            raise ProblemDefinitionError(f'hessian_model must be one of {HESSIAN_MODELS}, '
+                                         f'not {self.hessian_model!r}')
+        if self.backward_method not in BACKWARD_METHODS:
+            raise ProblemDefinitionError(f'backward_method must be one of '
+                                         f'{sorted(BACKWARD_METHODS)}, not '
+                                         f'{self.backward_method!r}')
 
     @staticmethod
     def from_dict(d: dict) -> 'SlqSettings':
@@ -112,6 +129,7 @@ class IterationStats:
     nodes: int             #: nodes of the forward pass (LQ grid)
     riccati_steps: int     #: accepted steps of the backward sweep
     wall_s: float          #: wall time of this iteration
+    hessian_shift: float = float('nan')  #: mu of a Lagrangian-Hessian step (NaN: Gauss-Newton)
 
 
 @dataclass(frozen=True)
@@ -170,6 +188,9 @@ class SlqSolver:
         self.problem = problem
         self.settings = settings or SlqSettings()
         self.compiled = CompiledProblem(problem, self.settings.max_nodes)
+        self._curvature: CurvatureModel | None = None   # built on first Lagrangian step
+        self._shift_last = 0.0
+        self._sweep_fail = -1
 
     # ------------------------------------------------------------------ passes
     def _rollout(self, pol_t, uff, K, p, t0, x0, tf, max_nodes=None,
@@ -197,8 +218,13 @@ class SlqSolver:
                 f'{np.array2string(sv, precision=3)}; the state-input constraints are dependent '
                 'there (e.g. a kinematic singularity of the constrained point)')
 
-    def _lq_step(self, ev: _Eval, p, rho: float):
-        """LQ approximation, projection and Riccati sweep around ev.traj."""
+    def _lq_step(self, ev: _Eval, p, rho: float, newton: bool | None = None):
+        """LQ approximation, projection and Riccati sweep around ev.traj.
+
+        Returns ((L, l_ff, l_e, sweep steps, predicted decrease, mu), '') or (None, reason).
+        mu is the state shift of a Lagrangian-Hessian step, NaN for Gauss-Newton.
+        ``newton`` (default: hessian_model is 'lagrangian') tries the exact-Hessian model.
+        """
         s, cp, traj = self.settings, self.compiled, ev.traj
         lq = cp.lq(traj, p)
         coef, rc, k = cp.project(lq, rho, s.rank_tol)
@@ -208,68 +234,94 @@ class SlqSolver:
             raise NumericalError(f'NaN/Inf in the constraint projection at node {k} '
                                  f'(t = {traj.t[k]:.4f} s)')
         _, g, H = cp.terminal(traj.x[-1], p)
-        if s.lagrangian_hessian and self.problem.n1 > 0:
-            lq = self._add_constraint_curvature(lq, coef, traj, p, g)
-            coef, rc, k = cp.project(lq, rho, s.rank_tol)
-            if rc < 0:
-                raise NumericalError(f'constraint projection failed at node {k} after adding '
-                                     'the constraint curvature')
-        _, L, l_ff, l_e, rc, k, steps = cp.riccati(traj.t, coef, H, g, s.rtol_backward,
-                                                   s.atol_backward, s.max_step_s,
-                                                   s.backward_method)
+        if newton is None:
+            newton = s.hessian_model == 'lagrangian'
+        if newton:
+            step = self._newton_step(lq, coef, traj, p, rho, g, H)
+            if step is not None:
+                return step, ''
+        out = self._sweep(traj.t, coef, H, g)
+        if out is None:
+            raise NumericalError(f'NaN/Inf in the backward (Riccati) pass at node '
+                                 f'{self._sweep_fail} (t = {traj.t[self._sweep_fail]:.4f} s)')
+        return self._step(lq, traj, out, float('nan')), ''
+
+    def _sweep(self, t, coef, H, g, max_interval_steps: int = 0, q_shift: float = 0.0):
+        """Riccati sweep; (L, l_ff, l_e, steps) or None if it escaped (node in _sweep_fail)."""
+        s = self.settings
+        _, L, l_ff, l_e, rc, k, steps = self.compiled.riccati(
+            t, coef, H, g, s.rtol_backward, s.atol_backward, s.max_step_s, s.backward_method,
+            max_interval_steps, q_shift)
         if rc < 0:
-            raise NumericalError(f'NaN/Inf in the backward (Riccati) pass at node {k} '
-                                 f'(t = {traj.t[k]:.4f} s)')
-        # LQ-model cost decrease of the step alpha = 1: -1/2 int l' R l dt (docs/algorithm.md)
+            self._sweep_fail = k
+            return None
+        return L, l_ff, l_e, steps
+
+    def _step(self, lq, traj: Trajectory, sweep, mu: float):
+        """(L, l_ff, l_e, steps, predicted, mu), with the LQ-model cost decrease of the step
+        alpha = 1: 1/2 int l' R l dt (docs/algorithm.md)."""
+        L, l_ff, l_e, steps = sweep
         R = block(lq, self.compiled.lq_blocks, 'R')
         lRl = np.einsum('ki,kij,kj->k', l_ff, R, l_ff)
         predicted = 0.5 * float(np.sum(0.5 * (lRl[1:] + lRl[:-1]) * np.diff(traj.t)))
-        return (L, l_ff, l_e, steps, predicted), ''
+        return L, l_ff, l_e, steps, predicted, mu
 
-    def _multipliers(self, lq, coef, traj: Trajectory, g_T) -> np.ndarray:
-        """(N, n1) first-order multipliers of g1 at the nodes of ``traj``.
+    def _newton_step(self, lq, coef, traj: Trajectory, p, rho, g_T, H_T):
+        """Step of the exact-Hessian LQ model, or None (then Gauss-Newton).
 
-        Costate of the projected problem, nu' = -(At' nu + qt), nu(T) = dPhi/dx (implicit
-        trapezoid backwards over the nodes); least-squares multipliers of g1 from
-        stationarity of the Hamiltonian, lambda = -(D R^-1 D')^-1 D R^-1 (r + B' nu).
+        [Q P; P' R] += d2(lam' f + nu' g1)/dz2 with the first-order multipliers of the
+        nominal; the state block is shifted by mu I, mu = 0 first, then from mu_last /
+        decrease (or hessian_shift_initial) up by growth, until the sweep has no conjugate
+        point (stays finite), as IPOPT corrects the inertia of its KKT matrix. Beyond
+        hessian_shift_max the model is too far from convex to be trusted: Gauss-Newton.
         """
-        nx, n = self.problem.nx, len(traj.t)
-        At = block(coef, self.compiled.coef_blocks, 'At')
-        qv = block(coef, self.compiled.coef_blocks, 'qv')
-        costate = np.empty((n, nx))
-        costate[-1] = g_T
-        eye = np.eye(nx)
-        for k in range(n - 1, 0, -1):
-            h = traj.t[k] - traj.t[k - 1]
-            rhs = costate[k] + 0.5 * h * (At[k].T @ costate[k] + qv[k] + qv[k - 1])
-            costate[k - 1] = np.linalg.solve(eye - 0.5 * h * At[k - 1].T, rhs)
+        s, cp, nx = self.settings, self.compiled, self.problem.nx
+        if self._curvature is None:
+            self._curvature = CurvatureModel(cp)
+        lb = cp.lq_blocks
+        try:
+            lam = self._curvature.costate(traj.t, coef, g_T)
+            Hz = self._curvature.hessian(traj, p, lam, self._multipliers(lq, lam))
+        except NumericalError:
+            return None
+        Hz = 0.5 * (Hz + Hz.transpose(0, 2, 1))
+        lqn = lq.copy()
+        for name, rows, cols in (('Q', slice(None, nx), slice(None, nx)),
+                                 ('P', slice(None, nx), slice(nx, None)),
+                                 ('R', slice(nx, None), slice(nx, None))):
+            set_block(lqn, lb, name, block(lq, lb, name) + Hz[:, rows, cols])
+        coefn, rc, _ = cp.project(lqn, rho, s.rank_tol)
+        if rc < 0:          # R + nu' d2g1/du2 not positive definite: no Newton step
+            return None
+        for mu in self._shifts():
+            out = self._sweep(traj.t, coefn, H_T, g_T, s.hessian_sweep_interval_steps, mu)
+            if out is not None:
+                self._shift_last = mu
+                return self._step(lqn, traj, out, mu)
+        self._shift_last = s.hessian_shift_max
+        return None
+
+    def _shifts(self):
+        """Candidate state shifts mu of one Lagrangian-Hessian step (see _newton_step)."""
+        s = self.settings
+        yield 0.0
+        last = self._shift_last
+        mu = max(s.hessian_shift_initial, last / s.hessian_shift_decrease) if last > 0 \
+            else s.hessian_shift_initial
+        while mu <= s.hessian_shift_max:
+            yield mu
+            mu *= s.hessian_shift_growth
+
+    def _multipliers(self, lq, costate: np.ndarray) -> np.ndarray:
+        """(N, n1) first-order (least-squares) multipliers of g1 at the nodes, from the
+        costate: nu = -(D R^-1 D')^-1 D R^-1 (r + B' lam)."""
+        if self.problem.n1 == 0:
+            return np.zeros((len(costate), 0))
         B, r, R, D = (block(lq, self.compiled.lq_blocks, name) for name in ('B', 'r', 'R', 'D'))
         RiDt = np.linalg.solve(R, D.transpose(0, 2, 1))                  # (n, nu, n1)
         M = D @ RiDt                                                      # (n, n1, n1)
-        grad = r + np.einsum('kij,ki->kj', B, costate)                    # r + B' nu
+        grad = r + np.einsum('kij,ki->kj', B, costate)                    # r + B' lam
         return -np.linalg.solve(M, np.einsum('kij,ki->kj', RiDt, grad)[..., None])[..., 0]
-
-    def _add_constraint_curvature(self, lq, coef, traj: Trajectory, p, g_T) -> np.ndarray:
-        """LQ blocks with [Q P; P' R] replaced by the Lagrangian Hessian d2(L + lambda' g1)/dz2
-        (lambda from :meth:`_multipliers`), eigenvalues floored at
-        lagrangian_hessian_floor * min diag(R)."""
-        nx = self.problem.nx
-        lb = self.compiled.lq_blocks
-        R = block(lq, lb, 'R')
-        lam = self._multipliers(lq, coef, traj, g_T)
-        Hz = self.compiled.constraint_curvature(traj, p, lam)
-        Q, P = block(lq, lb, 'Q'), block(lq, lb, 'P')
-        Hl = np.block([[Q, P], [P.transpose(0, 2, 1), R]])
-        Mt = Hl + 0.5 * (Hz + Hz.transpose(0, 2, 1))
-        w, V = np.linalg.eigh(Mt)
-        r_min = np.min(np.diagonal(R, axis1=1, axis2=2), axis=1)[:, None]
-        floor = self.settings.lagrangian_hessian_floor * r_min
-        Hp = np.einsum('kij,kj,klj->kil', V, np.maximum(w, floor), V)
-        out = lq.copy()
-        set_block(out, lb, 'Q', Hp[:, :nx, :nx])
-        set_block(out, lb, 'R', Hp[:, nx:, nx:])
-        set_block(out, lb, 'P', Hp[:, :nx, nx:])
-        return out
 
     @staticmethod
     def _controller(traj: Trajectory, L, l_ff, l_e, alpha, alpha_e):
@@ -315,6 +367,9 @@ class SlqSolver:
             pol = Policy.zero(t0, tf, x0, pr.nu)
         stats: list[IterationStats] = []
         rho = s.penalty_initial
+        self._shift_last = 0.0
+        newton = s.hessian_model == 'lagrangian'
+        small_change = False
         filt: list[tuple[float, float]] = []  # line-search filter, reset when rho changes
         try:
             cur = self._evaluate(self._rollout(pol.times, pol.u_ff, pol.K, p, t0, x0, tf), p)
@@ -332,23 +387,60 @@ class SlqSolver:
                 if step is None:
                     status, reason = Status.RANK_DEFICIENT, why
                     break
-                L, l_ff, l_e, ric_steps, predicted = step
-                if predicted <= s.cost_tol * max(1.0, abs(cur.cost)) and self._feasible(cur):
+                L, l_ff, l_e, ric_steps, predicted, mu = step
+                tol = s.cost_tol * max(1.0, abs(cur.cost))
+                converged = predicted <= tol and self._feasible(cur)
+                if newton and converged:
+                    # The exact-Hessian model's decrease is not a first-order measure by
+                    # itself: confirm with the Gauss-Newton model, and take its step if it
+                    # still predicts a decrease. Stationary with a shifted (or unusable)
+                    # exact model is a saddle or a non-convex plateau, not a minimum: go on.
+                    first_order = True        # a Gauss-Newton step already (mu = NaN)
+                    if np.isfinite(mu):
+                        gn, _ = self._lq_step(cur, p, rho, newton=False)
+                        first_order = gn[4] <= tol
+                        if not first_order:
+                            step = gn
+                    L, l_ff, l_e, ric_steps, predicted, mu = step
+                    converged = first_order and mu == 0.0
+                elif newton and small_change and mu == 0.0:
+                    converged = True   # the last full step changed J by little, and the
+                    # exact-Hessian sweep needs no shift here (no conjugate point)
+                if converged:
                     # The LQ model predicts no further decrease: converged at the current
                     # nominal; keep the feedback gains of this last LQ step.
                     uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
                     best_pol = self._policy(cur.traj, uff, L, cur)
-                    status, reason = Status.CONVERGED, 'predicted cost decrease below cost_tol'
+                    status, reason = Status.CONVERGED, (
+                        'relative cost change below cost_tol, no conjugate point'
+                        if small_change and predicted > tol else
+                        'predicted cost decrease below cost_tol')
                     break
                 acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf, filt)
+                if acc is None and np.isfinite(mu):
+                    # No acceptable step along the exact-Hessian direction: Gauss-Newton's.
+                    self._shift_last = s.hessian_shift_max
+                    step, why = self._lq_step(cur, p, rho, newton=False)
+                    L, l_ff, l_e, ric_steps, predicted, mu = step
+                    acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf, filt)
             except NumericalError as exc:
                 status, reason = Status.NUMERICAL_ERROR, f'iteration {it}: {exc}'
                 break
             if acc is None:
                 uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
                 best_pol = self._policy(cur.traj, uff, L, cur)
-                if self._feasible(cur):
-                    status, reason = Status.CONVERGED, 'no acceptable step: at a local optimum'
+                if self._feasible(cur) and predicted <= tol:
+                    # Only reached with the exact-Hessian model (a Gauss-Newton step with so
+                    # small a prediction converges above): first order holds, second not.
+                    status, reason = Status.CONVERGED, (
+                        'predicted cost decrease below cost_tol, no acceptable step; the '
+                        'exact-Hessian model needs a shift here (second order not verified)')
+                elif self._feasible(cur):
+                    status, reason = (Status.LINE_SEARCH_FAILED,
+                                      f'iteration {it}: no acceptable step although the LQ '
+                                      f'model predicts a decrease of {predicted:.3g} '
+                                      f'({predicted / max(1.0, abs(cur.cost)):.2g} relative): '
+                                      'the model does not describe the problem here')
                 else:
                     status, reason = (Status.LINE_SEARCH_FAILED,
                                       f'iteration {it}: no step size was acceptable (ISE1 = '
@@ -358,10 +450,16 @@ class SlqSolver:
             best_pol = self._policy(cur.traj, uff, L, new)
             stats.append(IterationStats(it, new.cost, new.merit(rho, s.merit_g1_weight),
                                         new.ise1, new.ise2, new.viol, alpha, alpha_e, rho,
-                                        len(cur.traj.t), ric_steps, time.perf_counter() - it0))
+                                        len(cur.traj.t), ric_steps, time.perf_counter() - it0,
+                                        mu))
             dJ = abs(new.cost - cur.cost)
             cur = new
-            if dJ <= s.cost_tol * max(1.0, abs(new.cost)) and self._feasible(new):
+            # A small change only says "converged" after a full step: a backtracked step
+            # can change J by little far from a stationary point (IF2-B, docs/algorithm.md).
+            # With the exact-Hessian model it is confirmed at the next LQ step (above).
+            small_change = (dJ <= s.cost_tol * max(1.0, abs(new.cost)) and alpha == 1.0
+                            and alpha_e == 1.0 and self._feasible(new))
+            if small_change and not newton:
                 status, reason = Status.CONVERGED, 'relative cost change below cost_tol'
                 break
             if new.ise2 > s.ise_tol and rho < s.penalty_max:
