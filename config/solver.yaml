@@ -21,7 +21,7 @@ default:
 # constraints (exact: they are linear in u), so every iterate rolls without skidding;
 # without it IF2-B drifts off the constraints and stalls (40 iterations, not converged).
 table1_if2:
-  max_iterations: 40
+  max_iterations: 200       # IF2-B needs 161 to a local minimum (docs/algorithm.md)
   cost_tol: 1.0e-4
   ise_tol: 1.0e-6
   merit_g1_weight: 1.0e+4

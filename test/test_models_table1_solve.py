@@ -34,15 +34,30 @@ def test_models_table1_task_converges_within_paper_iterations(name):
     assert res.n_iterations <= task.paper.iterations
 
 
+class _KeepLast(SlqSolver):
+    """Remembers the nominal of its last LQ step."""
+
+    def _lq_step(self, ev, p, rho, newton=None):
+        self.last = ev
+        return super()._lq_step(ev, p, rho, newton)
+
+
 @pytest.mark.slow
-def test_models_table1_if2b_rolls_and_descends_without_a_false_convergence():
+def test_models_table1_if2b_reaches_a_second_order_local_minimum():
     """IF2-B with the projected forward pass: every iterate rolls (ISE(g1) is round-off), the
-    cost falls at every iteration, and no convergence is claimed on a backtracked step
-    (until session 7 it stopped at 23 iterations that way, 16 % above a local optimum)."""
-    task, res = _solve('IF2-B')
+    cost falls at every iteration, no convergence is claimed on a backtracked step (until
+    session 7 it stopped at 23 iterations that way, at 43.195), and where Gauss-Newton stops
+    the exact-Hessian Riccati sweep needs no shift: no conjugate point, a local minimum."""
+    task = TASKS['IF2-B']
+    settings = SlqSettings.from_config(section=task.solver_section)
+    solver = _KeepLast(task.problem, settings)
+    res = solver.solve(task.x0, 0.0, task.horizon_s, p=task.p)
     assert res.ise_g1 < 1e-20
     assert all(it.ise_g1 < 1e-20 for it in res.iterations)
     costs = [it.cost for it in res.iterations]
     assert all(b < a for a, b in zip(costs, costs[1:]))
     assert not res.converged or res.iterations[-1].alpha == 1.0, res.reason
-    assert res.cost < 43.2     # at least as low as the former (false) stopping point
+    assert res.cost < 42.0, res.reason          # 41.905 after 161 iterations
+    solver.settings = settings.replace(hessian_model='lagrangian')
+    step, _ = solver._lq_step(solver.last, task.p, settings.penalty_initial)
+    assert step[5] == 0.0                        # exact-Hessian step without a shift
