@@ -18,7 +18,7 @@ current trajectory: re-rolling it under the interpolated policy shifts the merit
   lam is the costate and nu the multipliers of :meth:`SlqSolver._multipliers`.
 
 The solve itself is the plain one: the measurements only add rollouts. See docs/algorithm.md,
-"Why IF2-B converges linearly".
+"IF2-B: slow convergence, and the false stop".
 """
 from __future__ import annotations
 
