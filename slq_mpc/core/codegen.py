@@ -5,7 +5,9 @@ cost/constraint evaluation); they are compiled together with ``kernels.c``
 (adaptive Dormand-Prince rollout, constraint projection, Riccati sweep) into
 one shared library, cached under ``$SLQ_MPC_CACHE`` (default
 ``~/.cache/slq_mpc``) by a hash of the sources, and called through ctypes:
-one call per pass, never one Python call per node.
+one call per pass, never one Python call per node. The exact-Hessian terms of
+``hessian_model: lagrangian`` go into a second library with ``curvature.c``,
+built only when a solver first asks for them.
 """
 from __future__ import annotations
 

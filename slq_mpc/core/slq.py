@@ -432,9 +432,10 @@ class SlqSolver:
                 if self._feasible(cur) and predicted <= tol:
                     # Only reached with the exact-Hessian model (a Gauss-Newton step with so
                     # small a prediction converges above): first order holds, second not.
-                    status, reason = Status.CONVERGED, (
-                        'predicted cost decrease below cost_tol, no acceptable step; the '
-                        'exact-Hessian model needs a shift here (second order not verified)')
+                    status, reason = (Status.LINE_SEARCH_FAILED,
+                                      f'iteration {it}: first-order stationary and no '
+                                      'acceptable step, but the exact-Hessian model needs a '
+                                      'shift here (a saddle or a non-convex plateau)')
                 elif self._feasible(cur):
                     status, reason = (Status.LINE_SEARCH_FAILED,
                                       f'iteration {it}: no acceptable step although the LQ '
