@@ -64,3 +64,6 @@ receding_horizon:
   backward_method: dp5
   max_step_s: 0.1
   merit_g1_weight: 10.0
+  retry_input_shift: 0.0    # no regularised retry after a failed line search: in bench replan
+                            # the retries failed (2 of 300 replans) and raised the worst replan
+                            # from 30 to 48 ms; the last good plan stays in use instead

@@ -509,3 +509,30 @@ def test_capped_sweep_stops_an_escaping_riccati_equation():
     assert rc == E_DENSE and k == k_free   # capped: stopped in the same interval
     *_, rc_shift, _, _ = cp.riccati(*args, max_interval_steps=32, q_shift=40.0)
     assert rc_shift == 0
+
+
+class _FailFirst(SlqSolver):
+    """Its line search rejects every step of the unregularised model (R as given)."""
+
+    def _lq_step(self, ev, p, rho, newton=None, r_shift=0.0):
+        self._shifted = r_shift > 0
+        return super()._lq_step(ev, p, rho, newton, r_shift)
+
+    def _line_search(self, *args):
+        return super()._line_search(*args) if self._shifted else None
+
+
+def test_failed_line_search_retries_with_a_regularised_input_hessian():
+    """No acceptable step: the iteration retries with R + mu I (mu = 1, 10, 100, as DDP
+    raises its regularisation), takes that step and records mu; without retries the solve
+    ends LINE_SEARCH_FAILED."""
+    prob = unicycle_problem()
+    res = _FailFirst(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
+    assert res.converged, res.reason
+    assert res.iterations and all(it.input_shift == 1.0 for it in res.iterations)
+    assert list(SlqSolver(prob, SlqSettings())._input_shifts()) == [1.0, 10.0, 100.0]
+    off = _FailFirst(prob, SlqSettings(retry_input_shift=0.0)).solve([0, 0, 0], 0.0, 5.0)
+    assert off.status is Status.LINE_SEARCH_FAILED and not off.iterations
+    plain = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
+    assert all(it.input_shift == 0.0 for it in plain.iterations)
+    assert res.cost == pytest.approx(plain.cost, rel=1e-3)

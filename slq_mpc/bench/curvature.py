@@ -50,8 +50,8 @@ class CurvatureProbe(SlqSolver):
         self._it = 0
         self._predicted = float('nan')
 
-    def _lq_step(self, ev, p, rho):
-        out = super()._lq_step(ev, p, rho)
+    def _lq_step(self, ev, p, rho, newton=None, r_shift=0.0):
+        out = super()._lq_step(ev, p, rho, newton, r_shift)
         if out[0] is not None:
             self._predicted = out[0][4]
         return out

@@ -75,6 +75,11 @@ class SlqSettings:
     hessian_shift_max: float = 10.0      #: above this mu the step is Gauss-Newton
     hessian_sweep_interval_steps: int = 32  #: a Lagrangian sweep needing more steps than
     #: this in one node interval is escaping (treated like an infinite one)
+    retry_input_shift: float = 1.0      #: no acceptable step: retry with R + mu I, mu =
+    #: this, x retry_input_shift_growth, ... up to retry_input_shift_max (DDP regularisation;
+    #: units of the cost Hessian; 0: no retry)
+    retry_input_shift_growth: float = 10.0
+    retry_input_shift_max: float = 100.0
 
     def __post_init__(self):
         if self.hessian_model not in HESSIAN_MODELS:
@@ -130,6 +135,7 @@ class IterationStats:
     riccati_steps: int     #: accepted steps of the backward sweep
     wall_s: float          #: wall time of this iteration
     hessian_shift: float = float('nan')  #: mu of a Lagrangian-Hessian step (NaN: Gauss-Newton)
+    input_shift: float = 0.0  #: mu of R + mu I of a retried step (0: none was needed)
 
 
 @dataclass(frozen=True)
@@ -218,15 +224,21 @@ class SlqSolver:
                 f'{np.array2string(sv, precision=3)}; the state-input constraints are dependent '
                 'there (e.g. a kinematic singularity of the constrained point)')
 
-    def _lq_step(self, ev: _Eval, p, rho: float, newton: bool | None = None):
+    def _lq_step(self, ev: _Eval, p, rho: float, newton: bool | None = None,
+                 r_shift: float = 0.0):
         """LQ approximation, projection and Riccati sweep around ev.traj.
 
         Returns ((L, l_ff, l_e, sweep steps, predicted decrease, mu), '') or (None, reason).
         mu is the state shift of a Lagrangian-Hessian step, NaN for Gauss-Newton.
-        ``newton`` (default: hessian_model is 'lagrangian') tries the exact-Hessian model.
+        ``newton`` (default: hessian_model is 'lagrangian') tries the exact-Hessian model;
+        ``r_shift`` > 0 regularises the input Hessian, R + r_shift I (Gauss-Newton).
         """
         s, cp, traj = self.settings, self.compiled, ev.traj
         lq = cp.lq(traj, p)
+        if r_shift > 0:
+            R = block(lq, cp.lq_blocks, 'R')
+            set_block(lq, cp.lq_blocks, 'R', R + r_shift * np.eye(self.problem.nu))
+            newton = False
         coef, rc, k = cp.project(lq, rho, s.rank_tol)
         if rc in (E_RANK, E_RNOTPD):
             return None, self._rank_reason(lq, traj, k, rc)
@@ -300,6 +312,14 @@ class SlqSolver:
                 return self._step(lqn, traj, out, mu)
         self._shift_last = s.hessian_shift_max
         return None
+
+    def _input_shifts(self):
+        """Input-Hessian shifts of the retries after a failed line search."""
+        s = self.settings
+        mu = s.retry_input_shift
+        while 0 < mu <= s.retry_input_shift_max:
+            yield mu
+            mu *= s.retry_input_shift_growth
 
     def _shifts(self):
         """Candidate state shifts mu of one Lagrangian-Hessian step (see _newton_step)."""
@@ -423,6 +443,17 @@ class SlqSolver:
                     step, why = self._lq_step(cur, p, rho, newton=False)
                     L, l_ff, l_e, ric_steps, predicted, mu = step
                     acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf, filt)
+                r_shift = 0.0
+                for r_shift in self._input_shifts() if acc is None else ():
+                    # No acceptable step: a regularised model, R + mu I, with smaller gains
+                    # and a shorter step (as DDP raises its regularisation on failure).
+                    shifted, _ = self._lq_step(cur, p, rho, r_shift=r_shift)
+                    if shifted is None:
+                        break
+                    acc = self._line_search(cur, *shifted[:3], p, rho, t0, x0, tf, filt)
+                    if acc is not None:
+                        L, l_ff, l_e, ric_steps, _, mu = shifted
+                        break
             except NumericalError as exc:
                 status, reason = Status.NUMERICAL_ERROR, f'iteration {it}: {exc}'
                 break
@@ -452,7 +483,7 @@ class SlqSolver:
             stats.append(IterationStats(it, new.cost, new.merit(rho, s.merit_g1_weight),
                                         new.ise1, new.ise2, new.viol, alpha, alpha_e, rho,
                                         len(cur.traj.t), ric_steps, time.perf_counter() - it0,
-                                        mu))
+                                        mu, r_shift))
             dJ = abs(new.cost - cur.cost)
             cur = new
             # A small change only says "converged" after a full step: a backtracked step
