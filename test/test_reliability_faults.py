@@ -171,11 +171,23 @@ def closed_loop(domain, planner=True, **ctrl_params):
                 n.destroy_node()
 
 
-def _start_goal(sp, robot, run_s=1.5):
+def _commanding(robot, n=5) -> bool:
+    """The last ``n`` commands the robot received are non-zero."""
+    return len(robot.cmds) >= n and all(np.any(c != 0) for _, c in robot.cmds[-n:])
+
+
+def _start_goal(sp, robot, run_s=1.5, timeout_s=10.0):
+    """Send the goal and run ``run_s``, then on until the robot is being commanded (a
+    loaded machine can delay the first plan), at most ``timeout_s`` more."""
     _run(sp, robot, 0.2)
     robot.goal_pub.publish(cv.goal_pose_to_msg(robot.t, 'world', *GOAL))
     _run(sp, robot, run_s)
+    waited = 0.0
+    while not (robot.plans and _commanding(robot)) and waited < timeout_s:
+        _run(sp, robot, 0.1)
+        waited += 0.1
     assert robot.plans, 'no plan within the start-up time'
+    assert _commanding(robot), 'the robot is not being commanded after the start-up time'
 
 
 def _gap(robot) -> float:
