@@ -1,7 +1,7 @@
 /*
  * Curvature kernels of the exact-Hessian (Lagrangian) LQ model, compiled together with the
  * CasADi-generated slq_lh into a second library that is built only when a solver asks for
- * hessian_model = lagrangian (codegen.CurvatureLibrary).
+ * hessian_model = lagrangian (codegen.CurvatureModel).
  *
  *   slq_costate:  first-order costate of the projected problem at the nominal,
  *                 -d lam/dt = At^T lam + qt, lam(tf) = dPhi/dx (implicit trapezoid

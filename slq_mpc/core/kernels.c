@@ -778,8 +778,8 @@ static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
  */
 int slq_riccati(int nx_, int nu_, int n, const double *t, const double *coef, const double *Qf,
                 const double *qf, double rtol, double atol, double hmax, int method,
-                int max_interval_steps, double qshift, double *Sout, double *Lk, double *lk, double *lek,
-                double *info) {
+                int max_interval_steps, double qshift, double *Sout, double *Lk, double *lk,
+                double *lek, double *info) {
     const int nx = NX_(nx_), nu = NU_(nu_);
     int cs = slq_coef_size(nx, nu);
     int ny = nx * nx + 2 * nx;

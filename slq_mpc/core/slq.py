@@ -187,6 +187,14 @@ def _interp_rows(t: np.ndarray, tp: np.ndarray, yp: np.ndarray) -> np.ndarray:
     return (1.0 - w) * yp[i] + w * yp[i + 1]
 
 
+def _geometric(first: float, growth: float, last: float):
+    """first, first * growth, ... while positive and <= last."""
+    mu = first
+    while 0 < mu <= last:
+        yield mu
+        mu *= growth
+
+
 class SlqSolver:
     """Constrained SLQ for one :class:`OcpProblem`; build once, solve many times."""
 
@@ -197,6 +205,7 @@ class SlqSolver:
         self._curvature: CurvatureModel | None = None   # built on first Lagrangian step
         self._shift_last = 0.0
         self._sweep_fail = -1
+        self._lq_at = None   # (traj, rho, lq, coef, g_T, H_T) of the last LQ approximation
 
     # ------------------------------------------------------------------ passes
     def _rollout(self, pol_t, uff, K, p, t0, x0, tf, max_nodes=None,
@@ -234,18 +243,23 @@ class SlqSolver:
         ``r_shift`` > 0 regularises the input Hessian, R + r_shift I (Gauss-Newton).
         """
         s, cp, traj = self.settings, self.compiled, ev.traj
-        lq = cp.lq(traj, p)
+        if self._lq_at is not None and self._lq_at[0] is traj and self._lq_at[1] == rho:
+            lq, coef, g, H = self._lq_at[2:]     # a second model around the same nominal
+        else:
+            lq = cp.lq(traj, p)
+            coef, why = self._project(lq, traj, rho)
+            if coef is None:
+                return None, why
+            _, g, H = cp.terminal(traj.x[-1], p)
+            self._lq_at = (traj, rho, lq, coef, g, H)
         if r_shift > 0:
+            lq = lq.copy()
             R = block(lq, cp.lq_blocks, 'R')
             set_block(lq, cp.lq_blocks, 'R', R + r_shift * np.eye(self.problem.nu))
             newton = False
-        coef, rc, k = cp.project(lq, rho, s.rank_tol)
-        if rc in (E_RANK, E_RNOTPD):
-            return None, self._rank_reason(lq, traj, k, rc)
-        if rc < 0:
-            raise NumericalError(f'NaN/Inf in the constraint projection at node {k} '
-                                 f'(t = {traj.t[k]:.4f} s)')
-        _, g, H = cp.terminal(traj.x[-1], p)
+            coef, why = self._project(lq, traj, rho)
+            if coef is None:
+                return None, why
         if newton is None:
             newton = s.hessian_model == 'lagrangian'
         if newton:
@@ -257,6 +271,16 @@ class SlqSolver:
             raise NumericalError(f'NaN/Inf in the backward (Riccati) pass at node '
                                  f'{self._sweep_fail} (t = {traj.t[self._sweep_fail]:.4f} s)')
         return self._step(lq, traj, out, float('nan')), ''
+
+    def _project(self, lq, traj: Trajectory, rho: float):
+        """(Riccati coefficients, '') or (None, reason) if D or R lost rank; NaN raises."""
+        coef, rc, k = self.compiled.project(lq, rho, self.settings.rank_tol)
+        if rc in (E_RANK, E_RNOTPD):
+            return None, self._rank_reason(lq, traj, k, rc)
+        if rc < 0:
+            raise NumericalError(f'NaN/Inf in the constraint projection at node {k} '
+                                 f'(t = {traj.t[k]:.4f} s)')
+        return coef, ''
 
     def _sweep(self, t, coef, H, g, max_interval_steps: int = 0, q_shift: float = 0.0):
         """Riccati sweep; (L, l_ff, l_e, steps) or None if it escaped (node in _sweep_fail)."""
@@ -316,21 +340,17 @@ class SlqSolver:
     def _input_shifts(self):
         """Input-Hessian shifts of the retries after a failed line search."""
         s = self.settings
-        mu = s.retry_input_shift
-        while 0 < mu <= s.retry_input_shift_max:
-            yield mu
-            mu *= s.retry_input_shift_growth
+        return _geometric(s.retry_input_shift, s.retry_input_shift_growth,
+                          s.retry_input_shift_max)
 
     def _shifts(self):
         """Candidate state shifts mu of one Lagrangian-Hessian step (see _newton_step)."""
         s = self.settings
-        yield 0.0
         last = self._shift_last
-        mu = max(s.hessian_shift_initial, last / s.hessian_shift_decrease) if last > 0 \
+        first = max(s.hessian_shift_initial, last / s.hessian_shift_decrease) if last > 0 \
             else s.hessian_shift_initial
-        while mu <= s.hessian_shift_max:
-            yield mu
-            mu *= s.hessian_shift_growth
+        yield 0.0
+        yield from _geometric(first, s.hessian_shift_growth, s.hessian_shift_max)
 
     def _multipliers(self, lq, costate: np.ndarray) -> np.ndarray:
         """(N, n1) first-order (least-squares) multipliers of g1 at the nodes, from the
@@ -388,6 +408,7 @@ class SlqSolver:
         stats: list[IterationStats] = []
         rho = s.penalty_initial
         self._shift_last = 0.0
+        self._lq_at = None
         newton = s.hessian_model == 'lagrangian'
         small_change = False
         filt: list[tuple[float, float]] = []  # line-search filter, reset when rho changes
