@@ -36,15 +36,21 @@ def entry(bench_problem):
 
 def test_bench_peers_ipopt_fatrop_slq_agree_in_cost(entry):
     rows = {r['solver']: r for r in entry['solvers']}
-    assert set(rows) == {'slq_mpc', 'ipopt-ms-sx', 'fatrop-ms-sx', 'ipopt-trap-sx'}
+    assert set(rows) == {'slq_mpc', 'ipopt-ms-sx', 'fatrop-ms-sx', 'ipopt-foh-sx',
+                         'fatrop-foh-sx', 'ipopt-trap-sx'}
     for r in rows.values():
         assert 'error' not in r, r
         assert r['converged'], r
     ip, fa, slq = rows['ipopt-ms-sx'], rows['fatrop-ms-sx'], rows['slq_mpc']
     # the same NLP solved by two different interior-point codes: same optimum
     assert fa['cost_native'] == pytest.approx(ip['cost_native'], rel=1e-6)
-    # fine-grid costs of three independent discretisations agree within 1 %
-    for name in ('ipopt-ms-sx', 'fatrop-ms-sx', 'ipopt-trap-sx'):
+    assert rows['fatrop-foh-sx']['cost_native'] == pytest.approx(
+        rows['ipopt-foh-sx']['cost_native'], rel=1e-6)
+    # inputs linear between nodes meet the state-input constraint between them far better
+    # than held ones (second against first order in the spacing)
+    assert rows['ipopt-foh-sx']['constraint_ise'] < 0.05 * ip['constraint_ise']
+    # fine-grid costs of four independent discretisations agree within 1 %
+    for name in ('ipopt-ms-sx', 'fatrop-ms-sx', 'ipopt-foh-sx', 'ipopt-trap-sx'):
         assert rows[name]['cost'] == pytest.approx(slq['cost'], rel=1e-2), name
         assert rows[name]['cost_ratio_to_slq'] == pytest.approx(
             rows[name]['cost'] / slq['cost'])
@@ -105,6 +111,25 @@ def test_bench_peers_ms_transcription_matches_collocation_reference():
     assert ref.success and ms.success
     assert ms.cost == pytest.approx(ref.cost, rel=2e-3)
     assert np.max(np.abs(ms.x - ref.x[::2])) < 2e-2
+
+
+def test_bench_peers_foh_transcription_converges_to_collocation_reference():
+    """RK4 multiple shooting with piecewise-linear inputs (FATROP): its optimum approaches
+    the fine trapezoidal reference, with second-order convergence of the cost."""
+    prob = unicycle()
+    ref = solve_nlp(prob, X0, 0.0, T, n=800, solver='ipopt', tol=1e-10)
+    err = []
+    for n in (25, 50, 100):
+        sol = NlpPeer(prob, X0, 0.0, T, n, solver='fatrop', transcription='foh',
+                      tol=1e-10).solve()
+        assert sol.success and sol.u.shape == (n + 1, 3) and sol.x.shape == (n + 1, 3)
+        assert np.max(np.abs(sol.x - ref.x[::800 // n])) < 5e-3
+        err.append(abs(sol.cost - ref.cost))
+    assert err[2] < err[1] < err[0]
+    assert err[0] / err[2] > 8.0          # ~16 for second order; first order would give 4
+    ev = peers.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default,
+                                peers.linear_signal(sol.t, sol.u), 1000)
+    assert ev.cost == pytest.approx(sol.cost, rel=1e-3)   # the re-simulation is consistent
 
 
 def test_bench_peers_closed_loop_evaluation_matches_exponential():
@@ -172,3 +197,43 @@ def test_timed_solves_run_round_robin():
     assert [len(out[k][1]) for k in 'abc'] == [3, 1, 2]
     assert [len(out[k][2]) for k in 'abc'] == [3, 1, 2]
     assert out['a'][0] == 6 and out['b'][0] == 2 and out['c'][0] == 5
+
+
+def test_precision_matching_picks_the_fastest_run_at_least_as_good():
+    from slq_mpc.bench import precision
+    slq = [dict(factor=f, cpu_s=c, cost=j, constraint_ise=e, converged=ok)
+           for f, c, j, e, ok in ((0.5, 4.0, 1.000, 1e-8, True), (1.0, 2.0, 1.001, 1e-6, True),
+                                  (2.0, 1.0, 1.004, 1e-5, True), (4.0, 0.5, 0.900, 1e-7, False))]
+    peer = dict(solver='p', intervals=10, cpu_s=8.0, cost=1.0, constraint_ise=2e-5,
+                converged=True)
+    m = precision.match_slq(peer, slq, 5e-3)      # x2 is the fastest good enough; x4 diverged
+    assert m['matched_slq_factor'] == 2.0 and m['matched_speedup'] == pytest.approx(8.0)
+    m = precision.match_slq(dict(peer, cost=0.998), slq, 5e-3)   # x2: now > 0.5 % above
+    assert m['matched_slq_factor'] == 1.0 and m['matched_speedup'] == pytest.approx(4.0)
+    m = precision.match_slq(dict(peer, constraint_ise=1e-9), slq, 5e-3)
+    assert m['matched_slq_factor'] is None and m['matched_speedup'] is None
+    rows = [dict(peer, intervals=10, **precision.match_slq(peer, slq, 5e-3)),
+            dict(peer, intervals=20, cpu_s=6.0,
+                 **precision.match_slq(dict(peer, cpu_s=6.0), slq, 5e-3)),
+            dict(peer, intervals=40, constraint_ise=1e-9,
+                 **precision.match_slq(dict(peer, constraint_ise=1e-9), slq, 5e-3))]
+    (s,) = precision.summarise(rows)
+    assert s['min_matched_speedup'] == pytest.approx(6.0) and s['at_intervals'] == 20
+    assert s['unmatched_intervals'] == [40]
+
+
+def test_precision_cli_writes_json_png_and_markdown(bench_problem, tmp_path):
+    js, png, md = tmp_path / 'w.json', tmp_path / 'w.png', tmp_path / 'w.md'
+    rc = peers.main(['--precision', '--json', str(js), '--png', str(png), '--md', str(md),
+                     '--runs', '1', '--modes', 'sx', '--no-crocoddyl'],
+                    problems=[bench_problem])
+    assert rc == 0
+    (e,) = json.loads(js.read_text())['precision']
+    names = [r['solver'] for r in e['runs']]
+    assert names.count('slq_mpc') == 4 and names.count('fatrop-foh-sx') == 3
+    slq = sorted((r for r in e['runs'] if r['solver'] == 'slq_mpc'), key=lambda r: r['factor'])
+    assert [r['nodes'] for r in slq] == sorted((r['nodes'] for r in slq), reverse=True)
+    assert slq[0]['constraint_ise'] < slq[-1]['constraint_ise']   # finer nodes, smaller ISE
+    assert {s['solver'] for s in e['summary']} == {'ipopt-foh-sx', 'fatrop-foh-sx'}
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert 'least favourable matched speed-up' in md.read_text()

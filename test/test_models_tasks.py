@@ -67,4 +67,20 @@ def test_models_bench_table1_cli(tmp_path):
     assert r['horizon_s'] == 5.0 and r['cpu_time_s'] > 0 and r['iterations'] >= 1
     assert (tmp_path / 'if1_inf_top.png').stat().st_size > 1000
     assert (tmp_path / 'if1_inf_singularity.png').stat().st_size > 1000
+    o = r['original_rule']
+    assert o['iterations'] is None or 2 <= o['iterations'] <= r['iterations']
     assert table1.main(['--json', str(out), '--tasks', 'nope']) == 2
+
+
+def test_models_bench_table1_original_rule_stop():
+    """The C++ original's rule fires at the first small absolute cost change (or step below
+    0.05) with ISE(g1) <= 1e-3, wherever slq_mpc's own rule went on."""
+    from types import SimpleNamespace as It
+    from slq_mpc.bench import table1
+    its = [It(cost=c, alpha=a, ise_g1=e, wall_s=1.0) for c, a, e in (
+        (10.0, 1.0, 1e-6), (9.0, 0.5, 1e-6), (8.9995, 1.0, 1e-2),   # small change, ISE too big
+        (8.999, 0.25, 1e-6), (8.5, 0.03, 1e-6))]
+    assert table1.original_rule_stop(its) == dict(iterations=4, cost=8.999, wall_fraction=0.8)
+    assert table1.original_rule_stop(its[:3])['iterations'] is None
+    its[1] = It(cost=9.0, alpha=0.04, ise_g1=1e-6, wall_s=1.0)    # rejected-step case
+    assert table1.original_rule_stop(its)['iterations'] == 2

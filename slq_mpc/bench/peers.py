@@ -283,8 +283,8 @@ def peer_configs(modes: tuple[str, ...]) -> list[tuple[str, str, str, bool, bool
     out = []
     for mode in modes:
         jit, expand = mode == 'jit', mode == 'sx'
-        out += [(f'ipopt-ms-{mode}', 'ipopt', 'ms', jit, expand),
-                (f'fatrop-ms-{mode}', 'fatrop', 'ms', jit, expand)]
+        out += [(f'{solver}-{tr}-{mode}', solver, tr, jit, expand)
+                for tr in ('ms', 'foh') for solver in ('ipopt', 'fatrop')]
     if 'sx' in modes:   # JIT of the collocation NLP takes minutes (no map over stages)
         out.append(('ipopt-trap-sx', 'ipopt', 'trap', False, True))
     return out
@@ -369,6 +369,7 @@ def bench_problem(bp: BenchProblem, runs: int, modes: tuple[str, ...], tol: floa
             row.update(iterations=int(out.iterations), converged=out.success,
                        cost_native=out.cost)
             sig = zoh_signal(out.t, out.u) if cfg[2] == 'ms' else linear_signal(out.t, out.u)
+            # 'foh' and 'trap' have u at the nodes, linear between them
             e = evaluate_on_grid(bp.problem, bp.x0, 0.0, T, bp.p, sig, m)
             row.update(cost=e.cost, constraint_ise=e.ise, ise_g1=e.ise_g1, ise_g2=e.ise_g2)
         rows.append(row)
@@ -605,6 +606,9 @@ def main(argv: list[str] | None = None, problems: list[BenchProblem] | None = No
     ap.add_argument('--no-crocoddyl', action='store_true', help='skip the Crocoddyl peer')
     ap.add_argument('--croc-penalty', type=float, default=1e3,
                     help='Crocoddyl constraint penalty weight w (cost w/2 int |g|^2 dt)')
+    ap.add_argument('--precision', action='store_true',
+                    help='instead: work-precision runs and the speed-up at matched quality '
+                         '(slq_mpc.bench.precision; --png is then its CPU-vs-ISE plot)')
     args = ap.parse_args(argv)
     if args.runs < 1:
         print('--runs must be >= 1', file=sys.stderr)
@@ -619,6 +623,8 @@ def main(argv: list[str] | None = None, problems: list[BenchProblem] | None = No
         problems = [if1_hold_problem()] if args.quick else default_problems()
         if args.problems:
             problems = [bp for bp in default_problems() if bp.name in args.problems]
+    if args.precision:
+        return _main_precision(args, problems, modes[0])
     horizons = tuple(args.horizons or ((5.0, 15.0) if args.quick else SCALING_HORIZONS_S))
     if args.no_scaling:
         horizons = ()
@@ -648,6 +654,26 @@ def main(argv: list[str] | None = None, problems: list[BenchProblem] | None = No
     if args.png and out['scaling']:
         args.png.parent.mkdir(parents=True, exist_ok=True)
         plot_scaling(out['scaling'], args.png)
+    return 0
+
+
+def _main_precision(args, problems: list[BenchProblem], mode: str) -> int:
+    """``--precision``: work-precision runs of every problem (JSON, Markdown, PNG)."""
+    from slq_mpc.bench import precision
+    entries = precision.run(problems, args.runs, args.tol, mode)
+    out = dict(precision=entries, setup=dict(
+        runs=args.runs, mode=mode, tol=args.tol, initial_guess='x = x0, u = 0',
+        slq_factors=list(precision.SLQ_FACTORS), peer_factors=list(precision.PEER_FACTORS),
+        cost_tol=precision.COST_TOL, casadi=ca.__version__))
+    for e in entries:
+        print(precision.markdown([e]), flush=True)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=2), encoding='utf-8')
+    if args.md:
+        args.md.write_text(precision.markdown(entries), encoding='utf-8')
+    if args.png:
+        args.png.parent.mkdir(parents=True, exist_ok=True)
+        precision.plot(entries, args.png)
     return 0
 
 

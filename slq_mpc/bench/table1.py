@@ -20,6 +20,29 @@ from slq_mpc.models.irb4600 import wrist_singularity_distance
 from slq_mpc.models.tasks import Task, table1_tasks
 
 
+#: The stopping rule of the C++ original (GSLQP, OCS2's SLQ of the paper's time, its
+#: defaults): converged when |J_k - J_k-1| <= 1e-3 (absolute) or no step length >= 0.05 was
+#: accepted, with ISE(g1) <= 1e-3. slq_mpc's own rule is stricter (docs/algorithm.md).
+ORIGINAL_RULE = dict(abs_cost_change=1e-3, min_step=0.05, ise_g1=1e-3)
+
+
+def original_rule_stop(iterations, abs_cost_change: float = ORIGINAL_RULE['abs_cost_change'],
+                       min_step: float = ORIGINAL_RULE['min_step'],
+                       ise_g1: float = ORIGINAL_RULE['ise_g1']) -> dict:
+    """Where the C++ original's stopping rule would have ended slq_mpc's own iterates
+    (``SolveResult.iterations``): {iterations, cost, wall_fraction} (the share of the solve's
+    iteration wall time spent up to there), or iterations None if it never fires."""
+    walls = np.array([it.wall_s for it in iterations], float)
+    for k in range(1, len(iterations)):
+        it = iterations[k]
+        small = abs(it.cost - iterations[k - 1].cost) <= abs_cost_change or it.alpha < min_step
+        if small and it.ise_g1 <= ise_g1:
+            total = walls.sum()
+            return dict(iterations=k + 1, cost=float(it.cost),
+                        wall_fraction=float(walls[:k + 1].sum() / total) if total > 0 else 1.0)
+    return dict(iterations=None, cost=None, wall_fraction=None)
+
+
 def _settings(task: Task):
     """Solver settings for a task: its section of config/solver.yaml."""
     from slq_mpc.core.slq import SlqSettings
@@ -45,6 +68,9 @@ def solve_task(task: Task, runs: int, settings=None) -> tuple[dict, object]:
                reason=res.reason, cost=float(res.cost),
                paper=dict(iterations=task.paper.iterations, ise_bound=task.paper.ise_bound,
                           cpu_time_s=task.paper.cpu_time_s))
+    stop = original_rule_stop(res.iterations)
+    row['original_rule'] = dict(stop, cpu_time_s=None if stop['wall_fraction'] is None
+                                else row['cpu_time_s'] * stop['wall_fraction'])
     if task.robot == 'if1':
         row['ee_position_ise'] = ee_position_ise(task, res)
     return row, res
@@ -65,13 +91,17 @@ def ee_position_ise(task: Task, res, n: int = 5001) -> float:
 def format_table(rows: list[dict]) -> str:
     """Measured rows beside the paper's Table I."""
     head = (f'{"task":<8} {"T [s]":>6} | {"#iter":>5} {"ISE":>9} {"CPU [s]":>9} {"conv":>5} |'
+            f' {"orig. rule #iter":>16} {"CPU [s]":>8} |'
             f' {"paper #iter":>11} {"ISE":>7} {"CPU [s]":>8}')
     lines = [head, '-' * len(head)]
     for r in rows:
-        pp = r['paper']
+        pp, orr = r['paper'], r.get('original_rule') or {}
+        o_it = '-' if orr.get('iterations') is None else str(orr['iterations'])
+        o_cpu = '-' if orr.get('cpu_time_s') is None else f'{orr["cpu_time_s"]:.4f}'
         lines.append(
             f'{r["name"]:<8} {r["horizon_s"]:>6.1f} | {r["iterations"]:>5d} '
             f'{r["constraint_ise"]:>9.2e} {r["cpu_time_s"]:>9.4f} {str(r["converged"]):>5} |'
+            f' {o_it:>16} {o_cpu:>8} |'
             f' {pp["iterations"]:>11d} {"<%.0e" % pp["ise_bound"]:>7} {pp["cpu_time_s"]:>8.3f}')
     return '\n'.join(lines)
 

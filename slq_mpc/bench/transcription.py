@@ -12,6 +12,11 @@ Two transcriptions on a uniform grid of ``n`` intervals:
   step; g1 imposed at the start of every interval, g2 at every node after the first.
   Variables and constraints are ordered stage-wise ``[x0 u0 x1 u1 ... xN]`` /
   ``[gap0 path0 gap1 path1 ... pathN]``, which FATROP's structure detection accepts.
+* :func:`transcribe_foh`: RK4 multiple shooting with piecewise-linear inputs (first-order
+  hold, like the SLQ policy and the collocation): the stage state is ``(x_k, u_k)``, the
+  stage control the input slope ``v_k`` [1/s], and g1 holds at every node including the
+  last, so the constraint error between nodes is second order in the spacing instead of
+  first. Same stage-wise order, so FATROP accepts it too.
 
 Soft limits are already part of ``L``.
 """
@@ -177,6 +182,68 @@ def transcribe_ms(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=N
     return w, g, J, zeros, zeros.copy(), unpack
 
 
+def rk4_stage_foh(prob: OcpProblem, dt: float) -> ca.Function:
+    """Discrete stage of the first-order hold ``F(x, u, v, t, p) -> (x_next, u_next, q)``:
+    one RK4 step over ``dt`` [s] with the input ``u + v (tau - t)`` (v [input units / s])
+    and q = the integral of L over the interval."""
+    x, u, v, t, p = (ca.SX.sym('x', prob.nx), ca.SX.sym('u', prob.nu),
+                     ca.SX.sym('v', prob.nu), ca.SX.sym('t'), ca.SX.sym('p', prob.np_))
+    um, ue = u + v * (dt / 2), u + v * dt
+    k1, l1 = prob.dynamics(x, u, p), prob.running_cost(x, u, t, p)
+    xa = x + dt / 2 * k1
+    k2, l2 = prob.dynamics(xa, um, p), prob.running_cost(xa, um, t + dt / 2, p)
+    xb = x + dt / 2 * k2
+    k3, l3 = prob.dynamics(xb, um, p), prob.running_cost(xb, um, t + dt / 2, p)
+    xc = x + dt * k3
+    k4, l4 = prob.dynamics(xc, ue, p), prob.running_cost(xc, ue, t + dt, p)
+    xn = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    q = dt / 6 * (l1 + 2 * l2 + 2 * l3 + l4)
+    return ca.Function('Ffoh', [x, u, v, t, p], [xn, ue, q], ['x', 'u', 'v', 't', 'p'],
+                       ['xf', 'uf', 'q'])
+
+
+def transcribe_foh(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=None):
+    """RK4 multiple shooting with piecewise-linear inputs; returns (w, g, J, lbg, ubg,
+    unpack) like :func:`transcribe_ms`.
+
+    ``w = [x0 u0 v0 x1 u1 v1 ... xN uN]``; constraints ``[gap0, x0 - x_init, g1_0,
+    (gap_k, g1_k, g2_k) k=1..n-1, (g1_n, g2_n)]`` with gap_k = (x, u)_{k+1} - F(...).
+    ``unpack(w)`` gives t (n+1,), x (n+1, nx), u (n+1, nu), u linear between nodes.
+    """
+    if n < 2:
+        raise ValueError('multiple shooting needs n >= 2 intervals')
+    p = ca.DM(prob.check_p(p))
+    nx, nu = prob.nx, prob.nu
+    ns = nx + nu                    # stage state (x, u)
+    nz = ns + nu                    # ... and slope v
+    dt = horizon_s / n
+    w = ca.MX.sym('w', n * nz + ns)
+    Z = ca.reshape(w[:n * nz], nz, n)
+    S, V = Z[:ns, :], Z[ns:, :]
+    Snext = ca.horzcat(S[:, 1:], w[n * nz:])
+    tn = t0 + dt * np.arange(n + 1)
+    P = ca.repmat(p, 1, n)
+    Xn, Un, Q = rk4_stage_foh(prob, dt).map(n)(S[:nx, :], S[nx:, :], V, ca.DM(tn[:-1]).T, P)
+    gap = Snext - ca.vertcat(Xn, Un)
+    Sall = ca.horzcat(S, w[n * nz:])
+    Pn = ca.repmat(p, 1, n + 1)
+    G1 = (prob.g1.map(n + 1)(Sall[:nx, :], Sall[nx:, :], ca.DM(tn).T, Pn) if prob.n1
+          else ca.MX(0, n + 1))
+    G2 = prob.g2.map(n)(Snext[:nx, :], ca.DM(tn[1:]).T, P) if prob.n2 else ca.MX(0, n)
+    J = ca.sum2(Q) + prob.terminal_cost(w[n * nz:n * nz + nx], p)
+    rest = ca.vertcat(gap[:, 1:], G1[:, 1:n], G2[:, :-1])
+    g = ca.vertcat(gap[:, 0], S[:nx, 0] - ca.DM(np.asarray(x0, float)), G1[:, 0],
+                   ca.vec(rest), G1[:, n], G2[:, -1])
+
+    def unpack(wv):
+        wv = np.asarray(wv).reshape(-1)
+        su = np.vstack([wv[:n * nz].reshape(n, nz)[:, :ns], wv[n * nz:].reshape(1, ns)])
+        return tn.copy(), su[:, :nx].copy(), su[:, nx:].copy()
+
+    zeros = np.zeros(g.shape[0])
+    return w, g, J, zeros, zeros.copy(), unpack
+
+
 def _solver_options(solver: str, n_g: int, tol: float, jit: bool, expand: bool) -> dict:
     if solver == 'ipopt':
         opts = {'ipopt.print_level': 0, 'print_time': False, 'ipopt.tol': tol,
@@ -213,7 +280,8 @@ def _in_private_dir(enabled: bool):
 class NlpPeer:
     """A transcribed OCP with its NLP solver built once (build time measured separately).
 
-    transcription: 'ms' (RK4 multiple shooting, IPOPT or FATROP) or 'trap' (trapezoidal
+    transcription: 'ms' (RK4 multiple shooting, held inputs), 'foh' (RK4 multiple
+    shooting, piecewise-linear inputs; both IPOPT or FATROP) or 'trap' (trapezoidal
     collocation, IPOPT only). ``jit`` compiles the NLP functions with the system compiler
     (``build_s`` includes it); ``expand`` turns the MX graph into SX first.
     """
@@ -223,12 +291,18 @@ class NlpPeer:
                  jit: bool = False, expand: bool = False, substeps: int = 1,
                  options: dict | None = None):
         t_build = time.perf_counter()
+        x0 = np.asarray(x0, float)
         if transcription == 'ms':
             w, g, J, lbg, ubg, unpack = transcribe_ms(prob, x0, t0, horizon_s, n, p, substeps)
-            nw_node = None
+            w_init = np.concatenate([np.tile(np.concatenate([x0, np.zeros(prob.nu)]), n),
+                                     x0])
+        elif transcription == 'foh':
+            w, g, J, lbg, ubg, unpack = transcribe_foh(prob, x0, t0, horizon_s, n, p)
+            w_init = np.concatenate([np.tile(np.concatenate([x0, np.zeros(2 * prob.nu)]), n),
+                                     x0, np.zeros(prob.nu)])
         elif transcription == 'trap':
             w, g, J, lbg, ubg, unpack = transcribe(prob, x0, t0, horizon_s, n, p)
-            nw_node = n + 1
+            w_init = np.tile(np.concatenate([x0, np.zeros(prob.nu)]), n + 1)
         else:
             raise ValueError(f'unknown transcription {transcription!r}')
         opts = _solver_options(solver, g.shape[0], tol, jit, expand)
@@ -242,11 +316,7 @@ class NlpPeer:
         self.build_s = time.perf_counter() - t_build
         self.prob, self.n, self.solver, self.transcription = prob, n, solver, transcription
         self._lbg, self._ubg, self._unpack = lbg, ubg, unpack
-        x0 = np.asarray(x0, float)
-        if nw_node is None:   # x = x0, u = 0: the zero policy's trajectory
-            self.w0 = np.concatenate([np.tile(np.concatenate([x0, np.zeros(prob.nu)]), n), x0])
-        else:
-            self.w0 = np.tile(np.concatenate([x0, np.zeros(prob.nu)]), nw_node)
+        self.w0 = w_init      # x = x0, u = 0 (v = 0): the zero policy's trajectory
 
     def solve(self, w0: np.ndarray | None = None) -> NlpSolution:
         """Solve from ``w0`` (default x = x0, u = 0); wall time excludes the build."""
