@@ -22,7 +22,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
 from slq_mpc.bench import peers as pb
 
 SLQ_FACTORS = (0.5, 1.0, 2.0, 4.0)
