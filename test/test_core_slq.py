@@ -536,3 +536,33 @@ def test_failed_line_search_retries_with_a_regularised_input_hessian():
     plain = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
     assert all(it.input_shift == 0.0 for it in plain.iterations)
     assert res.cost == pytest.approx(plain.cost, rel=1e-3)
+
+
+def test_final_policy_is_consistent_with_the_returned_nominal():
+    """A solve that ends on an accepted step returns the alpha = 0 policy of one more LQ
+    step around that nominal: u_ff + K x_nom = u_nom meets g1 = 0 at its nodes, and its
+    closed loop reproduces the nominal's cost. The policy that produced the nominal (the
+    option off) was designed around the previous nominal and misses g1 by the step's
+    second-order terms."""
+    prob = unicycle_problem()
+    out = {}
+    for flag in (True, False):
+        s = SlqSettings(project_rollout=True, max_iterations=2, final_lq_policy=flag)
+        res = SlqSolver(prob, s).solve([0, 0, 0], 0.0, 5.0)
+        assert res.status is Status.MAX_ITERATIONS
+        pol = res.policy
+        xs, us = pol.x_nom, pol.u_ff + np.einsum('kij,kj->ki', pol.K, pol.x_nom)
+        np.testing.assert_allclose(us, pol.u_nom, atol=1e-12)
+        g = us[:, 1] * np.cos(xs[:, 2]) - us[:, 0] * np.sin(xs[:, 2]) - 0.1 * us[:, 2]
+        closed = SlqSolver(prob, SlqSettings(max_iterations=1)).compiled.rollout(
+            pol.times, pol.u_ff, pol.K, prob.p_default, 0.0, np.zeros(3), 5.0, 1e-10, 1e-10,
+            0.01, 1e-9)
+        out[flag] = np.max(np.abs(g)), closed.x[-1], res
+    g_new, xf_new, res = out[True]
+    g_old, xf_old, _ = out[False]
+    assert g_new < 1e-10 < 1e-4 < g_old
+    assert res.lq_iterations == 3             # two iterations and the final LQ step
+    # the consistent policy's closed loop ends where the returned nominal ends
+    assert np.abs(xf_new - res.policy.x_nom[-1]).max() < 1e-3
+    assert np.abs(xf_new - res.policy.x_nom[-1]).max() < \
+        0.1 * np.abs(xf_old - out[False][2].policy.x_nom[-1]).max()

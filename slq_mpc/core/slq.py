@@ -80,6 +80,10 @@ class SlqSettings:
     #: units of the cost Hessian; 0: no retry)
     retry_input_shift_growth: float = 10.0
     retry_input_shift_max: float = 100.0
+    final_lq_policy: bool = True        #: a solve that ends on an accepted step (small
+    #: cost change, iteration limit) returns the policy of one more LQ step around that
+    #: nominal (alpha = 0): nodes, gains and u_ff consistent with the returned nominal.
+    #: False: the policy that produced it, on the previous nominal's grid (one LQ pass less)
 
     def __post_init__(self):
         if self.hessian_model not in HESSIAN_MODELS:
@@ -151,6 +155,7 @@ class SolveResult:
     ise_g2: float = float('nan')
     wall_time_s: float = 0.0
     #: LQ approximations + Riccati sweeps done, including the one that found convergence
+    #: or gave the final policy (SlqSettings.final_lq_policy)
     #: (``iterations`` holds only the accepted steps); a converged warm start has >= 1
     lq_iterations: int = 0
 
@@ -514,12 +519,35 @@ class SlqSolver:
                             and alpha_e == 1.0 and self._feasible(new))
             if small_change and not newton:
                 status, reason = Status.CONVERGED, 'relative cost change below cost_tol'
+                best_pol = self._final_policy(cur, p, rho, best_pol)
+                n_lq += s.final_lq_policy
                 break
             if new.ise2 > s.ise_tol and rho < s.penalty_max:
                 rho = min(rho * s.penalty_growth, s.penalty_max)
                 filt.clear()
+        if status == Status.MAX_ITERATIONS and stats:
+            best_pol = self._final_policy(cur, p, rho, best_pol)
+            n_lq += s.final_lq_policy
         return SolveResult(best_pol, status, reason, stats, cur.cost, cur.ise1, cur.ise2,
                            time.perf_counter() - wall0, n_lq)
+
+    def _final_policy(self, cur: _Eval, p, rho: float, fallback: Policy) -> Policy:
+        """The policy of an LQ (Gauss-Newton) step around the final nominal with alpha =
+        alpha_e = 0: u_ff + K x_bar = u_bar at its nodes, K from the LQ model there. The
+        policy that produced that nominal was designed around the previous one: its u_ff + K
+        x meets g1 = 0 only up to second-order terms in the last step (~1e-4 on IF2-A).
+        ``fallback`` (that policy) if the setting is off or the LQ step fails."""
+        if not self.settings.final_lq_policy:
+            return fallback
+        try:
+            step, _ = self._lq_step(cur, p, rho, newton=False)
+        except NumericalError:
+            return fallback
+        if step is None:
+            return fallback
+        L, l_ff, l_e = step[:3]
+        return self._policy(cur.traj, self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0),
+                            L, cur)
 
     def _feasible(self, ev: _Eval) -> bool:
         return ev.ise1 <= self.settings.ise_tol and ev.ise2 <= self.settings.ise_tol
