@@ -141,6 +141,14 @@ def rk4_stage(prob: OcpProblem, dt: float, substeps: int = 1) -> ca.Function:
     return ca.Function('F', [x, u, t, p], [xk, q], ['x', 'u', 't', 'p'], ['xf', 'q'])
 
 
+def _stage_symbols(n: int, nz: int, n_last: int, t0: float, dt: float, p: ca.DM):
+    """One NLP symbol ``w`` of n stages of nz variables and a last stage of n_last:
+    (w, stages (nz, n), last stage (n_last,), node times (n+1,), p repeated (np, n))."""
+    w = ca.MX.sym('w', n * nz + n_last)
+    return (w, ca.reshape(w[:n * nz], nz, n), w[n * nz:], t0 + dt * np.arange(n + 1),
+            ca.repmat(p, 1, n))
+
+
 def transcribe_ms(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=None,
                   substeps: int = 1):
     """RK4 multiple shooting; returns (w, g, J, lbg, ubg, unpack), all stage-wise ordered.
@@ -156,17 +164,14 @@ def transcribe_ms(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=N
     nx, nu = prob.nx, prob.nu
     nz = nx + nu
     dt = horizon_s / n
-    w = ca.MX.sym('w', n * nz + nx)
-    Z = ca.reshape(w[:n * nz], nz, n)
+    w, Z, x_last, tn, P = _stage_symbols(n, nz, nx, t0, dt, p)
     X, U = Z[:nx, :], Z[nx:, :]
-    Xnext = ca.horzcat(X[:, 1:], w[n * nz:])
-    tn = t0 + dt * np.arange(n + 1)
-    P = ca.repmat(p, 1, n)
+    Xnext = ca.horzcat(X[:, 1:], x_last)
     Xn, Q = rk4_stage(prob, dt, substeps).map(n)(X, U, ca.DM(tn[:-1]).T, P)
     gap = Xnext - Xn
     G1 = prob.g1.map(n)(X, U, ca.DM(tn[:-1]).T, P) if prob.n1 else ca.MX(0, n)
     G2 = prob.g2.map(n)(Xnext, ca.DM(tn[1:]).T, P) if prob.n2 else ca.MX(0, n)
-    J = ca.sum2(Q) + prob.terminal_cost(w[n * nz:], p)
+    J = ca.sum2(Q) + prob.terminal_cost(x_last, p)
     # stage k >= 1: [gap_k; g1_k; g2(x_k)] where g2(x_k) = G2[:, k-1]
     rest = ca.vertcat(gap[:, 1:], G1[:, 1:], G2[:, :-1])
     g = ca.vertcat(gap[:, 0], X[:, 0] - ca.DM(np.asarray(x0, float)), G1[:, 0],
@@ -217,20 +222,17 @@ def transcribe_foh(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=
     ns = nx + nu                    # stage state (x, u)
     nz = ns + nu                    # ... and slope v
     dt = horizon_s / n
-    w = ca.MX.sym('w', n * nz + ns)
-    Z = ca.reshape(w[:n * nz], nz, n)
+    w, Z, s_last, tn, P = _stage_symbols(n, nz, ns, t0, dt, p)
     S, V = Z[:ns, :], Z[ns:, :]
-    Snext = ca.horzcat(S[:, 1:], w[n * nz:])
-    tn = t0 + dt * np.arange(n + 1)
-    P = ca.repmat(p, 1, n)
+    Snext = ca.horzcat(S[:, 1:], s_last)
     Xn, Un, Q = rk4_stage_foh(prob, dt).map(n)(S[:nx, :], S[nx:, :], V, ca.DM(tn[:-1]).T, P)
     gap = Snext - ca.vertcat(Xn, Un)
-    Sall = ca.horzcat(S, w[n * nz:])
+    Sall = ca.horzcat(S, s_last)
     Pn = ca.repmat(p, 1, n + 1)
     G1 = (prob.g1.map(n + 1)(Sall[:nx, :], Sall[nx:, :], ca.DM(tn).T, Pn) if prob.n1
           else ca.MX(0, n + 1))
     G2 = prob.g2.map(n)(Snext[:nx, :], ca.DM(tn[1:]).T, P) if prob.n2 else ca.MX(0, n)
-    J = ca.sum2(Q) + prob.terminal_cost(w[n * nz:n * nz + nx], p)
+    J = ca.sum2(Q) + prob.terminal_cost(s_last[:nx], p)
     rest = ca.vertcat(gap[:, 1:], G1[:, 1:n], G2[:, :-1])
     g = ca.vertcat(gap[:, 0], S[:nx, 0] - ca.DM(np.asarray(x0, float)), G1[:, 0],
                    ca.vec(rest), G1[:, n], G2[:, -1])
