@@ -423,18 +423,21 @@ class _TinyStep(SlqSolver):
         return replace(cand, cost=cur.cost - 1e-9), self.alpha, 1.0, uff
 
 
-@pytest.mark.parametrize('alpha, converged', [(0.5, False), (1.0, True)])
-def test_small_cost_change_converges_only_after_a_full_step(alpha, converged):
-    """A backtracked step that changes J by little is not convergence (IF2-B stopped 16 %
-    above a local optimum that way); the same change after a full step is."""
+@pytest.mark.parametrize('alpha', [0.5, 1.0])
+def test_small_cost_change_is_not_convergence_while_the_model_predicts_a_decrease(alpha):
+    """A step that changes J by little, backtracked or full, is not convergence while the
+    LQ model still predicts a decrease (IF2-B stopped 3 % above a local minimum after a
+    backtracked one; a full step across a valley does the same, session 9). The predicted
+    decrease decides: from a converged solve's policy the solver stops at once."""
     prob = unicycle_problem()
     solver = _TinyStep(prob, SlqSettings(max_iterations=4))
     solver.alpha = alpha
     res = solver.solve([0, 0, 0], 0.0, 5.0)
-    assert res.converged is converged, res.reason
-    assert res.n_iterations == (1 if converged else 4)
-    if not converged:
-        assert res.status is Status.MAX_ITERATIONS
+    assert res.status is Status.MAX_ITERATIONS and res.n_iterations == 4, res.reason
+    done = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
+    assert done.converged and 'predicted' in done.reason, done.reason
+    again = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0, init_policy=done.policy)
+    assert again.converged and again.n_iterations == 0, again.reason
 
 
 def test_lagrangian_curvature_matches_casadi_hessian_of_the_lagrangian():

@@ -80,10 +80,10 @@ class SlqSettings:
     #: units of the cost Hessian; 0: no retry)
     retry_input_shift_growth: float = 10.0
     retry_input_shift_max: float = 100.0
-    final_lq_policy: bool = True        #: a solve that ends on an accepted step (small
-    #: cost change, iteration limit) returns the policy of one more LQ step around that
-    #: nominal (alpha = 0): nodes, gains and u_ff consistent with the returned nominal.
-    #: False: the policy that produced it, on the previous nominal's grid (one LQ pass less)
+    final_lq_policy: bool = True        #: a solve that reaches the iteration limit returns
+    #: the policy of one more LQ step around the last nominal (alpha = 0): nodes, gains and
+    #: u_ff consistent with the returned nominal (and converged if that step predicts no
+    #: decrease). False: the policy that produced it, on the previous nominal's grid
 
     def __post_init__(self):
         if self.hessian_model not in HESSIAN_MODELS:
@@ -517,37 +517,36 @@ class SlqSolver:
             # With the exact-Hessian model it is confirmed at the next LQ step (above).
             small_change = (dJ <= s.cost_tol * max(1.0, abs(new.cost)) and alpha == 1.0
                             and alpha_e == 1.0 and self._feasible(new))
-            if small_change and not newton:
-                status, reason = Status.CONVERGED, 'relative cost change below cost_tol'
-                best_pol = self._final_policy(cur, p, rho, best_pol)
-                n_lq += s.final_lq_policy
-                break
+            # Gauss-Newton: the next LQ step decides (its predicted decrease); a full step
+            # that changes J by little can also have crossed a valley (IF2-B, session 9).
             if new.ise2 > s.ise_tol and rho < s.penalty_max:
                 rho = min(rho * s.penalty_growth, s.penalty_max)
                 filt.clear()
-        if status == Status.MAX_ITERATIONS and stats:
-            best_pol = self._final_policy(cur, p, rho, best_pol)
-            n_lq += s.final_lq_policy
+        if status == Status.MAX_ITERATIONS and stats and s.final_lq_policy:
+            best_pol, predicted = self._final_policy(cur, p, rho, best_pol)
+            n_lq += 1
+            if predicted <= s.cost_tol * max(1.0, abs(cur.cost)) and self._feasible(cur) \
+                    and not newton:
+                status, reason = Status.CONVERGED, ('predicted cost decrease below cost_tol '
+                                                    'after the last iteration')
         return SolveResult(best_pol, status, reason, stats, cur.cost, cur.ise1, cur.ise2,
                            time.perf_counter() - wall0, n_lq)
 
-    def _final_policy(self, cur: _Eval, p, rho: float, fallback: Policy) -> Policy:
-        """The policy of an LQ (Gauss-Newton) step around the final nominal with alpha =
-        alpha_e = 0: u_ff + K x_bar = u_bar at its nodes, K from the LQ model there. The
-        policy that produced that nominal was designed around the previous one: its u_ff + K
-        x meets g1 = 0 only up to second-order terms in the last step (~1e-4 on IF2-A).
-        ``fallback`` (that policy) if the setting is off or the LQ step fails."""
-        if not self.settings.final_lq_policy:
-            return fallback
+    def _final_policy(self, cur: _Eval, p, rho: float, fallback: Policy):
+        """(policy, predicted decrease) of an LQ (Gauss-Newton) step around the final
+        nominal, with alpha = alpha_e = 0: u_ff + K x_bar = u_bar at its nodes, K from the
+        LQ model there. The policy that produced that nominal was designed around the
+        previous one: its u_ff + K x meets g1 = 0 only up to second-order terms in the last
+        step (~1e-4 on IF2-A). (``fallback``, inf) if the LQ step fails."""
         try:
             step, _ = self._lq_step(cur, p, rho, newton=False)
         except NumericalError:
-            return fallback
+            return fallback, float('inf')
         if step is None:
-            return fallback
+            return fallback, float('inf')
         L, l_ff, l_e = step[:3]
         return self._policy(cur.traj, self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0),
-                            L, cur)
+                            L, cur), step[4]
 
     def _feasible(self, ev: _Eval) -> bool:
         return ev.ise1 <= self.settings.ise_tol and ev.ise2 <= self.settings.ise_tol
