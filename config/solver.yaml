@@ -4,7 +4,7 @@
 # Offline planning (Table I tasks, tests): tight tolerances.
 default:
   max_iterations: 30
-  cost_tol: 1.0e-4          # converged if actual or predicted decrease <= cost_tol*max(1,|J|)
+  cost_tol: 1.0e-4          # converged if the predicted decrease <= cost_tol*max(1,|J|)
   ise_tol: 1.0e-6           # ... and ISE(g1), ISE(g2) below this
   rtol_forward: 1.0e-6
   atol_forward: 1.0e-6

@@ -40,8 +40,8 @@ class SlqSettings:
     """Solver settings (config/solver.yaml). Times in s."""
 
     max_iterations: int = 20            #: iteration limit
-    cost_tol: float = 1e-4              #: converged if the actual or LQ-predicted cost
-    #: decrease is <= cost_tol * max(1, |J|) and both constraint ISEs are <= ise_tol
+    cost_tol: float = 1e-4              #: converged if the LQ-predicted cost decrease is
+    #: <= cost_tol * max(1, |J|) and both constraint ISEs are <= ise_tol (docs/algorithm.md)
     ise_tol: float = 1e-6
     rtol_forward: float = 1e-6          #: forward pass relative tolerance
     atol_forward: float = 1e-6          #: forward pass absolute tolerance
