@@ -569,3 +569,15 @@ def test_final_policy_is_consistent_with_the_returned_nominal():
     assert np.abs(xf_new - res.policy.x_nom[-1]).max() < 1e-3
     assert np.abs(xf_new - res.policy.x_nom[-1]).max() < \
         0.1 * np.abs(xf_old - out[False][2].policy.x_nom[-1]).max()
+
+
+def test_iteration_limit_reached_at_the_optimum_counts_as_converged():
+    """The final LQ step at the iteration limit also tests convergence: a solve limited to
+    exactly the iterations it needs is converged; one iteration fewer is not."""
+    prob = unicycle_problem()
+    k = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0).n_iterations
+    assert k >= 2
+    res = SlqSolver(prob, SlqSettings(max_iterations=k)).solve([0, 0, 0], 0.0, 5.0)
+    assert res.converged and 'after the last iteration' in res.reason, res.reason
+    res = SlqSolver(prob, SlqSettings(max_iterations=k - 1)).solve([0, 0, 0], 0.0, 5.0)
+    assert res.status is Status.MAX_ITERATIONS
