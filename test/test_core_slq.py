@@ -372,6 +372,29 @@ def test_lagrangian_hessian_model_reaches_the_ipopt_optimum():
     assert all(np.isnan(st.hessian_shift) for st in gn.iterations)
 
 
+@pytest.mark.parametrize('fault', ['raise', 'nan'])
+def test_lagrangian_curvature_fault_falls_back_to_gauss_newton(fault, monkeypatch):
+    """NaN/Inf in the second-order terms (reported by the generated code, or NaN values that
+    reach the projection) make each iteration take the Gauss-Newton step: the solve ends
+    where the Gauss-Newton solve ends, with no exact-Hessian step taken."""
+    from slq_mpc.core.codegen import CurvatureModel
+
+    def bad(self, traj, p, lam, nu):
+        if fault == 'raise':
+            raise NumericalError('NaN/Inf in the Lagrangian curvature at node 3')
+        nz = self.prob.nx + self.prob.nu
+        return np.full((len(traj.t), nz, nz), np.nan)
+
+    monkeypatch.setattr(CurvatureModel, 'hessian', bad)
+    prob = unicycle_problem()
+    gn = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
+    lh = SlqSolver(prob, SlqSettings(hessian_model='lagrangian')).solve([0, 0, 0], 0.0, 5.0)
+    assert lh.converged, lh.reason
+    assert all(np.isnan(st.hessian_shift) for st in lh.iterations)
+    assert lh.cost == pytest.approx(gn.cost, rel=1e-9)
+    assert lh.n_iterations == gn.n_iterations
+
+
 def test_settings_reject_unknown_hessian_model_and_backward_method():
     with pytest.raises(ProblemDefinitionError, match='hessian_model'):
         SlqSettings(hessian_model='newton')

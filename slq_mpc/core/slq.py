@@ -209,6 +209,7 @@ class SlqSolver:
         self.compiled = CompiledProblem(problem, self.settings.max_nodes)
         self._curvature: CurvatureModel | None = None   # built on first Lagrangian step
         self._shift_last = 0.0
+        self._curvature_missing = False   # the last exact-Hessian step had NaN/Inf terms
         self._sweep_fail = -1
         self._lq_at = None   # (traj, rho, lq, coef, g_T, H_T) of the last LQ approximation
 
@@ -324,7 +325,11 @@ class SlqSolver:
             lam = self._curvature.costate(traj.t, coef, g_T)
             Hz = self._curvature.hessian(traj, p, lam, self._multipliers(lq, lam))
         except NumericalError:
+            Hz = None
+        if Hz is None or not np.all(np.isfinite(Hz)):
+            self._curvature_missing = True      # no second-order information here
             return None
+        self._curvature_missing = False
         Hz = 0.5 * (Hz + Hz.transpose(0, 2, 1))
         lqn = lq.copy()
         for name, rows, cols in (('Q', slice(None, nx), slice(None, nx)),
@@ -413,6 +418,7 @@ class SlqSolver:
         stats: list[IterationStats] = []
         rho = s.penalty_initial
         self._shift_last = 0.0
+        self._curvature_missing = False
         self._lq_at = None
         newton = s.hessian_model == 'lagrangian'
         small_change = False
@@ -448,7 +454,8 @@ class SlqSolver:
                         if not first_order:
                             step = gn
                     L, l_ff, l_e, ric_steps, predicted, mu = step
-                    converged = first_order and mu == 0.0
+                    # without the curvature (NaN/Inf) the second-order test cannot be made
+                    converged = first_order and (mu == 0.0 or self._curvature_missing)
                 elif newton and small_change and mu == 0.0:
                     converged = True   # the last full step changed J by little, and the
                     # exact-Hessian sweep needs no shift here (no conjugate point)
@@ -461,6 +468,9 @@ class SlqSolver:
                         'relative cost change below cost_tol, no conjugate point'
                         if small_change and predicted > tol else
                         'predicted cost decrease below cost_tol')
+                    if newton and self._curvature_missing:
+                        reason += (' (second-order condition not checked: NaN/Inf in the '
+                                   'Lagrangian curvature)')
                     break
                 acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf, filt)
                 if acc is None and np.isfinite(mu):
