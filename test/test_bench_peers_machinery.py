@@ -217,6 +217,11 @@ def test_precision_matching_picks_the_fastest_run_at_least_as_good():
                  **precision.match_slq(dict(peer, cpu_s=6.0), slq, 5e-3)),
             dict(peer, intervals=40, constraint_ise=1e-9,
                  **precision.match_slq(dict(peer, constraint_ise=1e-9), slq, 5e-3))]
+    # log-log interpolation between the bracketing runs x1 (1e-6, 2 s) and x2 (1e-5, 1 s)
+    assert precision.slq_cpu_at_ise(slq, 10 ** -5.5, 1.01) == pytest.approx(2 ** 0.5)
+    assert precision.slq_cpu_at_ise(slq, 1e-4, 1.01) is None          # beyond the range
+    assert precision.slq_cpu_at_ise(slq, 10 ** -5.5, 1.003) is None   # x2's cost too high
+    assert m['interpolated_speedup'] is None                          # ISE 1e-9: below
     (s,) = precision.summarise(rows)
     assert s['min_matched_speedup'] == pytest.approx(6.0) and s['at_intervals'] == 20
     assert s['unmatched_intervals'] == [40]

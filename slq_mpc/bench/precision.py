@@ -13,6 +13,9 @@ within 0.5 % and equal or lower constraint ISE. This module measures that direct
   quality class of slq_mpc's policy) on ``peer_factors`` times slq_mpc's node count.
 * Matching: for each peer run, the fastest converged slq_mpc run with ISE <= the peer's ISE
   and cost <= the peer's cost * (1 + cost_tol). Its speed-up is peer CPU / slq_mpc CPU.
+  Also reported: the speed-up against slq_mpc's CPU time interpolated (log-log) to the
+  peer's ISE between the two slq_mpc runs that bracket it (how a work-precision plot is
+  read; none outside slq_mpc's range).
   A peer's headline is its least favourable matched speed-up over its grids (the peer's
   best grid). A peer run that no slq_mpc run matches is reported as unmatched.
 
@@ -20,6 +23,7 @@ Timing as in ``bench peers``: built and warmed up first, then timed round-robin.
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from slq_mpc.bench import peers as pb
@@ -106,10 +110,27 @@ def match_slq(peer: dict, slq_rows: list[dict], cost_tol: float) -> dict:
     ok = [r for r in slq_rows if r['converged'] and r['constraint_ise'] <= peer['constraint_ise']
           and r['cost'] <= peer['cost'] * (1.0 + cost_tol)]
     if not peer.get('converged') or not ok:
-        return dict(matched_slq_factor=None, matched_speedup=None)
+        return dict(matched_slq_factor=None, matched_speedup=None,
+                    interpolated_speedup=None)
     best = min(ok, key=lambda r: r['cpu_s'])
+    cpu_at = slq_cpu_at_ise(slq_rows, peer['constraint_ise'], peer['cost'] * (1.0 + cost_tol))
     return dict(matched_slq_factor=best['factor'], matched_slq_cpu_s=best['cpu_s'],
-                matched_speedup=peer['cpu_s'] / best['cpu_s'])
+                matched_speedup=peer['cpu_s'] / best['cpu_s'],
+                interpolated_speedup=None if cpu_at is None else peer['cpu_s'] / cpu_at)
+
+
+def slq_cpu_at_ise(slq_rows: list[dict], ise: float, cost_max: float) -> float | None:
+    """slq_mpc's CPU time at constraint ISE ``ise``, interpolated log-log between the two
+    converged runs that bracket it (both with cost <= cost_max); None outside their range."""
+    rs = sorted((r for r in slq_rows if r['converged'] and r['constraint_ise'] > 0),
+                key=lambda r: r['constraint_ise'])
+    for a, b in zip(rs, rs[1:]):
+        if a['constraint_ise'] <= ise <= b['constraint_ise'] and \
+                max(a['cost'], b['cost']) <= cost_max:
+            la, lb = math.log(a['constraint_ise']), math.log(b['constraint_ise'])
+            w = 0.0 if lb == la else (math.log(ise) - la) / (lb - la)
+            return math.exp((1 - w) * math.log(a['cpu_s']) + w * math.log(b['cpu_s']))
+    return None
 
 
 def summarise(peer_rows: list[dict]) -> list[dict]:
@@ -119,9 +140,12 @@ def summarise(peer_rows: list[dict]) -> list[dict]:
         rs = [r for r in peer_rows if r['solver'] == name]
         matched = [r for r in rs if r['matched_speedup'] is not None]
         worst = min(matched, key=lambda r: r['matched_speedup']) if matched else None
+        interp = [r['interpolated_speedup'] for r in rs
+                  if r.get('interpolated_speedup') is not None]
         out.append(dict(
             solver=name,
             min_matched_speedup=worst['matched_speedup'] if worst else None,
+            min_interpolated_speedup=min(interp) if interp else None,
             at_intervals=worst['intervals'] if worst else None,
             unmatched_intervals=[r['intervals'] for r in rs
                                  if r['matched_speedup'] is None and r.get('converged')],
@@ -136,8 +160,8 @@ def markdown(entries: list[dict]) -> str:
         lines += [f'**{e["name"]}** (T = {e["horizon_s"]:g} s; slq_mpc base grid '
                   f'{e["slq_nodes"]} nodes; fine grid {e["fine_steps"]} steps)', '',
                   '| run | grid | CPU [s] | iter | cost | constraint ISE | converged '
-                  '| matched slq_mpc run | CPU / CPU_slq (matched) |',
-                  '|---|---|---:|---:|---:|---:|---|---|---:|']
+                  '| matched slq_mpc run | CPU / CPU_slq (matched) | (interpolated) |',
+                  '|---|---|---:|---:|---:|---:|---|---|---:|---:|']
         for r in e['runs']:
             if 'error' in r:
                 lines.append(f'| {r["solver"]} | {r["intervals"]} intervals | error: '
@@ -145,22 +169,26 @@ def markdown(entries: list[dict]) -> str:
                 continue
             if r['solver'] == 'slq_mpc':
                 grid = f'{r["nodes"]} nodes (max step {r["max_step_s"]:g} s)'
-                match = speed = ''
+                match = speed = interp = ''
             else:
                 grid = f'{r["intervals"]} intervals'
                 f = r['matched_slq_factor']
                 match = '-' if f is None else f'x{f:g}'
                 speed = '-' if f is None else f'{r["matched_speedup"]:.2f}'
+                ip = r.get('interpolated_speedup')
+                interp = '-' if ip is None else f'{ip:.2f}'
             lines.append(f'| {r["solver"]} | {grid} | {r["cpu_s"]:.4f} | {r["iterations"]} '
                          f'| {r["cost"]:.6f} | {r["constraint_ise"]:.2e} | {r["converged"]} '
-                         f'| {match} | {speed} |')
-        lines += ['', '| peer | least favourable matched speed-up | at | unmatched grids |',
-                  '|---|---:|---|---|']
+                         f'| {match} | {speed} | {interp} |')
+        lines += ['', '| peer | least favourable matched speed-up | at | (interpolated) '
+                  '| unmatched grids |', '|---|---:|---|---:|---|']
         for s in e['summary']:
             sp = '-' if s['min_matched_speedup'] is None else f'{s["min_matched_speedup"]:.2f}x'
             at = '-' if s['at_intervals'] is None else f'{s["at_intervals"]} intervals'
             um = ', '.join(str(n) for n in s['unmatched_intervals']) or 'none'
-            lines.append(f'| {s["solver"]} | {sp} | {at} | {um} |')
+            ip = s.get('min_interpolated_speedup')
+            ip = '-' if ip is None else f'{ip:.2f}x'
+            lines.append(f'| {s["solver"]} | {sp} | {at} | {ip} | {um} |')
         lines.append('')
     return '\n'.join(lines)
 
