@@ -522,13 +522,12 @@ class SlqSolver:
                                         mu, r_shift))
             dJ = abs(new.cost - cur.cost)
             cur = new
-            # A small change only says "converged" after a full step: a backtracked step
-            # can change J by little far from a stationary point (IF2-B, docs/algorithm.md).
-            # With the exact-Hessian model it is confirmed at the next LQ step (above).
-            small_change = (dJ <= s.cost_tol * max(1.0, abs(new.cost)) and alpha == 1.0
-                            and alpha_e == 1.0 and self._feasible(new))
-            # Gauss-Newton: the next LQ step decides (its predicted decrease); a full step
-            # that changes J by little can also have crossed a valley (IF2-B, session 9).
+            # Convergence is decided by the next LQ step's predicted decrease: a step that
+            # changes J by little, backtracked or full, can be far from a stationary point
+            # (IF2-B, docs/algorithm.md). Only the exact-Hessian model also accepts a small
+            # change after a full step, where its sweep needs no shift (above).
+            small_change = (newton and dJ <= s.cost_tol * max(1.0, abs(new.cost))
+                            and alpha == 1.0 and alpha_e == 1.0 and self._feasible(new))
             if new.ise2 > s.ise_tol and rho < s.penalty_max:
                 rho = min(rho * s.penalty_growth, s.penalty_max)
                 filt.clear()
