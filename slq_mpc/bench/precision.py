@@ -53,7 +53,24 @@ def precision_problem(bp: pb.BenchProblem, runs: int, tol: float, mode: str = 'j
                       slq_factors=SLQ_FACTORS, peer_factors=PEER_FACTORS,
                       cost_tol: float = COST_TOL, log=print) -> dict:
     """All runs of one problem, their fine-grid quality, and the matched speed-ups."""
-    T = bp.horizon_s
+    entries, n_base, failed = _build_runs(bp, tol, mode, slq_factors, peer_factors, log)
+    timed = pb._interleaved({k: v[1] for k, v in entries.items()},
+                            {k: max(1, runs) for k in entries})
+    m = pb._grid_steps(n_base, bp.horizon_s)
+    rows = [_evaluated_row(bp, key, row, cfg, timed[key], m, log)
+            for key, (row, _, cfg) in entries.items()]
+    slq_rows = [r for r in rows if r['solver'] == 'slq_mpc']
+    peer_rows = [r for r in rows if r['solver'] != 'slq_mpc']
+    for r in peer_rows:
+        r.update(match_slq(r, slq_rows, cost_tol))
+    return dict(name=bp.name, horizon_s=bp.horizon_s, slq_nodes=n_base + 1, fine_steps=m,
+                cost_tol=cost_tol, runs=slq_rows + peer_rows + failed,
+                summary=summarise(peer_rows))
+
+
+def _build_runs(bp: pb.BenchProblem, tol: float, mode: str, slq_factors, peer_factors, log):
+    """Build (and warm up) every run: ({key: (row, solve, peer cfg or None)}, slq_mpc's base
+    interval count, [failed peer rows])."""
     entries, n_base = {}, None
     for f in slq_factors:
         row, solve, res = _slq_variant(bp, f)
@@ -62,14 +79,13 @@ def precision_problem(bp: pb.BenchProblem, runs: int, tol: float, mode: str = 'j
             n_base = len(res.policy.times) - 1
     if n_base is None:
         n_base = len(pb.build_slq(bp)[2].policy.times) - 1
-    cfgs = [(f'{s}-foh-{mode}', s, 'foh', mode == 'jit', mode == 'sx')
-            for s in ('ipopt', 'fatrop')]
     failed = []
-    for cfg in cfgs:
+    for solver in ('ipopt', 'fatrop'):
+        cfg = (f'{solver}-foh-{mode}', solver, 'foh', mode == 'jit', mode == 'sx')
         for f in peer_factors:
             n = max(2, int(round(n_base * f)))
             try:
-                row, solve = pb.build_peer(bp, cfg, n, tol, T)
+                row, solve = pb.build_peer(bp, cfg, n, tol, bp.horizon_s)
             except Exception as exc:   # reported, not fatal
                 failed.append(dict(solver=cfg[0], intervals=n,
                                    error=f'{type(exc).__name__}: {exc}'[:300]))
@@ -77,36 +93,30 @@ def precision_problem(bp: pb.BenchProblem, runs: int, tol: float, mode: str = 'j
                 continue
             row['factor'] = f
             entries[f'{cfg[0]} n{n}'] = (row, solve, cfg)
-    timed = pb._interleaved({k: v[1] for k, v in entries.items()},
-                            {k: max(1, runs) for k in entries})
-    m = pb._grid_steps(n_base, T)
-    rows = []
-    for key, (row, _, cfg) in entries.items():
-        out, walls, cpus = timed[key]
-        row.update(pb._timing(walls, cpus))
-        if cfg is None:
-            row.update(pb._slq_result_fields(out))
-            pb._eval_slq(bp, T, out, m, row)
-        else:
-            row.update(iterations=int(out.iterations), converged=bool(out.success))
-            e = pb.evaluate_on_grid(bp.problem, bp.x0, 0.0, T, bp.p,
-                                    pb.linear_signal(out.t, out.u), m)
-            row.update(cost=e.cost, constraint_ise=e.ise)
-        rows.append(row)
-        log(f'  {bp.name} {key}: {row["cpu_s"]:.4f} s CPU, {row["iterations"]} it, '
-            f'J={row["cost"]:.6g}, ISE={row["constraint_ise"]:.3g}, ok={row["converged"]}')
-    slq_rows = [r for r in rows if r['solver'] == 'slq_mpc']
-    peer_rows = [r for r in rows if r['solver'] != 'slq_mpc']
-    for r in peer_rows:
-        r.update(match_slq(r, slq_rows, cost_tol))
-    return dict(name=bp.name, horizon_s=T, slq_nodes=n_base + 1, fine_steps=m,
-                cost_tol=cost_tol, runs=slq_rows + peer_rows + failed,
-                summary=summarise(peer_rows))
+    return entries, n_base, failed
+
+
+def _evaluated_row(bp: pb.BenchProblem, key: str, row: dict, cfg, timed, m: int, log) -> dict:
+    """``row`` with its timing and its fine-grid cost and ISE (m steps)."""
+    out, walls, cpus = timed
+    row.update(pb._timing(walls, cpus))
+    if cfg is None:
+        row.update(pb._slq_result_fields(out))
+        pb._eval_slq(bp, bp.horizon_s, out, m, row)
+    else:
+        row.update(iterations=int(out.iterations), converged=bool(out.success))
+        e = pb.evaluate_on_grid(bp.problem, bp.x0, 0.0, bp.horizon_s, bp.p,
+                                pb.linear_signal(out.t, out.u), m)
+        row.update(cost=e.cost, constraint_ise=e.ise)
+    log(f'  {bp.name} {key}: {row["cpu_s"]:.4f} s CPU, {row["iterations"]} it, '
+        f'J={row["cost"]:.6g}, ISE={row["constraint_ise"]:.3g}, ok={row["converged"]}')
+    return row
 
 
 def match_slq(peer: dict, slq_rows: list[dict], cost_tol: float) -> dict:
     """The fastest converged slq_mpc run at least as good as ``peer`` (ISE <= the peer's,
-    cost <= the peer's * (1 + cost_tol)); {} fields of the match and the speed-up."""
+    cost <= the peer's * (1 + cost_tol)) and the speed-ups against it and against the
+    interpolated CPU time; None fields where no slq_mpc run qualifies."""
     ok = [r for r in slq_rows if r['converged'] and r['constraint_ise'] <= peer['constraint_ise']
           and r['cost'] <= peer['cost'] * (1.0 + cost_tol)]
     if not peer.get('converged') or not ok:
