@@ -9,6 +9,9 @@ controller:
     max_joint_speeds: [3.0543, 3.0543, 3.0543, 4.3633, 4.3633, 6.2832]
     plan_timeout_s: 1.0             # [s] plan start older than this -> zero commands
     state_timeout_s: 0.5            # [s] no base pose / joint state for this long -> zero
+    # control law between the plan's nodes (equal at them): tracking = u_nom + K (x - x_nom)
+    # with x_nom a cubic spline through the nodes, affine = u_ff + K x with both linear
+    policy_form: tracking
     # base-pose estimator (docs/estimator.md): per axis (x, y, yaw) a Kalman filter on
     # [position, velocity scale error k, CoR offset c (x, y) / yaw-rate bias (yaw)], dead
     # reckoning from the track encoders (from the commands without them), 20 Hz poses gated

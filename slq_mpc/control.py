@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from slq_mpc.core.policy import Policy
+from slq_mpc.core.policy import POLICY_FORMS, Policy
 from slq_mpc.models.if1 import base_velocity_from_track_speeds, tracks_from_base_velocity
 
 N_BASE = 3
@@ -397,6 +397,9 @@ class ControllerSettings:
     future_tolerance_s:  a plan starting more than this after ``t`` is rejected [s]
     estimator:           base-pose filter settings
     max_tracking_error_m: base estimate this far from the plan's nominal position -> zero [m]
+    policy_form:         'tracking' (u_nom + K (x - x_nom), x_nom a cubic spline through the
+                         plan's nodes) or 'affine' (u_ff + K x, both linear): the same at the
+                         nodes (slq_mpc.core.policy)
     """
 
     half_gauge_m: float = 0.475
@@ -411,8 +414,12 @@ class ControllerSettings:
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     #: base estimate farther than this from the plan's nominal position -> zero [m]
     max_tracking_error_m: float = 1.0
+    policy_form: str = 'tracking'
 
     def __post_init__(self):
+        if self.policy_form not in POLICY_FORMS:
+            raise ValueError(f'policy_form must be one of {POLICY_FORMS}, '
+                             f'got {self.policy_form!r}')
         if not (self.half_gauge_m > 0 and math.isfinite(self.half_gauge_m)):
             raise ValueError(f'half_gauge_m must be > 0, got {self.half_gauge_m}')
         if not self.max_track_speed > 0:
@@ -622,7 +629,7 @@ class Controller:
                               f'(> max_tracking_error_m={s.max_tracking_error_m})')
         theta = float(x_nom[2]) + wrap_angle(float(est.pose[2]) - float(x_nom[2]))
         x = np.concatenate([[est.pose[0], est.pose[1], theta], self._q])
-        u = plan(t, x)
+        u = plan.evaluate(t, x, s.policy_form)
         if not np.all(np.isfinite(u)):
             return self._zero('non-finite policy output', x)
         b = s.half_gauge_m

@@ -242,3 +242,33 @@ def test_precision_cli_writes_json_png_and_markdown(bench_problem, tmp_path):
     assert {s['solver'] for s in e['summary']} == {'ipopt-foh-sx', 'fatrop-foh-sx'}
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert 'least favourable matched speed-up' in md.read_text()
+
+
+def test_tracking_form_agrees_at_the_nodes_and_meets_g1_better_between_them():
+    """The controller's policy form u_nom + K (x - x_nom(t)) (x_nom a cubic spline) equals
+    u_ff + K x at every node and, on the unicycle's solution, integrates to a fine-grid
+    closed loop with less than half the constraint ISE of the linear u_ff + K x."""
+    from slq_mpc.control import ControllerSettings
+    from slq_mpc.core.slq import SlqSettings, SlqSolver
+    prob = unicycle()
+    pol = SlqSolver(prob, SlqSettings()).solve(X0, 0.0, T, p=prob.p_default).policy
+    rng = np.random.default_rng(5)
+    for k in range(len(pol.times)):
+        x = rng.normal(size=3)
+        np.testing.assert_allclose(pol.tracking(pol.times[k], x), pol(pol.times[k], x),
+                                   atol=1e-12)
+        np.testing.assert_allclose(pol.x_spline(pol.times[k]), pol.x_nom[k], atol=1e-12)
+    ev = {}
+    for form in ('affine', 'tracking'):
+        uff, gain = peers.policy_signals(pol, form)
+        ev[form] = peers.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, uff, 2000, gain)
+        t = np.linspace(0.0, T, 37)[1:-1]          # the bench signal is the Policy's law
+        x = rng.normal(size=(len(t), 3))
+        u_sig = uff(t) + np.einsum('kij,kj->ki', gain(t), x)
+        u_pol = np.array([pol.evaluate(tt, xx, form) for tt, xx in zip(t, x)])
+        np.testing.assert_allclose(u_sig, u_pol, atol=1e-10)
+    assert ev['tracking'].ise < 0.5 * ev['affine'].ise
+    assert ev['tracking'].cost == pytest.approx(ev['affine'].cost, rel=2e-3)
+    assert peers.SLQ_FORM == ControllerSettings().policy_form == 'tracking'
+    with pytest.raises(Exception, match='form'):
+        pol.evaluate(0.1, X0, 'cubic')

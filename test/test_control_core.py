@@ -191,3 +191,28 @@ def test_control_stall_poses_fused_at_their_stamps_and_gap_uncertainty(order):
         if order == 'step_first':
             receipt = _stalled_drive(False, base, order, v_after=0.2, seed=seed)
             assert _err_at(receipt, [0.5, 1.0]).min() > 0.012, seed
+
+
+def test_control_policy_form_is_a_setting():
+    """Between the nodes the controller evaluates the plan in ``policy_form``; both forms
+    agree at the nodes; an unknown form is rejected."""
+    ts = np.array([0.0, 1.0, 2.0])
+    x_nom = np.zeros((3, 9))
+    x_nom[:, 0] = [0.0, 0.1, 0.4]                 # curved nominal x(t)
+    K = np.zeros((3, 9, 9))
+    K[:, 0, 0] = -2.0
+    u_ff = -np.einsum('kij,kj->ki', K, x_nom)     # u = K (x - x_nom) at the nodes
+    pol = Policy(ts, x_nom, np.zeros((3, 9)), u_ff, K)
+    u = {}
+    for form in ('tracking', 'affine'):
+        ctrl = Controller(ControllerSettings(policy_form=form))
+        ctrl.set_plan(pol)
+        _ready(ctrl, 0.5, (0.05, 0.0, 0.0))
+        c = ctrl.step(0.5)
+        assert c.ok, c.reason
+        u[form] = c.u[0]
+    assert u['tracking'] == pytest.approx(pol.tracking(0.5, c.x)[0], abs=1e-12)
+    assert u['affine'] == pytest.approx(pol(0.5, c.x)[0], abs=1e-12)
+    assert u['tracking'] != pytest.approx(u['affine'], abs=1e-6)   # spline vs straight line
+    with pytest.raises(ValueError, match='policy_form'):
+        ControllerSettings(policy_form='cubic')

@@ -97,6 +97,9 @@ def default_problems() -> list[BenchProblem]:
 
 # ----------------------------------------------------------------------------- evaluation
 _EVAL_CACHE: dict = {}
+#: the form in which slq_mpc's policy is evaluated: the controller's default
+#: (slq_mpc.control.ControllerSettings.policy_form)
+SLQ_FORM = 'tracking'
 
 
 def _eval_functions(prob: OcpProblem, m: int) -> tuple[ca.Function, ca.Function]:
@@ -178,8 +181,10 @@ def linear_signal(t_nodes: np.ndarray, u_nodes: np.ndarray) -> Callable:
     return f
 
 
-def policy_signals(policy) -> tuple[Callable, Callable]:
-    """(u_ff(t), K(t)) of an SLQ policy, linear between nodes, for closed-loop evaluation."""
+def policy_signals(policy, form: str = 'affine') -> tuple[Callable, Callable]:
+    """(u_ff(t), K(t)) of an SLQ policy for closed-loop evaluation, K linear between nodes;
+    u_ff linear ('affine') or u_ff(t) = v(t) - K(t) x_nom(t) with v = u_ff + K x_nom linear
+    and x_nom the cubic spline ('tracking', :meth:`Policy.tracking`)."""
     ts, K = np.asarray(policy.times, float), np.asarray(policy.K, float)
     nu, nx = K.shape[1], K.shape[2]
     Kf = K.reshape(len(ts), nu * nx)
@@ -187,7 +192,15 @@ def policy_signals(policy) -> tuple[Callable, Callable]:
     def gain(t):
         return np.column_stack([np.interp(t, ts, Kf[:, i]) for i in range(nu * nx)]
                                ).reshape(-1, nu, nx)
-    return linear_signal(ts, policy.u_ff), gain
+    if form == 'affine':
+        return linear_signal(ts, policy.u_ff), gain
+    if form != 'tracking':
+        raise ValueError(f'unknown policy form {form!r}')
+    v = linear_signal(ts, policy.u_ff + np.einsum('kij,kj->ki', K, policy.x_nom))
+
+    def uff(t):
+        return v(t) - np.einsum('kij,kj->ki', gain(t), policy.x_spline(np.asarray(t, float)))
+    return uff, gain
 
 
 def zoh_signal(t_nodes: np.ndarray, u_steps: np.ndarray) -> Callable:
@@ -314,14 +327,20 @@ def _grid_steps(n: int, horizon_s: float, h_target: float = 2e-3) -> int:
 
 
 def _eval_slq(bp: BenchProblem, T: float, res, m: int, row: dict) -> GridEval:
-    """Closed-loop (the policy u = u_ff + K x, as SLQ's rollout and the controller use it)
-    into ``row``; the open-loop nominal u_nom(t) as ``*_open_loop`` fields."""
+    """Closed loop of the policy in the controller's form (``SLQ_FORM``: u_nom + K (x -
+    x_nom), x_nom a cubic spline) into ``row``; the linear ``u_ff + K x`` of the solver's
+    rollouts as ``*_affine`` fields, the open-loop nominal u_nom(t) as ``*_open_loop``."""
     pol = res.policy
-    uff, gain = policy_signals(pol)
-    ev = evaluate_on_grid(bp.problem, bp.x0, 0.0, T, bp.p, uff, m, gain)
+
+    def closed(form):
+        uff, gain = policy_signals(pol, form)
+        return evaluate_on_grid(bp.problem, bp.x0, 0.0, T, bp.p, uff, m, gain)
+
+    ev, af = closed(SLQ_FORM), closed('affine')
     ol = evaluate_on_grid(bp.problem, bp.x0, 0.0, T, bp.p, linear_signal(pol.times, pol.u_nom),
                           m)
     row.update(cost=ev.cost, constraint_ise=ev.ise, ise_g1=ev.ise_g1, ise_g2=ev.ise_g2,
+               policy_form=SLQ_FORM, cost_affine=af.cost, constraint_ise_affine=af.ise,
                cost_open_loop=ol.cost, constraint_ise_open_loop=ol.ise)
     return ev
 

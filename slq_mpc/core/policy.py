@@ -1,15 +1,23 @@
 """Time-varying affine feedback policy u = u_ff(t) + K(t) x (eq. 1), ROS-free.
 
 Arrays are stored per node, with linear interpolation between nodes (Sec. II-C)
-and the end values held outside ``[times[0], times[-1]]``.
+and the end values held outside ``[times[0], times[-1]]``. Two forms between the nodes
+(identical at them): ``affine``, u_ff and K linear (what the solver's rollouts use), and
+``tracking``, u = u_nom(t) + K(t) (x - x_nom(t)) with x_nom a cubic spline through the nodes
+(u_nom taken as u_ff + K x_nom at the nodes),
+which keeps the feedback from fighting the nominal's curvature between nodes
+(docs/algorithm.md, "The returned policy").
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from slq_mpc.core.errors import PolicyError
+
+POLICY_FORMS = ('affine', 'tracking')
 
 
 @dataclass(frozen=True)
@@ -89,6 +97,39 @@ class Policy:
         """u = u_ff(t) + K(t) x, linear interpolation between nodes."""
         uff, K = self.gains(t)
         return uff + K @ np.asarray(x, float)
+
+    def tracking(self, t: float, x: np.ndarray) -> np.ndarray:
+        """u = v(t) + K(t) (x - x_nom(t)), v = u_ff + K x_nom at the nodes (= u_nom for a
+        solver policy): v, K linear between nodes, x_nom the not-a-knot cubic spline through
+        them (end values held outside). Equals ``self(t, x)`` at every node."""
+        t = float(t)
+        i, w = self._locate(t)
+        K = (1 - w) * self.K[i] + w * self.K[i + 1]
+        v = self.__dict__.get('_u_at_nom')
+        if v is None:
+            v = self.u_ff + np.einsum('kij,kj->ki', self.K, self.x_nom)
+            object.__setattr__(self, '_u_at_nom', v)
+        return (1 - w) * v[i] + w * v[i + 1] + K @ (np.asarray(x, float) - self.x_spline(t))
+
+    def x_spline(self, t) -> np.ndarray:
+        """x_nom(t) on the cubic spline through the nodes, t clamped to the horizon."""
+        sp = self.__dict__.get('_spline')
+        if sp is None:
+            sp = CubicSpline(self.times, self.x_nom, axis=0) if len(self.times) > 2 else None
+            object.__setattr__(self, '_spline', sp if sp is not None else False)
+        tc = np.clip(t, self.times[0], self.times[-1])
+        if sp is False or sp is None:          # two nodes: the straight line
+            w = (tc - self.times[0]) / (self.times[1] - self.times[0])
+            return np.multiply.outer(1 - w, self.x_nom[0]) + np.multiply.outer(w, self.x_nom[1])
+        return sp(tc)
+
+    def evaluate(self, t: float, x: np.ndarray, form: str = 'affine') -> np.ndarray:
+        """u(t, x) in ``form`` ('affine': ``self(t, x)``; 'tracking': :meth:`tracking`)."""
+        if form == 'tracking':
+            return self.tracking(t, x)
+        if form == 'affine':
+            return self(t, x)
+        raise PolicyError(f'policy form must be one of {POLICY_FORMS}, not {form!r}')
 
     def nominal(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Interpolated nominal (x(t), u(t))."""

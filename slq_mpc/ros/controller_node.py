@@ -76,6 +76,9 @@ SPECS = (
               'commands [s]', 0.01, 60.0),
     ParamSpec('state_timeout_s', 0.5, 'base pose / joint state older than this -> zero '
               'commands [s]', 0.01, 10.0),
+    ParamSpec('policy_form', 'tracking', "control law between the plan's nodes: 'tracking' "
+              "u_nom + K (x - x_nom) with x_nom a cubic spline, or 'affine' u_ff + K x",
+              choices=('tracking', 'affine')),
     # estimator (docs/estimator.md); defaults are EstimatorSettings' (one truth)
     ParamSpec('pos_process_noise', _EST.pos_process_noise,
               'estimator: position random-walk density [m^2/s]', 1e-12, 10.0),
@@ -229,6 +232,7 @@ def settings_from_params(v: dict, half_gauge: float, cor_offset: float) -> Contr
         max_joint_speeds=tuple(float(a) for a in v['max_joint_speeds']),
         plan_timeout_s=float(v['plan_timeout_s']),
         state_timeout_s=float(v['state_timeout_s']),
+        policy_form=str(v['policy_form']),
         estimator=EstimatorSettings(**{k: float(v[k]) for k in _EST_PARAMS}))
 
 
