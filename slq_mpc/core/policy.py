@@ -114,11 +114,11 @@ class Policy:
     def x_spline(self, t) -> np.ndarray:
         """x_nom(t) on the cubic spline through the nodes, t clamped to the horizon."""
         sp = self.__dict__.get('_spline')
-        if sp is None:
-            sp = CubicSpline(self.times, self.x_nom, axis=0) if len(self.times) > 2 else None
-            object.__setattr__(self, '_spline', sp if sp is not None else False)
+        if sp is None:        # built on first use; False: two nodes, the straight line
+            sp = CubicSpline(self.times, self.x_nom, axis=0) if len(self.times) > 2 else False
+            object.__setattr__(self, '_spline', sp)
         tc = np.clip(t, self.times[0], self.times[-1])
-        if sp is False or sp is None:          # two nodes: the straight line
+        if sp is False:
             w = (tc - self.times[0]) / (self.times[1] - self.times[0])
             return np.multiply.outer(1 - w, self.x_nom[0]) + np.multiply.outer(w, self.x_nom[1])
         return sp(tc)
