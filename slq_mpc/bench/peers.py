@@ -196,7 +196,7 @@ def policy_signals(policy, form: str = 'affine') -> tuple[Callable, Callable]:
         return linear_signal(ts, policy.u_ff), gain
     if form != 'tracking':
         raise ValueError(f'unknown policy form {form!r}')
-    v = linear_signal(ts, policy.u_ff + np.einsum('kij,kj->ki', K, policy.x_nom))
+    v = linear_signal(ts, policy.u_at_nominal())
 
     def uff(t):
         return v(t) - np.einsum('kij,kj->ki', gain(t), policy.x_spline(np.asarray(t, float)))

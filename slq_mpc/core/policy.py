@@ -105,11 +105,16 @@ class Policy:
         t = float(t)
         i, w = self._locate(t)
         K = (1 - w) * self.K[i] + w * self.K[i + 1]
+        v = self.u_at_nominal()
+        return (1 - w) * v[i] + w * v[i + 1] + K @ (np.asarray(x, float) - self.x_spline(t))
+
+    def u_at_nominal(self) -> np.ndarray:
+        """(N, nu) u_ff + K x_nom at the nodes (u_nom for a solver policy), cached."""
         v = self.__dict__.get('_u_at_nom')
         if v is None:
             v = self.u_ff + np.einsum('kij,kj->ki', self.K, self.x_nom)
             object.__setattr__(self, '_u_at_nom', v)
-        return (1 - w) * v[i] + w * v[i + 1] + K @ (np.asarray(x, float) - self.x_spline(t))
+        return v
 
     def x_spline(self, t) -> np.ndarray:
         """x_nom(t) on the cubic spline through the nodes, t clamped to the horizon."""

@@ -440,7 +440,7 @@ class SlqSolver:
                     status, reason = Status.RANK_DEFICIENT, why
                     break
                 L, l_ff, l_e, ric_steps, predicted, mu = step
-                tol = s.cost_tol * max(1.0, abs(cur.cost))
+                tol = self._cost_tol(cur.cost)
                 converged = predicted <= tol and self._feasible(cur)
                 if newton and converged:
                     # The exact-Hessian model's decrease is not a first-order measure by
@@ -462,8 +462,7 @@ class SlqSolver:
                 if converged:
                     # The LQ model predicts no further decrease: converged at the current
                     # nominal; keep the feedback gains of this last LQ step.
-                    uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
-                    best_pol = self._policy(cur.traj, uff, L, cur)
+                    best_pol = self._policy_at(cur, L)
                     status, reason = Status.CONVERGED, (
                         'relative cost change below cost_tol, no conjugate point'
                         if small_change and predicted > tol else
@@ -494,8 +493,7 @@ class SlqSolver:
                 status, reason = Status.NUMERICAL_ERROR, f'iteration {it}: {exc}'
                 break
             if acc is None:
-                uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
-                best_pol = self._policy(cur.traj, uff, L, cur)
+                best_pol = self._policy_at(cur, L)
                 if self._feasible(cur) and predicted <= tol:
                     # Only reached with the exact-Hessian model (a Gauss-Newton step with so
                     # small a prediction converges above): first order holds, second not.
@@ -526,7 +524,7 @@ class SlqSolver:
             # changes J by little, backtracked or full, can be far from a stationary point
             # (IF2-B, docs/algorithm.md). Only the exact-Hessian model also accepts a small
             # change after a full step, where its sweep needs no shift (above).
-            small_change = (newton and dJ <= s.cost_tol * max(1.0, abs(new.cost))
+            small_change = (newton and dJ <= self._cost_tol(new.cost)
                             and alpha == 1.0 and alpha_e == 1.0 and self._feasible(new))
             if new.ise2 > s.ise_tol and rho < s.penalty_max:
                 rho = min(rho * s.penalty_growth, s.penalty_max)
@@ -534,8 +532,7 @@ class SlqSolver:
         if status == Status.MAX_ITERATIONS and stats and s.final_lq_policy:
             best_pol, predicted = self._final_policy(cur, p, rho, best_pol)
             n_lq += 1
-            if predicted <= s.cost_tol * max(1.0, abs(cur.cost)) and self._feasible(cur) \
-                    and not newton:
+            if predicted <= self._cost_tol(cur.cost) and self._feasible(cur) and not newton:
                 status, reason = Status.CONVERGED, ('predicted cost decrease below cost_tol '
                                                     'after the last iteration')
         return SolveResult(best_pol, status, reason, stats, cur.cost, cur.ise1, cur.ise2,
@@ -553,9 +550,16 @@ class SlqSolver:
             return fallback, float('inf')
         if step is None:
             return fallback, float('inf')
-        L, l_ff, l_e = step[:3]
-        return self._policy(cur.traj, self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0),
-                            L, cur), step[4]
+        return self._policy_at(cur, step[0]), step[4]
+
+    def _policy_at(self, cur: _Eval, L) -> Policy:
+        """The alpha = alpha_e = 0 policy with gains L around cur's nominal: u_ff = u_bar - L
+        x_bar on its nodes, so u_ff + L x_bar = u_bar there."""
+        return self._policy(cur.traj, self._controller(cur.traj, L, 0.0, 0.0, 0.0, 0.0), L, cur)
+
+    def _cost_tol(self, cost: float) -> float:
+        """Convergence bound on the predicted (or, exact-Hessian, actual) decrease."""
+        return self.settings.cost_tol * max(1.0, abs(cost))
 
     def _feasible(self, ev: _Eval) -> bool:
         return ev.ise1 <= self.settings.ise_tol and ev.ise2 <= self.settings.ise_tol
