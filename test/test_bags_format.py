@@ -21,7 +21,7 @@ from slq_mpc.bags import interfaces  # noqa: E402
 from slq_mpc.bags.bagfile import (BagReader, BagWriter, dump_metadata, qos_dict,  # noqa: E402
                                   read_bag)
 from slq_mpc.bags.validate import validate_bag  # noqa: E402
-from slq_mpc.core.errors import BagError  # noqa: E402
+from slq_mpc.bags.errors import BagError  # noqa: E402
 
 TYPES = {
     '/odom': 'nav_msgs/msg/Odometry',

@@ -15,7 +15,7 @@ from slq_mpc.bags.bagfile import BagWriter, qos_dict  # noqa: E402
 from slq_mpc.bags.regress import (Tolerances, compare_policies,  # noqa: E402
                                   default_planner_factory, main, run_regression)
 from slq_mpc.bags.validate import validate_bag  # noqa: E402
-from slq_mpc.core.errors import BagError  # noqa: E402
+from slq_mpc.bags.errors import BagError  # noqa: E402
 from slq_mpc.core.policy import Policy  # noqa: E402
 
 SETTINGS = {'horizon_s': 4.0}

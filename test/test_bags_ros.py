@@ -206,7 +206,7 @@ def test_bags_replay_keeps_timing_and_qos(ros, tmp_path, rate):
 
 @pytest.mark.parametrize('ros', [64], indirect=True)
 def test_bags_replay_topic_subset_and_missing_topic(ros, tmp_path):
-    from slq_mpc.core.errors import BagError
+    from slq_mpc.bags.errors import BagError
     bag = _bag_for_replay(tmp_path / 'sub', SCHEDULE[:3])
     node = ros.node('bag_player2')
     p = BagPlayer(node, bag, rate=10.0, topics=['/goal_pose'])

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from slq_mpc.core.errors import SimConfigError
+from slq_mpc.sim.errors import SimConfigError
 from slq_mpc.sim.noise import FiducialPoseNoise, PoseNoiseParams
 
 DT = 0.05  # 20 Hz

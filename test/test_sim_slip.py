@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from slq_mpc.core.errors import SimConfigError
+from slq_mpc.sim.errors import SimConfigError
 from slq_mpc.models.if1 import If1Params, base_velocity_from_tracks
 from slq_mpc.sim.slip import BodyTwist, SlipParams, TrackSlip, icr_twist, se2_step
 

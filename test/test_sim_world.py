@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from slq_mpc.core.errors import SimConfigError
+from slq_mpc.sim.errors import SimConfigError
 from slq_mpc.models.if1 import If1Params, base_velocity_from_tracks, ee_position, track_speeds
 from slq_mpc.sim.noise import PoseNoiseParams
 from slq_mpc.sim.slip import SlipParams

@@ -27,7 +27,7 @@ import yaml
 
 from slq_mpc.bags.interfaces import (message_class, message_definition, normalize_type_name,
                                      type_hash)
-from slq_mpc.core.errors import BagError
+from slq_mpc.bags.errors import BagError
 
 METADATA_FILE = 'metadata.yaml'
 METADATA_VERSION = 9

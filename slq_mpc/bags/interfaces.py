@@ -17,7 +17,7 @@ import re
 import sys
 from pathlib import Path
 
-from slq_mpc.core.errors import BagError
+from slq_mpc.bags.errors import BagError
 
 RIHS01_PREFIX = 'RIHS01_'
 MSG_SEPARATOR = '=' * 80

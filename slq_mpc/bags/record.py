@@ -23,7 +23,7 @@ from typing import Any, Iterable
 
 from slq_mpc.bags.bagfile import BagWriter, qos_to_dict
 from slq_mpc.bags.interfaces import message_class, normalize_type_name
-from slq_mpc.core.errors import BagError
+from slq_mpc.bags.errors import BagError
 
 DEFAULT_DEPTH = 100  # subscription queue depth [messages]
 

@@ -41,7 +41,7 @@ from typing import Any, Callable
 import numpy as np
 
 from slq_mpc.bags.bagfile import BagReader
-from slq_mpc.core.errors import BagError
+from slq_mpc.bags.errors import BagError
 
 PLAN_TOPIC = '/slq_mpc/plan'
 POSE_TOPICS = ('/slq_mpc/base_estimate', '/odom')   # first one in the bag is the state

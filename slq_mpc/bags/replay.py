@@ -21,7 +21,7 @@ from typing import Any, Callable, Iterable
 
 from slq_mpc.bags.bagfile import BagMessage, BagReader, qos_from_dict
 from slq_mpc.bags.interfaces import message_class
-from slq_mpc.core.errors import BagError
+from slq_mpc.bags.errors import BagError
 
 _COMPAT_KEYS = ('reliability', 'durability', 'deadline', 'liveliness',
                 'liveliness_lease_duration')

@@ -29,7 +29,7 @@ import yaml
 
 from slq_mpc.bags.bagfile import METADATA_VERSION, parse_qos_profiles, resolve_bag
 from slq_mpc.bags.interfaces import message_class, type_hash
-from slq_mpc.core.errors import BagError
+from slq_mpc.bags.errors import BagError
 
 _MAGIC = b'\x89MCAP0\r\n'
 _HASH_RE = re.compile(r'^RIHS01_[0-9a-f]{64}$')

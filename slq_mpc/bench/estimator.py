@@ -188,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     print('bag  |  estimate error min-max x/y [mm], yaw [mrad]  |  RMS x/y [mm], yaw [mrad]  |'
           '  worst [mm] at t [s]  |  gated  absorbed')
-    from slq_mpc.core.errors import BagError
+    from slq_mpc.bags.errors import BagError
     for i, bag in enumerate(a.bags):
         try:
             if a.resimulate > 0:

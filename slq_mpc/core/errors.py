@@ -1,11 +1,9 @@
-"""One exception hierarchy for slq_mpc; messages name the bad field."""
+"""Errors of the solver layer (derived from :class:`slq_mpc.errors.SlqError`); messages name
+the bad field."""
+from slq_mpc.errors import ConfigError, SlqError
 
 
-class SlqError(Exception):
-    """Base class of every slq_mpc error."""
-
-
-class ProblemDefinitionError(SlqError, ValueError):
+class ProblemDefinitionError(ConfigError):
     """Inconsistent dimensions or an ill-formed problem definition."""
 
 
@@ -19,14 +17,3 @@ class NumericalError(SlqError):
 
 class PolicyError(SlqError, ValueError):
     """A policy (or plan message) with bad shapes, non-finite values or bad times."""
-
-
-class SimConfigError(SlqError, ValueError):
-    """A simulator setting (slip, noise, world, node parameter) is out of range."""
-
-
-class BagError(SlqError):
-    """A bag that cannot be written or read: truncated, corrupt, unknown type, missing topic.
-
-    The message names the file and, where it applies, the topic or type.
-    """

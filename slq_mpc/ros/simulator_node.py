@@ -43,7 +43,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slq_mpc.core.errors import SimConfigError
+from slq_mpc.sim.errors import SimConfigError
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
 from slq_mpc.ros import conversions as cv

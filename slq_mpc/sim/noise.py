@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slq_mpc.core.errors import SimConfigError
+from slq_mpc.sim.errors import SimConfigError
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slq_mpc.core.errors import SimConfigError
+from slq_mpc.sim.errors import SimConfigError
 from slq_mpc.models.if1 import NX, If1Params
 from slq_mpc.models.if1_urdf import (PYBULLET_LINK_INDEX, base_inertial_offset,
                                      write_if1_urdf)
