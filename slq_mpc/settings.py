@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Iterable, Mapping
 
 from slq_mpc.errors import ConfigError
