@@ -31,6 +31,7 @@ base:
   arm_mount_rpy: [0.0, 0.0, 0.0]     # [P]
   max_speed: 0.5            # [P] m/s, planar speed of the reference point (soft limit)
   max_yaw_rate: 0.6         # [P] rad/s (soft limit)
+  max_track_speed: 0.5      # [P] m/s, |v_left|, |v_right| limit of the controller
   # geometry for the URDF / simulator [P]
   mass_kg: 1060.0           # [P] carrier 900 kg + controller ~150 kg (+ arm 440 = 1.5 t)
   com_xyz: [-0.10, 0.0, 0.45]        # [P] carrier centre of mass

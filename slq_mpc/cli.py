@@ -15,12 +15,15 @@ SUBCOMMANDS = {
     'planner': ('slq_mpc.ros.planner_node', 'outer-loop Constrained SLQ planner node'),
     'controller': ('slq_mpc.ros.controller_node', 'inner-loop 250 Hz controller node'),
     'simulator': ('slq_mpc.ros.simulator_node', 'PyBullet IF1 simulator node'),
-    'demo': ('slq_mpc.demo', 'closed-loop experiments A, B, C'),
+    'demo': ('slq_mpc.experiments.demo', 'closed-loop experiments A, B, C'),
     'bench': ('slq_mpc.bench.cli', 'benchmarks: scaling, table1, peers, replan, estimator'),
     'record': ('slq_mpc.bags.record', 'record topics to a rosbag2 MCAP bag'),
     'replay': ('slq_mpc.bags.replay', 'replay a bag with its original timing'),
     'regress': ('slq_mpc.bags.regress', 'replay a bag through the planner and compare plans'),
-    'soak': ('slq_mpc.soak', 'long closed-loop run of the nodes: memory, deaths, deadlines'),
+    'params': ('slq_mpc.ros.parameter_files',
+               'generate or check config/slq_mpc.yaml and docs/parameters.md'),
+    'soak': ('slq_mpc.experiments.soak',
+             'long closed-loop run of the nodes: memory, deaths, deadlines'),
 }
 
 

@@ -189,18 +189,22 @@ def specs(cls: type, prefix: str = '') -> tuple[Spec, ...]:
     return tuple(out)
 
 
-def validate(obj: Any) -> None:
+def validate(obj: Any, error: type = ConfigError) -> None:
     """Check every :func:`setting` field of ``obj`` (not its sections: they check
-    themselves); converts values in place (ints to floats, lists to tuples). ConfigError."""
+    themselves); converts values in place (ints to floats, lists to tuples). Raises
+    ``error`` (a ConfigError subclass of the caller's layer)."""
     for f in fields(obj):
         spec = f.metadata.get('spec')
         if spec is None:
             continue
         spec = dataclasses.replace(spec, name=f.name)
-        value = spec.coerce(getattr(obj, f.name))
+        try:
+            value = spec.coerce(getattr(obj, f.name))
+        except ConfigError as exc:
+            raise error(str(exc)) from None
         why = spec.check(value)
         if why:
-            raise ConfigError(why)
+            raise error(why)
         object.__setattr__(obj, f.name, value)
 
 
@@ -251,29 +255,27 @@ def from_flat(cls: type, flat: Mapping[str, Any], base: Any = None, where: str =
     try:
         return _build(cls, flat, base if base is not None else cls(), '')
     except ConfigError as exc:
-        raise ConfigError(f'{exc}{at}') from None
+        raise type(exc)(f'{exc}{at}') from None
 
 
 def _build(cls: type, flat: Mapping[str, Any], base: Any, prefix: str) -> Any:
+    """``base`` with the values of ``flat`` for ``cls``'s fields; the class's own
+    ``validate`` (in ``__post_init__``) checks and converts them, raising its layer's error,
+    which gets the section prefix here."""
     kw = {}
     for f in fields(cls):
         if 'section' in f.metadata:
             sub = _join(prefix, _prefix(f))
-            if any(k == sub or k.startswith(sub + '.') or not sub for k in flat):
+            if not sub or any(k.startswith(sub + '.') for k in flat):
                 kw[f.name] = _build(f.metadata['section'], flat, getattr(base, f.name), sub)
-        elif 'spec' in f.metadata:
-            name = _join(prefix, f.name)
-            if name in flat:
-                spec = dataclasses.replace(f.metadata['spec'], name=name)
-                kw[f.name] = spec.coerce(flat[name])
-                why = spec.check(kw[f.name])
-                if why:
-                    raise ConfigError(why)
+        elif 'spec' in f.metadata and _join(prefix, f.name) in flat:
+            kw[f.name] = flat[_join(prefix, f.name)]
     try:
         return dataclasses.replace(base, **kw) if kw else base
     except ConfigError as exc:
-        raise ConfigError(f'{prefix}: {exc}' if prefix and not str(exc).startswith(prefix)
-                          else str(exc)) from None
+        text = str(exc)
+        raise type(exc)(f'{prefix}.{text}' if prefix and not text.startswith(prefix)
+                        else text) from None
 
 
 def markdown_table(cls: type, prefix: str = '') -> str:

@@ -24,7 +24,8 @@ JOINTS = [f'joint_{i}' for i in range(1, 7)]
 
 def record_run(path, overrides=SETTINGS, t_end=2.0, dt_state=0.1, dt_plan=0.5):
     from slq_mpc.ros.conversions import (BasePose, goal_path_to_msg, goal_pose_to_msg,
-                                         joint_state_to_msg, odometry_to_msg, plan_to_msg)
+                                         joint_state_to_msg, odometry_to_msg)
+    from slq_mpc.ros.plan_message import plan_to_msg
     planner = default_planner_factory(overrides)()
     x = np.array([0.0, 0.0, 0.1, 0.0, 0.3, -0.3, 0.0, 0.5, 0.0])
     ns = lambda t: int(round(t * 1e9))  # noqa: E731
@@ -116,6 +117,6 @@ def test_bags_regress_without_plans_is_an_error(tmp_path):
     bag = tmp_path / 'noplan'
     with BagWriter(bag) as w:
         w.add_topic('/odom', 'nav_msgs/msg/Odometry')
-    with pytest.raises(BagError, match='/slq_mpc/plan'):
+    with pytest.raises(BagError, match='no plan topic'):
         run_regression(bag, default_planner_factory(SETTINGS), joint_names=JOINTS)
     assert main([str(bag)]) == 2

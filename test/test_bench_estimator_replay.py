@@ -7,16 +7,17 @@ import numpy as np
 import pytest
 
 from slq_mpc.bench.estimator import main, replay, resimulate
-from slq_mpc.control import EstimatorSettings
 from slq_mpc.models.if1 import If1Params
-from slq_mpc.sim.world import SimConfig, Simulation
+from slq_mpc.mpc.estimation import EstimatorSettings
+from slq_mpc.sim.config import SimConfig
+from slq_mpc.sim.simulation import Simulation
 
 
 def _drive(seed: int = 3, duration_s: float = 20.0):
     """Events (t, 'odom' | 'cmd', values) and truth (n, 4) of a straight drive at 0.2 m/s
     with a slow turn, 250 Hz commands, the default slip and fiducial noise."""
     params = If1Params.from_config()
-    cfg = dataclasses.replace(SimConfig.from_config(), seed=seed)
+    cfg = dataclasses.replace(SimConfig(), seed=seed)
     events, truth = [], []
     with Simulation(params, cfg) as sim:
         while sim.t < duration_s:
@@ -56,7 +57,7 @@ def test_estimator_replay_scores_the_filter_against_ground_truth(drive):
 
 def test_estimator_replay_cli_rejects_a_bag_without_the_topics(capsys):
     assert main([str(Path(__file__).resolve().parents[1] / 'bags' / 'B')]) == 2
-    assert 'not in bag' in capsys.readouterr().err
+    assert 'needs base pose and ground-truth messages' in capsys.readouterr().err
 
 
 def test_estimator_resimulate_redrives_commands_with_fresh_noise():

@@ -248,7 +248,7 @@ def test_tracking_form_agrees_at_the_nodes_and_meets_g1_better_between_them():
     """The controller's policy form u_nom + K (x - x_nom(t)) (x_nom a cubic spline) equals
     u_ff + K x at every node and, on the unicycle's solution, integrates to a fine-grid
     closed loop with less than half the constraint ISE of the linear u_ff + K x."""
-    from slq_mpc.control import ControllerSettings
+    from slq_mpc.mpc.control import ControllerSettings
     from slq_mpc.core.slq import SlqSettings, SlqSolver
     prob = unicycle()
     pol = SlqSolver(prob, SlqSettings()).solve(X0, 0.0, T, p=prob.p_default).policy

@@ -50,7 +50,7 @@ def test_colcon_build_is_ament_python(colcon_install):
     hooks = prefix / 'share' / 'slq_mpc' / 'hook'
     assert (hooks / 'ament_prefix_path.dsv').is_file(), 'built as plain python, not ament'
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'slq_mpc').is_file()
-    for name in ('planner', 'controller', 'if1'):
+    for name in ('slq_mpc', 'solver', 'if1'):
         assert (prefix / 'share' / 'slq_mpc' / 'config' / f'{name}.yaml').is_file()
 
 
@@ -104,9 +104,8 @@ def test_colcon_node_starts_with_installed_config(colcon_install, exe, ready):
     env = _env(colcon_install, 15)
     path = _resolve(env, exe)
     args = ['--ros-args', '-p', 'control_rate_hz:=125.0'] if exe == 'controller' else []
-    out = _start_and_wait([str(path)] + args, env, 'parameters from')
-    assert ready in out, out
-    # the default params file is the installed one (share/slq_mpc/config), found via ament
-    share_cfg = colcon_install / 'slq_mpc' / 'share' / 'slq_mpc' / 'config' / f'{exe}.yaml'
-    assert f'parameters from {share_cfg}' in out, out
+    out = _start_and_wait([str(path)] + args, env, ready)
+    # the robot description is the installed one (share/slq_mpc/config), found via ament
+    share_cfg = colcon_install / 'slq_mpc' / 'share' / 'slq_mpc' / 'config' / 'if1.yaml'
+    assert f'robot from {share_cfg}' in out, out
     assert 'Traceback' not in out

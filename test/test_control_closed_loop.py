@@ -9,9 +9,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slq_mpc.control import Controller, ControllerSettings
+from robot_support import make_controller
+
+from slq_mpc.experiments.closed_loop import run_closed_loop
+from slq_mpc.experiments.scenarios import experiment
 from slq_mpc.models.if1 import If1Params, ee_position
-from slq_mpc.planning import Planner, PlannerSettings
+from slq_mpc.mpc.planning import Planner, PlannerSettings
 
 X0 = np.array([0.0, 0.0, 0.0, 0.0, 0.3, -0.3, 0.0, 0.8, 0.0])
 
@@ -22,7 +25,7 @@ def test_control_closed_loop_reaches_goal_holding_ee():
     b = params.b
     rng = np.random.default_rng(3)
     planner = Planner(params, PlannerSettings())
-    ctrl = Controller(ControllerSettings(half_gauge_m=b))
+    ctrl = make_controller()
     truth = X0.copy()
     goal = (1.0, 0.0, 0.0)
     dt, t = 1.0 / 250.0, 0.0
@@ -43,7 +46,7 @@ def test_control_closed_loop_reaches_goal_holding_ee():
             ctrl.set_plan(planner.plan)
         cmd = ctrl.step(t)
         stops += not cmd.ok
-        vl, vr = 0.95 * cmd.tracks                        # 5 % track-speed loss (slip)
+        vl, vr = 0.95 * cmd.wheels                        # 5 % track-speed loss (slip)
         v, w = 0.5 * (vl + vr), (vr - vl) / (2 * b)
         th = truth[2]
         truth[:3] += dt * np.array([v * np.cos(th), v * np.sin(th), w])
@@ -59,13 +62,10 @@ def test_control_closed_loop_reaches_goal_holding_ee():
 def test_control_closed_loop_docking_term_removes_the_sideways_floor():
     """Experiment A (turn 90 deg on the spot, EE held) in the PyBullet simulation with slip
     and fiducial noise: with the paper's quadratic terminal cost alone the base ends ~2 cm
-    off sideways; the docking term of config/if1.yaml brings it below 1 cm (issue 7)."""
-    pytest.importorskip('pybullet')
-    from slq_mpc.config import node_params
-    from slq_mpc.experiments import experiment, run_closed_loop
+    off sideways; the docking term of config/if1.yaml brings it below 1 cm."""
     params = If1Params.from_config()
     assert params.docking_weight > 0
-    settings = PlannerSettings.from_params(node_params('planner', 'planner'))
+    settings = PlannerSettings()
     errs = {}
     for w in (0.0, params.docking_weight):
         prm = params.with_(docking_weight=w)

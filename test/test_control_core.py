@@ -1,4 +1,4 @@
-"""ROS-free inner-loop controller core (slq_mpc.control)."""
+"""ROS-free inner-loop controller core (slq_mpc.mpc.control)."""
 from __future__ import annotations
 
 import math
@@ -7,10 +7,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from slq_mpc.control import (BaseEstimator, Controller, ControllerSettings, EstimatorSettings,
-                             track_speeds)
+from robot_support import make_controller
+
 from slq_mpc.core.policy import Policy
-from slq_mpc.models.if1 import If1Params, base_velocity_from_tracks, nonholonomic_residual
+from slq_mpc.errors import ConfigError
+from slq_mpc.models.if1 import If1Params
+from slq_mpc.mpc.control import ControllerSettings
+from slq_mpc.mpc.estimation import BaseEstimator, EstimatorSettings
 
 
 def _const_plan(t0, t1, u_ff, K=None, theta_nom=0.0):
@@ -26,19 +29,9 @@ def _ready(ctrl, t, pose=(0.0, 0.0, 0.0), q=np.zeros(6)):
     ctrl.on_joints(t, q)
 
 
-def test_control_track_speeds_invert_the_model_kinematics():
-    params = If1Params.from_config().with_(d=0.0)
-    rng = np.random.default_rng(1)
-    for _ in range(20):
-        th, vl, vr = rng.uniform(-np.pi, np.pi), *rng.uniform(-0.5, 0.5, 2)
-        u = base_velocity_from_tracks(params, th, vl, vr)
-        np.testing.assert_allclose(track_speeds(th, u, params.b), (vl, vr), atol=1e-12)
-
-
 def test_control_limits_scale_the_whole_input():
     params = If1Params.from_config()
-    s = ControllerSettings(half_gauge_m=params.b, max_track_speed=0.2)
-    ctrl = Controller(s)
+    ctrl = make_controller(max_track_speed=0.2, cor_offset_m=0.0)
     th = 0.7
     # a constraint-compliant base velocity (d = 0): 0.6 m/s forward, 0.3 rad/s
     u_raw = np.zeros(9)
@@ -51,13 +44,13 @@ def test_control_limits_scale_the_whole_input():
     # hand: v_r = 0.6 + 0.475 * 0.3 = 0.7425 is the largest speed -> scale 0.2 / 0.7425
     scale = 0.2 / (0.6 + params.b * 0.3)
     assert cmd.scale == pytest.approx(scale, rel=1e-12)
-    np.testing.assert_allclose(cmd.tracks, [scale * (0.6 - params.b * 0.3), 0.2], atol=1e-12)
+    np.testing.assert_allclose(cmd.wheels, [scale * (0.6 - params.b * 0.3), 0.2], atol=1e-12)
     np.testing.assert_allclose(cmd.joints, scale * 0.1, atol=1e-12)
-    assert abs(nonholonomic_residual(params.with_(d=0.0), cmd.x, cmd.u)) < 1e-12
+    assert abs(ctrl.base.constraint_residual(cmd.x[2], cmd.u)) < 1e-12
 
 
 def test_control_safety_reasons():
-    ctrl = Controller(ControllerSettings(plan_timeout_s=1.0, state_timeout_s=0.5))
+    ctrl = make_controller(ControllerSettings(plan_timeout_s=1.0, state_timeout_s=0.5))
     assert ctrl.step(0.0).reason == 'no base pose received'
     ctrl.on_base_pose(0.0, 0.0, 0.0, 0.0)
     assert ctrl.step(0.0).reason == 'no joint state received'
@@ -74,7 +67,7 @@ def test_control_safety_reasons():
     _ready(ctrl, 1.2)
     c = ctrl.step(1.2)
     assert not c.ok and 'plan is 1.200 s old' in c.reason
-    assert np.all(c.tracks == 0) and np.all(c.joints == 0) and np.all(c.u == 0)
+    assert np.all(c.wheels == 0) and np.all(c.joints == 0) and np.all(c.u == 0)
     # non-finite inputs are rejected and leave the last good values in place
     assert not ctrl.on_joints(1.2, [0, 0, np.nan, 0, 0, 0])
     assert not ctrl.on_base_pose(1.2, np.inf, 0.0, 0.0)
@@ -88,7 +81,7 @@ def test_control_heading_is_unwrapped_to_the_plan_branch():
     K[:, 2, 2] = -1.0
     u_ff = np.zeros(9)
     u_ff[2] = 3.1                    # u_theta = 3.1 - theta: zero at the nominal heading
-    ctrl = Controller()
+    ctrl = make_controller()
     ctrl.set_plan(_const_plan(0.0, 10.0, u_ff, K, theta_nom=3.1))
     _ready(ctrl, 0.5, (0.0, 0.0, -3.1))     # the same heading as 2 pi - 3.1 = 3.1832
     c = ctrl.step(0.5)
@@ -132,7 +125,7 @@ def _stalled_drive(stamped: bool, settings: EstimatorSettings, order: str,
     Returns (t, |x error|) [s, m] from the resume on."""
     rng = np.random.default_rng(seed)
     dt, t0, stall = 1.0 / 250.0, 4.0, 0.5
-    c = Controller(ControllerSettings(half_gauge_m=0.475, estimator=settings))
+    c = make_controller(ControllerSettings(estimator=settings))
     speed = lambda t: 0.11 if t < t0 + 0.1 else v_after                         # noqa: E731
     x, queued, out = 0.0, [], []
 
@@ -150,7 +143,7 @@ def _stalled_drive(stamped: bool, settings: EstimatorSettings, order: str,
             if meas:
                 queued.append(meas)
             continue
-        c.on_tracks(t, speed(t), speed(t))
+        c.on_wheels(t, speed(t), speed(t))
         if order == 'poses_first':
             for m in queued:
                 pose(t, *m)
@@ -205,7 +198,7 @@ def test_control_policy_form_is_a_setting():
     pol = Policy(ts, x_nom, np.zeros((3, 9)), u_ff, K)
     u = {}
     for form in ('tracking', 'affine'):
-        ctrl = Controller(ControllerSettings(policy_form=form))
+        ctrl = make_controller(ControllerSettings(policy_form=form))
         ctrl.set_plan(pol)
         _ready(ctrl, 0.5, (0.05, 0.0, 0.0))
         c = ctrl.step(0.5)
@@ -214,5 +207,5 @@ def test_control_policy_form_is_a_setting():
     assert u['tracking'] == pytest.approx(pol.tracking(0.5, c.x)[0], abs=1e-12)
     assert u['affine'] == pytest.approx(pol(0.5, c.x)[0], abs=1e-12)
     assert u['tracking'] != pytest.approx(u['affine'], abs=1e-6)   # spline vs straight line
-    with pytest.raises(ValueError, match='policy_form'):
+    with pytest.raises(ConfigError, match='policy_form'):
         ControllerSettings(policy_form='cubic')

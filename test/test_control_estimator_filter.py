@@ -1,4 +1,4 @@
-"""Base-pose estimator of the inner loop (slq_mpc.control.BaseEstimator), ROS-free.
+"""Base-pose estimator of the inner loop (slq_mpc.mpc.estimation.BaseEstimator), ROS-free.
 
 Oracle tests against a hand-made truth: a base driven by a constant commanded velocity with
 a known slip (speed loss, yaw-rate scale), 20 Hz noisy poses from a seeded generator, and
@@ -12,9 +12,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from slq_mpc.config import node_params
-from slq_mpc.control import BaseEstimator, EstimatorSettings
-from slq_mpc.ros.controller_node import SPECS, settings_from_params
+from slq_mpc.mpc.estimation import BaseEstimator, EstimatorSettings
 
 DT = 1.0 / 250.0        # controller step [s]
 N_MEAS = 12             # one pose every 12 steps (~20 Hz)
@@ -61,17 +59,6 @@ def _run(settings=WHITE, t_end=30.0, seed=0, offset=None, drop=None,
         tr.append(truth.copy())
         es.append(est.pose.copy())
     return est, np.array(ts), np.array(tr), np.array(es)
-
-
-def test_control_estimator_defaults_match_config_and_params():
-    defaults = {p.name: p.default for p in SPECS}
-    yaml = node_params('controller', 'controller')
-    fields = set(EstimatorSettings.__dataclass_fields__)
-    assert fields <= set(yaml) and fields <= set(defaults)     # every field is configured
-    from_specs = settings_from_params(defaults, 0.475, 0.0).estimator
-    from_yaml = settings_from_params(dict(defaults, **yaml), 0.475, 0.0).estimator
-    assert from_yaml == EstimatorSettings()
-    assert from_specs == EstimatorSettings()
 
 
 def test_control_estimator_learns_slip_and_converges():
@@ -166,7 +153,7 @@ def test_control_estimator_yaw_is_continuous_across_pi():
 def test_control_estimator_rejects_invalid_settings():
     with pytest.raises(ValueError, match='max_reject_s'):
         EstimatorSettings(max_reject_s=-1.0)
-    with pytest.raises(ValueError, match='measurement'):
+    with pytest.raises(ValueError, match='pos_meas_noise'):
         EstimatorSettings(pos_meas_noise=0.0)
     with pytest.raises(ValueError, match='command_lag_s'):
         replace(EstimatorSettings(), command_lag_s=math.nan)
@@ -201,20 +188,10 @@ def test_control_estimator_does_not_learn_slip_from_a_jump_tail():
     assert abs(free.scale[0] - k1) > 1e-4
 
 
-@pytest.mark.parametrize('delay_s', [0.1, 0.15])
-def test_control_estimator_tolerates_a_late_start(delay_s):
-    """The base starts 0.1-0.15 s after the commanded velocity step (a late delivery): with
-    ``command_lag_delay_s`` = 0.15 s the estimate runs 15-27 mm ahead, then the poses pull it
-    back as position; no lockout, no slip learnt from the offset. Without it (the default)
-    the 0.15 s case is gated out: 23 poses rejected, 23 mm error (with the former 3.5-sigma
-    gate a lockout until ``max_reject_s``, ~50 mm). Track encoders remove the case (below)."""
-    on = replace(WHITE, command_lag_delay_s=0.15)
-    for seed in range(3):
-        est, t, truth, e = _run(on, t_end=12.0, seed=seed, start_delay_s=delay_s)
-        err = np.abs(e - truth)[:, :2].max(1)
-        assert err[t > 1.0].max() < 0.005, (seed, err[t > 1.0].max())
-        assert est.n_forced == 0 and est.n_gated < 10
-        np.testing.assert_allclose(est.scale[:2], SLIP[:2] - 1.0, atol=0.01)
+def test_control_estimator_without_encoders_gates_out_a_late_start():
+    """The base starts 0.15 s after the commanded velocity step (a late delivery) and the
+    estimator dead-reckons from the commands: the estimate runs ahead by > 20 mm and the
+    correct poses are gated out. Track encoders remove the case (below)."""
     est, t, truth, e = _run(t_end=12.0, seed=0, start_delay_s=0.15)
     assert est.n_gated >= 10 and np.abs(e - truth)[t > 1.0, :2].max() > 0.02
 
@@ -222,7 +199,7 @@ def test_control_estimator_tolerates_a_late_start(delay_s):
 @pytest.mark.parametrize('delay_s', [0.15, 0.5])
 def test_control_estimator_with_track_encoders_ignores_a_late_start(delay_s):
     """Dead reckoning from the measured drive speeds: a start 0.15-0.5 s after the command
-    leaves no offset (the default settings, no command_lag_delay_s), and the slip is still
+    leaves no offset (the default settings), and the slip is still
     learnt (the encoders measure the belts, not the ground)."""
     for seed in range(3):
         est, t, truth, e = _run(t_end=12.0, seed=seed, start_delay_s=delay_s, encoders=True)

@@ -20,7 +20,9 @@ from ros_support import Spinner, clock_msg, ros_context
 from slq_mpc.config import config_path
 from slq_mpc.core.policy import Policy
 from slq_mpc.ros import conversions as cv
-from slq_mpc.ros.controller_node import PLAN_QOS, ControllerNode
+from slq_mpc.ros import plan_message as pmsg
+from slq_mpc.ros.controller_node import ControllerNode
+from slq_mpc.ros.qos import PLAN_QOS
 
 pytestmark = pytest.mark.ros
 
@@ -55,12 +57,12 @@ class Harness(Node):
     def __init__(self, ctx):
         super().__init__('controller_test_harness', context=ctx)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
-        self.plan_pub = self.create_publisher(Float64MultiArray, '/slq_mpc/plan', PLAN_QOS)
-        self.odom_pub = self.create_publisher(Odometry, '/odom', 10)
+        self.plan_pub = self.create_publisher(Float64MultiArray, '/plan', PLAN_QOS)
+        self.odom_pub = self.create_publisher(Odometry, '/pose', 10)
         self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
         self.tracks, self.arm, self.estimates = [], [], []
         q1 = QoSProfile(depth=10)
-        self.create_subscription(Odometry, '/slq_mpc/base_estimate', self.estimates.append, q1)
+        self.create_subscription(Odometry, '/base_estimate', self.estimates.append, q1)
         self.create_subscription(Float64MultiArray, '/track_controller/commands',
                                  lambda m: self.tracks.append(np.array(m.data)), q1)
         self.create_subscription(Float64MultiArray, '/arm_controller/commands',
@@ -92,8 +94,8 @@ def _wrap_step(ctrl):
     orig = ctrl.controller.step
     ctrl._stepped = None
 
-    def step(t):
-        cmd = orig(t)
+    def step(t, period_s=0.0):
+        cmd = orig(t, period_s)
         ctrl._stepped = t
         return cmd
 
@@ -123,7 +125,7 @@ def _send_state(sp, h, ctrl, t, pose, q):
 
 @pytest.fixture
 def params_file_args():
-    return ['test', '--ros-args', '--params-file', str(config_path('controller'))]
+    return ['test', '--ros-args', '--params-file', str(config_path('slq_mpc'))]
 
 
 def test_control_node_interpolated_command(params_file_args):
@@ -134,7 +136,7 @@ def test_control_node_interpolated_command(params_file_args):
         ctrl, h, sp = _setup(ctx)
         try:
             _tick(sp, h, ctrl, T0 + 0.5)
-            h.plan_pub.publish(cv.plan_to_msg(plan, seq=3))
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=3))
             assert sp.until(lambda: ctrl.plan_seq == 3, 5.0)
             _send_state(sp, h, ctrl, T0 + 0.5, pose, q)
             _tick(sp, h, ctrl, T0 + 0.75)
@@ -167,7 +169,7 @@ def test_control_node_stale_plan_gives_zero(params_file_args):
         ctrl, h, sp = _setup(ctx, plan_timeout_s=0.5)
         try:
             _tick(sp, h, ctrl, T0 + 0.1)
-            h.plan_pub.publish(cv.plan_to_msg(plan, seq=1))
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=1))
             assert sp.until(lambda: ctrl.plan_seq == 1, 5.0)
             _send_state(sp, h, ctrl, T0 + 0.1, (0.0, 0.0, 0.3), q)
             _tick(sp, h, ctrl, T0 + 0.2)
@@ -197,7 +199,7 @@ def test_control_node_missing_state_gives_zero(params_file_args):
         ctrl, h, sp = _setup(ctx)
         try:
             _tick(sp, h, ctrl, T0 + 0.1)
-            h.plan_pub.publish(cv.plan_to_msg(plan, seq=1))
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=1))
             # only joint states, never a base pose
             h.js_pub.publish(cv.joint_state_to_msg(T0 + 0.1, JOINTS, np.zeros(6)))
             assert sp.until(lambda: ctrl.plan_seq == 1 and ctrl.controller._q is not None, 5.0)
@@ -239,7 +241,7 @@ def test_control_node_publishes_estimate_while_fresh(params_file_args):
         try:
             _tick(sp, h, ctrl, T0 + 0.1)
             assert not h.estimates, 'an estimate before any base pose'
-            h.plan_pub.publish(cv.plan_to_msg(plan, seq=1))
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=1))
             assert sp.until(lambda: ctrl.plan_seq == 1, 5.0)
             _send_state(sp, h, ctrl, T0 + 0.1, (0.4, -0.2, 0.3), np.zeros(6))
             _tick(sp, h, ctrl, T0 + 0.2)
@@ -319,12 +321,13 @@ def test_control_node_rejects_bad_parameter(params_file_args):
         ctrl = ControllerNode(context=ctx)
         try:
             assert ctrl.get_parameter('control_rate_hz').value == 250.0   # from the yaml
-            res = ctrl.set_parameters([Parameter('max_track_speed', value=-1.0)])[0]
-            assert not res.successful
-            res = ctrl.set_parameters([Parameter('max_joint_speeds', value=[1.0] * 5)])[0]
-            assert not res.successful and '6' in res.reason
-            res = ctrl.set_parameters([Parameter('max_track_speed', value=0.3)])[0]
+            res = ctrl.set_parameters([Parameter('plan_timeout_s', value=-1.0)])[0]
+            assert not res.successful and 'plan_timeout_s=-1.0' in res.reason
+            res = ctrl.set_parameters([Parameter('track_order', value=['left'])])[0]
+            assert not res.successful      # read-only (and 2 values)
+            res = ctrl.set_parameters([Parameter('estimator.gate_sigma', value=4.0)])[0]
             assert res.successful
-            assert ctrl.controller.settings.max_track_speed == 0.3
+            assert ctrl.controller.settings.estimator.gate_sigma == 4.0
+            assert ctrl.controller.estimator.settings.gate_sigma == 4.0
         finally:
             ctrl.destroy_node()

@@ -343,8 +343,10 @@ def test_no_convergence_returns_best_policy_with_flag():
 
 def test_core_does_not_import_rclpy():
     root = pathlib.Path(__file__).resolve().parents[1] / 'slq_mpc'
-    files = [f for sub in ('core', 'models', 'sim') for f in (root / sub).glob('*.py')]
-    files += [root / n for n in ('planning.py', 'control.py', 'experiments.py')]
+    files = [f for sub in ('core', 'models', 'sim', 'mpc') for f in (root / sub).glob('*.py')]
+    files += [root / n for n in ('settings.py', 'errors.py', 'config.py',
+                                 'experiments/scenarios.py', 'experiments/metrics.py',
+                                 'experiments/closed_loop.py')]
     for f in files:
         for node in ast.walk(ast.parse(f.read_text())):
             names = []

@@ -75,7 +75,7 @@ def test_models_if1_velocity_constraint_is_ee_velocity():
         v_fd = (if1.ee_position(P1, x + h * u) - if1.ee_position(P1, x - h * u)) / (2 * h)
         v_ref = -2.0 * (if1.ee_position(P1, x) - hold)
         g = np.asarray(prob.g1(x, u, 0.0, p)).ravel()
-        assert abs(g[0] - if1.nonholonomic_residual(P1, x, u)) < 1e-12
+        assert abs(g[0] - P1.base_model().constraint_residual(x[2], u)) < 1e-12
         np.testing.assert_allclose(g[1:], v_fd - v_ref, atol=1e-7)
 
 

@@ -103,33 +103,6 @@ def test_models_fk_against_pybullet(tmp_path):
         pb.disconnect(cid)
 
 
-def test_models_track_speeds_icr_form():
-    rng = np.random.default_rng(3)
-    for d in (0.0, 0.12, -0.07):
-        prm = P.with_(d=d)
-        for _ in range(50):
-            th = rng.uniform(-np.pi, np.pi)
-            v, w = rng.uniform(-0.5, 0.5), rng.uniform(-0.6, 0.6)
-            # ICR / body-frame construction: forward speed v, yaw rate w, lateral d*w
-            xd = v * np.cos(th) - d * w * np.sin(th)
-            yd = v * np.sin(th) + d * w * np.cos(th)
-            x = np.r_[0, 0, th, np.zeros(6)]
-            u = np.r_[xd, yd, w, np.zeros(6)]
-            vl, vr = if1.track_speeds(prm, x, u)
-            assert abs((vr - vl) / (2 * prm.b) - w) < 1e-12       # omega = (V_r-V_l)/(y_l-y_r)
-            assert abs((vr + vl) / 2 - v) < 1e-12
-            assert abs(if1.nonholonomic_residual(prm, x, u)) < 1e-12
-            np.testing.assert_allclose(
-                if1.base_velocity_from_tracks(prm, th, vl, vr), u[:3], atol=1e-12)
-
-
-def test_models_unwrap_heading():
-    for now, goal in ((0.0, np.pi), (3.0, -3.0), (-3.0, 3.0), (10.0, 0.0)):
-        g = if1.unwrap_heading(now, goal)
-        assert -np.pi < g - now <= np.pi
-        assert abs(np.sin(g - goal)) < 1e-12 and np.cos(g - goal) > 0
-
-
 def test_models_urdf_structure_and_free_base_load(tmp_path):
     import xml.etree.ElementTree as ET
     pb = pytest.importorskip('pybullet')

@@ -1,4 +1,4 @@
-"""ROS-free receding-horizon planner core (slq_mpc.planning)."""
+"""ROS-free receding-horizon planner core (slq_mpc.mpc.planning)."""
 from __future__ import annotations
 
 import subprocess
@@ -9,7 +9,7 @@ import pytest
 
 from slq_mpc.config import load_yaml
 from slq_mpc.models.if1 import If1Params
-from slq_mpc.planning import Planner, PlannerSettings
+from slq_mpc.mpc.planning import Planner, PlannerSettings
 
 X0 = np.array([0.0, 0.0, 0.0, 0.0, 0.3, -0.3, 0.0, 0.8, 0.0])
 
@@ -133,7 +133,9 @@ def test_planning_skips_and_heading_unwrap(params):
 
 
 def test_planning_and_control_cores_do_not_import_rclpy():
-    code = ('import sys, slq_mpc.planning, slq_mpc.control; '
+    code = ('import sys, slq_mpc.mpc.planning, slq_mpc.mpc.control, slq_mpc.mpc.gates, '
+            'slq_mpc.mpc.estimation, slq_mpc.core.slq, slq_mpc.models.if1, '
+            'slq_mpc.sim.simulation, slq_mpc.experiments.closed_loop, slq_mpc.settings; '
             'sys.exit(1 if "rclpy" in sys.modules else 0)')
     assert subprocess.run([sys.executable, '-c', code], timeout=120).returncode == 0
 
@@ -149,7 +151,8 @@ def test_planning_live_settings_rebuild_only_when_needed(params):
     assert pl.problem is problem and pl.plan is not None
     pl.set_state(0.05, pl.plan.nominal(0.05)[0])
     assert pl.replan(0.05).n_iterations <= 2
-    pl.update_settings(PlannerSettings(ee_mode='free', Qf_diag=(30.0,) * 3 + (0.0,) * 6))
+    pl.update_settings(PlannerSettings(ee_mode='free', docking_weight=0.0,
+                                       Qf_diag=(30.0,) * 3 + (0.0,) * 6))
     assert pl.problem is not problem and pl.problem.n1 == 1 and pl.plan is None
     res = pl.replan(0.1)
     # stiffer terminal weight: the plan ends closer to the goal than with the paper's Qf = 3
@@ -157,7 +160,7 @@ def test_planning_live_settings_rebuild_only_when_needed(params):
 
 
 def problem_end(params) -> float:
-    pl = Planner(params, PlannerSettings(ee_mode='free'))
+    pl = Planner(params, PlannerSettings(ee_mode='free', docking_weight=0.0))
     pl.set_state(0.1, X0)
     pl.set_goal_pose(0.1, 1.0, 0.0, 0.0)
     return float(pl.replan(0.1).policy.x_nom[-1, 0])

@@ -18,7 +18,9 @@ from std_msgs.msg import Float64MultiArray
 from ros_support import Spinner, ros_context
 from slq_mpc.config import config_path, load_yaml
 from slq_mpc.ros import conversions as cv
-from slq_mpc.ros.planner_node import GOAL_QOS, PLAN_QOS, PlannerNode
+from slq_mpc.ros import plan_message as pmsg
+from slq_mpc.ros.planner_node import PlannerNode
+from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS
 
 pytestmark = pytest.mark.ros
 
@@ -29,14 +31,14 @@ Q0 = np.array([0.0, 0.3, -0.3, 0.0, 0.8, 0.0])
 class Harness(Node):
     def __init__(self, ctx):
         super().__init__('planner_test_harness', context=ctx)
-        self.odom_pub = self.create_publisher(Odometry, '/slq_mpc/base_estimate', 10)
+        self.odom_pub = self.create_publisher(Odometry, '/base_estimate', 10)
         self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
         self.goal_pub = self.create_publisher(PoseStamped, '/goal_pose', GOAL_QOS)
         self.path_goal_pub = self.create_publisher(Path, '/goal_path', GOAL_QOS)
         self.plans, self.paths, self.diags = [], [], []
-        self.create_subscription(Float64MultiArray, '/slq_mpc/plan',
+        self.create_subscription(Float64MultiArray, '/plan',
                                  lambda m: self.plans.append(m), PLAN_QOS)
-        self.create_subscription(Path, '/slq_mpc/planned_path',
+        self.create_subscription(Path, '/planned_path',
                                  lambda m: self.paths.append(m), PLAN_QOS)
         self.create_subscription(DiagnosticArray, '/diagnostics',
                                  lambda m: self.diags.append(m), 10)
@@ -53,7 +55,7 @@ def _nonholonomic_residual(x_nom: np.ndarray, u_nom: np.ndarray, d: float) -> np
 
 
 def test_planning_node_publishes_valid_plan():
-    args = ['test', '--ros-args', '--params-file', str(config_path('planner'))]
+    args = ['test', '--ros-args', '--params-file', str(config_path('slq_mpc'))]
     d = float(load_yaml('if1')['base']['cor_offset_d'])
     pose0 = (0.2, -0.1, 0.3)
     with ros_context(16, args) as ctx:
@@ -92,7 +94,7 @@ def test_planning_node_publishes_valid_plan():
             planner.destroy_node()
             h.destroy_node()
 
-    pm = cv.plan_from_msg(h.plans[0])
+    pm = pmsg.plan_from_msg(h.plans[0])
     pol = pm.policy
     assert pm.seq == 1
     assert pol.t_end - pol.t_start == pytest.approx(15.0, abs=1e-6)   # fixed horizon
@@ -105,7 +107,7 @@ def test_planning_node_publishes_valid_plan():
     gap_end = np.hypot(1.5 - pol.x_nom[-1, 0], 0.5 - pol.x_nom[-1, 1])
     assert gap_end < 0.5 * gap0
     # later plans are warm-started and keep the sequence
-    seqs = [cv.plan_from_msg(m).seq for m in h.plans]
+    seqs = [pmsg.plan_from_msg(m).seq for m in h.plans]
     assert seqs == sorted(seqs) and seqs[-1] >= 3
     # the planned path is the nominal base path of a published plan
     last_path = h.paths[-1]
@@ -118,7 +120,7 @@ def test_planning_node_publishes_valid_plan():
 
 
 def test_planning_node_rejects_bad_parameters():
-    args = ['test', '--ros-args', '--params-file', str(config_path('planner'))]
+    args = ['test', '--ros-args', '--params-file', str(config_path('slq_mpc'))]
     from rclpy.parameter import Parameter
     with ros_context(17, args) as ctx:
         planner = PlannerNode(context=ctx, start_worker=False)
@@ -132,6 +134,6 @@ def test_planning_node_rejects_bad_parameters():
                 assert not planner.set_parameters([p])[0].successful, p.name
             assert planner.set_parameters([Parameter('replan_rate_hz', value=50.0)])[0]\
                 .successful
-            assert planner._v['replan_rate_hz'] == 50.0
+            assert planner.cfg.replan_rate_hz == 50.0
         finally:
             planner.destroy_node()

@@ -35,12 +35,15 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from ros_support import Spinner, ros_context  # noqa: E402
 from slq_mpc.config import config_path  # noqa: E402
-from slq_mpc.core.errors import RankDeficiencyError  # noqa: E402
+from slq_mpc.core.errors import PolicyError, RankDeficiencyError  # noqa: E402
 from slq_mpc.core.policy import Policy  # noqa: E402
 from slq_mpc.env import apply_ros_env_defaults  # noqa: E402
+from slq_mpc.models.planar import wrap_angle  # noqa: E402
 from slq_mpc.ros import conversions as cv  # noqa: E402
-from slq_mpc.ros.controller_node import PLAN_QOS, ControllerNode  # noqa: E402
-from slq_mpc.ros.planner_node import GOAL_QOS, PlannerNode  # noqa: E402
+from slq_mpc.ros import plan_message as pmsg  # noqa: E402
+from slq_mpc.ros.controller_node import ControllerNode  # noqa: E402
+from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS  # noqa: E402
+from slq_mpc.ros.planner_node import PlannerNode  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -55,8 +58,8 @@ ODOM_EVERY = 12          # ~20.8 Hz
 WALL_PER_STEP_S = DT
 B = 0.475                # config/if1.yaml base.half_gauge_b
 GOAL = (1.0, 0.3, 0.0)
-ARGS = ['test', '--ros-args', '--params-file', str(config_path('planner')),
-        '--params-file', str(config_path('controller'))]
+ARGS = ['test', '--ros-args', '--params-file', str(config_path('slq_mpc')),
+        '--params-file', str(config_path('slq_mpc'))]
 
 
 class Robot(Node):
@@ -65,12 +68,12 @@ class Robot(Node):
     def __init__(self, ctx):
         super().__init__('reliability_robot', context=ctx)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
-        self.odom_pub = self.create_publisher(Odometry, '/odom', 10)
+        self.odom_pub = self.create_publisher(Odometry, '/pose', 10)
         # the planner's input (the controller's estimate): faults are injected here too
-        self.est_pub = self.create_publisher(Odometry, '/slq_mpc/base_estimate', 10)
+        self.est_pub = self.create_publisher(Odometry, '/base_estimate', 10)
         self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
         self.goal_pub = self.create_publisher(PoseStamped, '/goal_pose', GOAL_QOS)
-        self.plan_pub = self.create_publisher(Float64MultiArray, '/slq_mpc/plan', PLAN_QOS)
+        self.plan_pub = self.create_publisher(Float64MultiArray, '/plan', PLAN_QOS)
         self.x = np.concatenate([[0.0, 0.0, 0.0], Q0])
         self.t = T0
         self.k = 0
@@ -84,7 +87,7 @@ class Robot(Node):
                                  self._on_tracks, q)
         self.create_subscription(Float64MultiArray, '/arm_controller/commands',
                                  lambda m: setattr(self, 'arm', np.array(m.data)), q)
-        self.create_subscription(Float64MultiArray, '/slq_mpc/plan', self._on_plan, PLAN_QOS)
+        self.create_subscription(Float64MultiArray, '/plan', self._on_plan, PLAN_QOS)
         self.create_subscription(Log, '/rosout', lambda m: self.logs.append(
             (m.name, m.level, m.msg)), QoSProfile(
                 depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -95,8 +98,8 @@ class Robot(Node):
         self.cmds.append((self.t, self.tracks.copy()))
 
     def _on_plan(self, m):
-        with contextlib.suppress(cv.PolicyError):
-            self.plans.append((self.t, cv.plan_from_msg(m), self.x[:3].copy()))
+        with contextlib.suppress(PolicyError):
+            self.plans.append((self.t, pmsg.plan_from_msg(m), self.x[:3].copy()))
 
     def pose_msg(self, stamp=None, pose=None, frame='world') -> Odometry:
         return cv.odometry_to_msg(cv.BasePose(self.t if stamp is None else stamp, frame,
@@ -153,6 +156,7 @@ def closed_loop(domain, planner=True, **ctrl_params):
             Parameter(k, value=v) for k, v in ctrl_params.items()])
         plan = PlannerNode(context=ctx, parameter_overrides=sim) if planner else None
         robot = Robot(ctx)
+        _record_steps(ctrl)
         nodes = [n for n in (ctrl, plan, robot) if n is not None]
         sp = Spinner(ctx, *nodes)
         try:
@@ -169,6 +173,30 @@ def closed_loop(domain, planner=True, **ctrl_params):
             sp.shutdown()
             for n in nodes:
                 n.destroy_node()
+
+
+def _record_steps(ctrl) -> None:
+    """Keep (t, period, ok) of every controller step in ``ctrl.steps`` (its own clock)."""
+    orig, ctrl.steps = ctrl.controller.step, []
+
+    def step(t, period_s=0.0):
+        cmd = orig(t, period_s)
+        ctrl.steps.append((t, period_s, cmd.ok))
+        return cmd
+
+    ctrl.controller.step = step
+
+
+def _assert_stops_at_the_timeout(ctrl, robot, plan_start: float, timeout_s: float = 1.0):
+    """No command valid past plan start + timeout in the controller's own clock (a command
+    holds until the next step), and none reaching the robot later than that plus the
+    delivery of the last one (two simulated steps)."""
+    ok_steps = [(t, p) for t, p, ok in ctrl.steps if ok]
+    assert ok_steps, 'the controller never commanded'
+    t, p = ok_steps[-1]
+    assert p > 0 and t + p <= plan_start + timeout_s + 1e-9, 'moved on a stale plan'
+    moving = [t for t, c in robot.cmds if np.any(c)]
+    assert moving[-1] <= plan_start + timeout_s + 2 * DT + 1e-9, 'moved on a stale plan'
 
 
 def _commanding(robot, n=5) -> bool:
@@ -232,7 +260,7 @@ def test_reliability_bad_odometry_and_goals_are_rejected():
             assert d < 0.1, f'plan at t={t:.3f} starts {d:.2f} m from the robot'
         est = ctrl.controller.estimator.pose
         assert np.hypot(*(est[:2] - robot.x[:2])) < 0.05
-        assert abs(cv.wrap_angle(est[2] - robot.x[2])) < 0.05
+        assert abs(wrap_angle(est[2] - robot.x[2])) < 0.05
         speeds = np.array([np.max(np.abs(c)) for _, c in robot.cmds])
         assert speeds.max() <= 0.5 + 1e-9
         assert _gap(robot) < gap0 - 0.05, 'the robot did not carry on toward the goal'
@@ -284,21 +312,21 @@ def test_reliability_malformed_plans_keep_previous_then_stop():
     with closed_loop(87, planner=False) as (ctrl, _, robot, sp):
         _run(sp, robot, 0.1)
         good = _plan(robot.t)
-        robot.plan_pub.publish(cv.plan_to_msg(good, seq=1))
+        robot.plan_pub.publish(pmsg.plan_to_msg(good, seq=1))
         _run(sp, robot, 0.2)
         assert ctrl.plan_seq == 1 and ctrl.last_command.ok, ctrl.last_command.reason
         bad = []
-        m = cv.plan_to_msg(_plan(robot.t), seq=2)
+        m = pmsg.plan_to_msg(_plan(robot.t), seq=2)
         m.data = list(m.data)[:-1]
         bad.append(('plan data has', m))              # wrong size
-        m = cv.plan_to_msg(_plan(robot.t), seq=3)
+        m = pmsg.plan_to_msg(_plan(robot.t), seq=3)
         m.layout.dim[6].label = 'x_nominal'
         bad.append(('x_nominal', m))                  # wrong label
-        m = cv.plan_to_msg(_plan(robot.t), seq=4)
+        m = pmsg.plan_to_msg(_plan(robot.t), seq=4)
         m.data[m.layout.dim[8].stride + 3] = math.nan
         bad.append(("'u_ff' contains NaN", m))        # NaN
-        bad.append(('nx=3', cv.plan_to_msg(_plan(robot.t, nx=3, nu=3), seq=5)))
-        bad.append(('out of order', cv.plan_to_msg(_plan(robot.t - 0.5), seq=6)))
+        bad.append(('nx=3', pmsg.plan_to_msg(_plan(robot.t, nx=3, nu=3), seq=5)))
+        bad.append(('out of order', pmsg.plan_to_msg(_plan(robot.t - 0.5), seq=6)))
         for why, m in bad:
             robot.plan_pub.publish(m)
             _run(sp, robot, 0.05)
@@ -310,8 +338,7 @@ def test_reliability_malformed_plans_keep_previous_then_stop():
         _run(sp, robot, good.t_start + 1.05 - robot.t)
         assert not ctrl.last_command.ok and 'plan is' in ctrl.last_command.reason
         assert not np.any(robot.cmds[-1][1])
-        moving = [t for t, c in robot.cmds if np.any(c)]
-        assert moving[-1] <= good.t_start + 1.0 + 1e-6
+        _assert_stops_at_the_timeout(ctrl, robot, good.t_start)
         log = robot.text('controller', 40)
         for why, _ in bad:
             assert why in log, f'no rejection log for {why!r}:\n{log}'
@@ -351,8 +378,7 @@ def test_reliability_planner_killed_controller_stops():
             _run(sp, robot, 1.5)
             last_start = ctrl.controller.plan.t_start
             assert last_start <= t_kill + 0.05
-            moving = [t for t, c in robot.cmds if np.any(c)]
-            assert moving[-1] <= last_start + 1.0 + 1e-6, 'moved on a stale plan'
+            _assert_stops_at_the_timeout(ctrl, robot, last_start)
             assert all(not np.any(c) for t, c in robot.cmds if t > last_start + 1.01)
             assert not ctrl.last_command.ok and 'plan is' in ctrl.last_command.reason
             assert 'plan_timeout_s=1.0' in robot.text('controller')
@@ -423,9 +449,9 @@ def test_reliability_clock_jump_backwards_resets_both_nodes():
         steps = []
         orig = ctrl.controller.step
 
-        def step(t):
+        def step(t, period_s=0.0):
             p = ctrl.controller.plan
-            cmd = orig(t)
+            cmd = orig(t, period_s)
             steps.append((t, cmd.ok, None if p is None else p.t_start))
             return cmd
 

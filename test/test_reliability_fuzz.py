@@ -18,10 +18,12 @@ from std_msgs.msg import MultiArrayDimension  # noqa: E402
 
 from slq_mpc.core.errors import PolicyError  # noqa: E402
 from slq_mpc.core.policy import Policy  # noqa: E402
+from slq_mpc.models.planar import wrap_angle  # noqa: E402
 from slq_mpc.ros import conversions as cv  # noqa: E402
+from slq_mpc.ros import plan_message as pmsg  # noqa: E402
 
 JOINTS = [f'joint_{i}' for i in range(1, 7)]
-LABELS = cv.PLAN_SHAPE_LABELS + cv.PLAN_BLOCK_LABELS
+LABELS = pmsg.PLAN_SHAPE_LABELS + pmsg.PLAN_BLOCK_LABELS
 SPECIAL = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e300, 5e-324, 0.0, -0.0, 2.0 ** 53]
 PLAN_WORDS = ('plan',)
 
@@ -95,7 +97,7 @@ def _check_plan_ok(msg, pm):
     """Oracle for an accepted plan: an independent reading of the layout gives the same."""
     dims = {d.label: d for d in msg.layout.dim}
     data = np.array(msg.data, dtype=float)
-    n, nx, nu = (dims[k].size for k in cv.PLAN_SHAPE_LABELS)
+    n, nx, nu = (dims[k].size for k in pmsg.PLAN_SHAPE_LABELS)
     blk = lambda k: data[dims[k].stride:dims[k].stride + dims[k].size]  # noqa: E731
     pol = pm.policy
     np.testing.assert_array_equal(pol.times, blk('plan_start')[0] + blk('times'))
@@ -119,10 +121,10 @@ def test_reliability_fuzz_plan_decoder():
     accepted = rejected = 0
     reasons = set()
     for i in range(4000):
-        msg = cv.plan_to_msg(_plan(rng), seq=int(rng.integers(0, 1000)))
+        msg = pmsg.plan_to_msg(_plan(rng), seq=int(rng.integers(0, 1000)))
         if i % 10:                      # 10 % stay valid: the decoder must accept them
             _mutate_plan(rng, msg)
-        pm, why = _expect_rejection(PolicyError, lambda: cv.plan_from_msg(msg), PLAN_WORDS)
+        pm, why = _expect_rejection(PolicyError, lambda: pmsg.plan_from_msg(msg), PLAN_WORDS)
         if pm is None:
             rejected += 1
             reasons.add(why.split(' ')[1] if why.startswith('plan ') else why[:20])
@@ -139,7 +141,7 @@ def test_reliability_fuzz_plan_decoder_duck_typed():
     types cannot even hold (e.g. from a buggy bridge)."""
     rng = np.random.default_rng(7)
     for i in range(1000):
-        good = cv.plan_to_msg(_plan(rng, n=2, nx=9, nu=9), seq=1)
+        good = pmsg.plan_to_msg(_plan(rng, n=2, nx=9, nu=9), seq=1)
         dims = [SimpleNamespace(label=d.label, size=d.size, stride=d.stride)
                 for d in good.layout.dim]
         data = list(good.data)
@@ -154,7 +156,7 @@ def test_reliability_fuzz_plan_decoder_duck_typed():
         else:
             dims[k].size = float(dims[k].size) + 0.5
         msg = SimpleNamespace(layout=SimpleNamespace(dim=dims, data_offset=0), data=data)
-        pm, why = _expect_rejection(PolicyError, lambda: cv.plan_from_msg(msg), PLAN_WORDS)
+        pm, why = _expect_rejection(PolicyError, lambda: pmsg.plan_from_msg(msg), PLAN_WORDS)
         assert pm is None, f'accepted a broken plan (mutation {kind})'
 
 
@@ -191,7 +193,7 @@ def test_reliability_fuzz_odometry_and_joint_states():
         v = np.array([q.x, q.y, q.z, q.w]) / np.max(np.abs([q.x, q.y, q.z, q.w]))
         v /= np.linalg.norm(v)
         yaw = math.atan2(2 * (v[3] * v[2] + v[0] * v[1]), 1 - 2 * (v[1] ** 2 + v[2] ** 2))
-        assert abs(cv.wrap_angle(pose.yaw - yaw)) < 1e-9
+        assert abs(wrap_angle(pose.yaw - yaw)) < 1e-9
         assert pose.t == pytest.approx(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
     assert n_ok > 300 and n_bad > 300
 

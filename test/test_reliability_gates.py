@@ -1,5 +1,5 @@
 """ROS-free safety pieces: input gates, clock watch, controller resets, planner goal checks,
-solver divergence in the planner core (issue 9). No DDS, fast."""
+solver divergence in the planner core. No DDS, fast."""
 from __future__ import annotations
 
 import math
@@ -7,10 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from slq_mpc.control import ClockWatch, Controller, ControllerSettings, GateSettings, InputGate
+from robot_support import make_controller
+
 from slq_mpc.core.policy import Policy
 from slq_mpc.core.slq import Status
-from slq_mpc.planning import Planner
+from slq_mpc.mpc.control import ControllerSettings
+from slq_mpc.mpc.gates import ClockWatch, GateSettings, InputGate
+from slq_mpc.mpc.planning import Planner
 
 X0 = np.array([0.0, 0.0, 0.0, 0.0, 0.3, -0.3, 0.0, 0.8, 0.0])
 
@@ -60,7 +63,7 @@ def test_reliability_clock_watch_and_controller_reset():
     assert w.update(2.0) == pytest.approx(3.1) and w.jumps == 1
     assert w.update(2.1) == 0.0
 
-    ctrl = Controller(ControllerSettings(half_gauge_m=0.475))
+    ctrl = make_controller()
     ctrl.on_base_pose(10.0, 0.0, 0.0, 0.0)
     ctrl.on_joints(10.0, np.zeros(6))
     ctrl.set_plan(_const_plan(10.0, 12.0, np.full(9, 0.01)))
@@ -69,7 +72,7 @@ def test_reliability_clock_watch_and_controller_reset():
     c = ctrl.step(5.0)
     assert not c.ok and 'clock jumped backwards by 5.100 s' in c.reason
     assert ctrl.plan is None and ctrl.estimator.pose is None and ctrl.clock_resets == 1
-    np.testing.assert_array_equal(c.tracks, 0.0)
+    np.testing.assert_array_equal(c.wheels, 0.0)
     # a plan from the "future" (the old one) is never used again; fresh inputs -> commands
     ctrl.on_base_pose(5.01, 0.0, 0.0, 0.0)
     ctrl.on_joints(5.01, np.zeros(6))
@@ -79,7 +82,7 @@ def test_reliability_clock_watch_and_controller_reset():
 
 
 def test_reliability_controller_rejects_out_of_order_plan_and_far_estimate():
-    ctrl = Controller(ControllerSettings(half_gauge_m=0.475, max_tracking_error_m=1.0))
+    ctrl = make_controller(ControllerSettings(max_tracking_error_m=1.0))
     ctrl.on_base_pose(10.0, 0.0, 0.0, 0.0)
     ctrl.on_joints(10.0, np.zeros(6))
     newer = _const_plan(10.0, 12.0, np.full(9, 0.01))
@@ -94,7 +97,7 @@ def test_reliability_controller_rejects_out_of_order_plan_and_far_estimate():
     ctrl.set_plan(_const_plan(10.06, 12.0, np.full(9, 0.01), x_nom=far))
     c = ctrl.step(10.1)
     assert not c.ok and 'max_tracking_error_m' in c.reason
-    np.testing.assert_array_equal(c.tracks, 0.0)
+    np.testing.assert_array_equal(c.wheels, 0.0)
 
 
 def test_reliability_planner_goal_checks():

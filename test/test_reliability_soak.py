@@ -1,9 +1,8 @@
-"""Soak (issue 9): 30 simulated minutes of repeated goals with the three nodes as processes.
+"""Soak: 30 simulated minutes of repeated goals with the three nodes as processes.
 
 Deselected by default (``addopts = -m "not soak"`` in setup.cfg); run it with
 ``python -m pytest -m soak test/test_reliability_soak.py`` (or ``slq-mpc soak``). Takes
-~6 min of wall time on an otherwise idle 2-core machine (real-time factor 5.25 requested and
-achieved in session 4; measured and reported, docs/safety.md). Domain 97.
+~6 min of wall time on an otherwise idle 2-core machine. Domain 97.
 """
 from __future__ import annotations
 
@@ -12,7 +11,7 @@ import os
 
 import pytest
 
-from slq_mpc.soak import run
+from slq_mpc.experiments.soak import SoakSettings, run
 
 pytest.importorskip('rclpy')
 
@@ -21,7 +20,8 @@ pytest.importorskip('rclpy')
 @pytest.mark.ros
 def test_reliability_soak(tmp_path):
     minutes = float(os.environ.get('SLQ_SOAK_MINUTES', '30'))
-    s = run(sim_minutes=minutes, goal_period_s=30.0, warmup_s=120.0, domain=97, out=tmp_path)
+    s = run(SoakSettings(sim_minutes=minutes, goal_period_s=30.0, warmup_s=120.0, domain=97),
+            out=tmp_path)
     print(json.dumps(s, indent=2))
     assert not s['deaths'], s['deaths']
     assert s['sim_minutes'] >= 0.98 * minutes

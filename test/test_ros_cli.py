@@ -1,4 +1,5 @@
-"""`slq-mpc planner|controller` entry points: --help, and a start with config/ defaults.
+"""`slq-mpc planner|controller|simulator` entry points: --help, a start with the defaults, a
+bad parameter value as one line and exit status 2.
 
 Domain 21.
 """
@@ -13,7 +14,6 @@ import time
 import pytest
 
 from slq_mpc import cli
-from slq_mpc.config import config_path
 
 pytestmark = pytest.mark.ros
 
@@ -26,7 +26,7 @@ def test_ros_cli_help_lists_parameters(node, param, capsys):
     assert f'slq-mpc {node}' in out and param in out
 
 
-def test_ros_cli_controller_starts_with_config_defaults():
+def test_ros_cli_controller_starts_with_defaults():
     env = dict(os.environ, ROS_DOMAIN_ID='21', PYTHONUNBUFFERED='1',
                RCUTILS_LOGGING_BUFFERED_STREAM='0')
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -35,10 +35,9 @@ def test_ros_cli_controller_starts_with_config_defaults():
     out = ''
     try:
         end = time.monotonic() + 60
-        while 'parameters from' not in out and time.monotonic() < end and proc.poll() is None:
+        while 'controller at' not in out and time.monotonic() < end and proc.poll() is None:
             out += proc.stdout.readline()
-        assert f'parameters from {config_path("controller")}' in out, out
-        assert 'controller at 250.0 Hz' in out, out     # the rate of config/controller.yaml
+        assert 'controller at 250.0 Hz' in out, out     # the default rate
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=15) == 0
     finally:
@@ -46,6 +45,24 @@ def test_ros_cli_controller_starts_with_config_defaults():
             proc.kill()
             proc.wait(timeout=10)
         proc.stdout.close()
+
+
+@pytest.mark.parametrize('node, args, words', [
+    ('controller', ['-p', 'plan_timeout_s:=-1.0'], 'plan_timeout_s=-1.0 s is not in (0, 60]'),
+    ('planner', ['-p', 'horizon_s:=abc'], "horizon_s='abc': expected a number"),
+    ('planner', ['-p', 'R_diag:=[1.0, 2.0]'], 'R_diag must have 9 entries'),
+    ('simulator', ['-p', 'slip.chi:=0.5'], 'slip.chi=0.5 is not in [1, 10]'),
+    ('controller', ['--params-file', '/nonexistent/params.yaml'], 'cannot start'),
+])
+def test_ros_cli_bad_parameter_is_one_line_and_exit_2(node, args, words):
+    env = dict(os.environ, ROS_DOMAIN_ID='21')
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    res = subprocess.run([sys.executable, '-m', 'slq_mpc.cli', node, '--ros-args', *args],
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res.stdout + res.stderr
+    errors = [ln for ln in res.stderr.splitlines() if ln.startswith(f'slq-mpc {node}:')]
+    assert len(errors) == 1 and words in errors[0], res.stderr
+    assert 'Traceback' not in res.stderr + res.stdout
 
 
 def test_ros_cli_console_scripts_in_environment_bin():
@@ -60,7 +77,7 @@ def test_ros_cli_console_scripts_in_environment_bin():
 def test_ros_cli_demo_json_required_except_for_reference_bags(capsys):
     """``slq-mpc demo`` without --json is a usage error, as the README documents
     ``slq-mpc demo --reference-bags bags`` without one (argument parsing only)."""
-    from slq_mpc import demo
+    from slq_mpc.experiments import demo
     with pytest.raises(SystemExit) as exc:
         demo.main(['--experiment', 'B'])
     assert exc.value.code == 2

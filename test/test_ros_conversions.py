@@ -10,7 +10,9 @@ from std_msgs.msg import Float64MultiArray
 
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.core.policy import Policy
+from slq_mpc.models.planar import wrap_angle
 from slq_mpc.ros import conversions as cv
+from slq_mpc.ros import plan_message as pmsg
 
 
 def _policy(n=7, nx=9, nu=9, t0=1.7e9 + 0.25, seed=0):
@@ -22,8 +24,8 @@ def _policy(n=7, nx=9, nu=9, t0=1.7e9 + 0.25, seed=0):
 
 def test_ros_plan_round_trip_through_cdr():
     pol = _policy()
-    msg = deserialize_message(serialize_message(cv.plan_to_msg(pol, seq=42)), Float64MultiArray)
-    back = cv.plan_from_msg(msg)
+    msg = deserialize_message(serialize_message(pmsg.plan_to_msg(pol, seq=42)), Float64MultiArray)
+    back = pmsg.plan_from_msg(msg)
     assert back.seq == 42
     # absolute times survive to float64 resolution of the absolute stamp
     np.testing.assert_allclose(back.policy.times, pol.times, rtol=0, atol=1e-6)
@@ -45,7 +47,7 @@ def test_ros_plan_round_trip_through_cdr():
 
 
 def _tampered(**kw):
-    msg = cv.plan_to_msg(_policy(n=4, nx=3, nu=2), seq=1)
+    msg = pmsg.plan_to_msg(_policy(n=4, nx=3, nu=2), seq=1)
     data = np.array(msg.data)
     d = {x.label: x for x in msg.layout.dim}
     if 'nan_in' in kw:
@@ -74,12 +76,12 @@ def _tampered(**kw):
 ])
 def test_ros_plan_from_msg_names_the_bad_field(kw, field):
     with pytest.raises(PolicyError, match=field.replace('(', r'\(')):
-        cv.plan_from_msg(_tampered(**kw))
+        pmsg.plan_from_msg(_tampered(**kw))
 
 
 def test_ros_plan_from_msg_rejects_empty_message():
     with pytest.raises(PolicyError, match='layout.dim'):
-        cv.plan_from_msg(Float64MultiArray())
+        pmsg.plan_from_msg(Float64MultiArray())
 
 
 def test_ros_odometry_joint_goal_round_trips():
@@ -137,5 +139,5 @@ def test_ros_planned_path_follows_nominal_base():
     last = path.poses[-1].pose
     assert (last.position.x, last.position.y) == tuple(pol.x_nom[-1, :2])
     assert cv.quaternion_to_yaw(last.orientation) == pytest.approx(
-        cv.wrap_angle(pol.x_nom[-1, 2]), abs=1e-12)
+        wrap_angle(pol.x_nom[-1, 2]), abs=1e-12)
     assert cv.time_to_sec(path.poses[-1].header.stamp) == pytest.approx(pol.t_end, abs=1e-6)

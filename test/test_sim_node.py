@@ -14,7 +14,7 @@ import pytest
 
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.models.if1 import If1Params, ee_position
-from slq_mpc.sim.world import SimConfig
+from slq_mpc.sim.config import SimConfig
 
 rclpy = pytest.importorskip('rclpy')
 
@@ -52,16 +52,16 @@ def test_sim_node_publishes_and_obeys_commands():
     qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
     node.create_subscription(Clock, '/clock', lambda m: got['clock'].append(
         m.clock.sec + m.clock.nanosec * 1e-9), qos)
-    node.create_subscription(Odometry, '/odom', lambda m: got['odom'].append(
+    node.create_subscription(Odometry, '/pose', lambda m: got['odom'].append(
         (_stamp(m.header), m.header.frame_id, m.child_frame_id)), qos)
     node.create_subscription(JointState, '/joint_states', lambda m: got['js'].append(
         (_stamp(m.header), list(m.name), np.array(m.position), np.array(m.velocity))), qos)
-    node.create_subscription(Odometry, '/sim/ground_truth/odom', lambda m: got['gt'].append(
+    node.create_subscription(Odometry, '/ground_truth/odom', lambda m: got['gt'].append(
         (_stamp(m.header), m.pose.pose.position.x, m.pose.pose.position.y,
          2 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w),
          m.twist.twist.linear.x)), qos)
     node.create_subscription(
-        PointStamped, '/sim/ground_truth/ee_point', lambda m: got['ee'].append(
+        PointStamped, '/ground_truth/ee_point', lambda m: got['ee'].append(
             (_stamp(m.header), m.header.frame_id, np.array([m.point.x, m.point.y, m.point.z]))),
         qos)
     pub = node.create_publisher(Float64MultiArray, '/track_controller/commands', 1)
@@ -103,7 +103,7 @@ def test_sim_node_publishes_and_obeys_commands():
     span = clock[-1] - clock[0]
     # /clock at clock_rate_hz (config: 250 Hz of the 500 Hz physics) plus a tick with every
     # sensor sample in between; allow a few lost at startup
-    cfg = SimConfig.from_config()
+    cfg = SimConfig()
     period = 1.0 / cfg.clock_rate_hz
     assert len(clock) >= 0.95 * span / period
     assert np.diff(clock).max() <= period + 1e-9
@@ -162,13 +162,13 @@ def test_sim_node_counts_command_gaps_in_sim_time_and_reports_them():
             assert node.cmd_stats['track_commands'] == 5
             assert node.cmd_stats['command_gaps'] == 1
             assert node.cmd_stats['max_command_gap_s'] == pytest.approx(0.022)
-            assert sp.until(lambda: any(s.name == 'slq_mpc/simulator'
+            assert sp.until(lambda: any(s.name == '/simulator'
                                         for m in got for s in m.status), 5.0)
         finally:
             sp.shutdown()
             node.destroy_node()
             probe.destroy_node()
-    kv = {k.key: k.value for m in got for s in m.status if s.name == 'slq_mpc/simulator'
+    kv = {k.key: k.value for m in got for s in m.status if s.name == '/simulator'
           for k in s.values}
     assert kv['command_gaps'] == '1' and kv['track_commands'] == '5'
 

@@ -5,9 +5,17 @@ import math
 import numpy as np
 import pytest
 
+from dataclasses import replace
+
+from slq_mpc.models.base import DifferentialBase
+from slq_mpc.models.if1 import If1Params
 from slq_mpc.sim.errors import SimConfigError
-from slq_mpc.models.if1 import If1Params, base_velocity_from_tracks
 from slq_mpc.sim.slip import BodyTwist, SlipParams, TrackSlip, icr_twist, se2_step
+
+
+def _slip(**kw) -> SlipParams:
+    """Slip only where ``kw`` says."""
+    return replace(SlipParams.off(), **kw)
 
 
 @pytest.fixture(scope='module')
@@ -18,7 +26,7 @@ def if1():
 @pytest.mark.parametrize('d', [0.0, 0.12, -0.07])
 def test_sim_slip_no_slip_equals_two_wheel_model(if1, d):
     """All slip off: the ICR twist is the planner's eq. (10) inverse, for any d."""
-    slip = TrackSlip(if1.b, d, SlipParams(), np.random.default_rng(0))
+    slip = TrackSlip(if1.b, d, SlipParams.off(), np.random.default_rng(0))
     rng = np.random.default_rng(1)
     for _ in range(20):
         vl, vr = rng.uniform(-0.5, 0.5, 2)
@@ -26,7 +34,7 @@ def test_sim_slip_no_slip_equals_two_wheel_model(if1, d):
         tw = slip.twist(vl, vr, 0.0)
         c, s = math.cos(th), math.sin(th)
         world = np.array([c * tw.v_x - s * tw.v_y, s * tw.v_x + c * tw.v_y, tw.omega])
-        model = base_velocity_from_tracks(if1.with_(d=d), th, vl, vr)
+        model = DifferentialBase(if1.b, d).base_velocity(th, vl, vr)
         np.testing.assert_allclose(world, model, atol=1e-12)
 
 
@@ -45,8 +53,8 @@ def test_sim_slip_icr_positions_have_zero_lateral_velocity():
 def test_sim_slip_chi_longitudinal_and_skid():
     """Expansion chi slows turning by 1/chi, slip s scales speeds, skid acts outwards."""
     b = 0.475
-    base = TrackSlip(b, 0.0, SlipParams(), np.random.default_rng(0)).twist(0.1, 0.3, 0.0)
-    p = SlipParams(chi=1.4, longitudinal=0.1, lateral_skid_s=0.2)
+    base = TrackSlip(b, 0.0, SlipParams.off(), np.random.default_rng(0)).twist(0.1, 0.3, 0.0)
+    p = _slip(chi=1.4, longitudinal=0.1, lateral_skid_s=0.2)
     tw = TrackSlip(b, 0.0, p, np.random.default_rng(0)).twist(0.1, 0.3, 0.0)
     assert tw.omega == pytest.approx(base.omega * 0.9 / 1.4, rel=1e-12)
     assert tw.v_x == pytest.approx(base.v_x * 0.9, rel=1e-12)
@@ -55,7 +63,7 @@ def test_sim_slip_chi_longitudinal_and_skid():
 
 
 def test_sim_slip_cor_shift_clipped():
-    p = SlipParams(cor_offset_m=0.02, cor_gain=0.5, cor_shift_max_m=0.05)
+    p = _slip(cor_offset_m=0.02, cor_gain=0.5, cor_shift_max_m=0.05)
     s = TrackSlip(0.475, 0.1, p, np.random.default_rng(0), x_com_ref=0.2)
     assert s.x_icr(0.2) == pytest.approx(-0.1 + 0.02)
     assert s.x_icr(0.26) == pytest.approx(-0.1 + 0.02 + 0.03)
@@ -90,7 +98,7 @@ def test_sim_slip_sticking_renewal_fraction():
     """Fraction of time stuck = mean duration / (1/rate + mean duration) (renewal process),
     and a stuck track loses stick_fraction of its speed."""
     rate, dur, frac = 0.5, 1.0, 0.4
-    p = SlipParams(stick_rate_hz=rate, stick_duration_s=dur, stick_fraction=frac)
+    p = _slip(stick_rate_hz=rate, stick_duration_s=dur, stick_fraction=frac)
     s = TrackSlip(0.475, 0.0, p, np.random.default_rng(7))
     dt, n = 0.01, 300_000
     stuck = np.zeros((n, 2), bool)

@@ -6,11 +6,17 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from dataclasses import replace
+
+from slq_mpc.errors import ConfigError
+from slq_mpc.models.if1 import If1Params, ee_position
+from slq_mpc.settings import from_flat, to_flat
+from slq_mpc.sim.config import ArmServoParams, SimConfig, TrackParams
 from slq_mpc.sim.errors import SimConfigError
-from slq_mpc.models.if1 import If1Params, base_velocity_from_tracks, ee_position, track_speeds
 from slq_mpc.sim.noise import PoseNoiseParams
+from slq_mpc.sim.simulation import Simulation
 from slq_mpc.sim.slip import SlipParams
-from slq_mpc.sim.world import ArmServoParams, If1World, SimConfig, Simulation, TrackParams
+from slq_mpc.sim.world import If1World
 
 X0 = (0.3, -0.2, 0.4, 0.1, 0.3, -0.3, 0.2, 0.8, -0.1)
 
@@ -22,11 +28,12 @@ def if1():
 
 def _exact_cfg(**kw) -> SimConfig:
     """No slip, no noise, no lags: the planner's model."""
-    base = dict(noise_enabled=False, noise=PoseNoiseParams.off(), slip=SlipParams(),
-                track=TrackParams(), arm=ArmServoParams(), initial_state=X0,
-                command_timeout_s=10.0)
-    base.update(kw)
-    return SimConfig(**base)
+    return SimConfig.ideal(**dict(dict(initial_state=X0, command_timeout_s=10.0), **kw))
+
+
+def _slip(**kw) -> SlipParams:
+    """Slip only where ``kw`` says."""
+    return replace(SlipParams.off(), **kw)
 
 
 def _drive(world: If1World, vl: float, vr: float, T: float, qd=None):
@@ -38,9 +45,9 @@ def _drive(world: If1World, vl: float, vr: float, T: float, qd=None):
 
 
 @pytest.mark.parametrize('vl,vr', [(0.2, 0.2), (0.1, 0.3), (0.25, -0.15), (-0.1, 0.05)])
-@pytest.mark.parametrize('slip', [SlipParams(),
-                                  SlipParams(chi=1.4, longitudinal=0.05, cor_offset_m=0.06,
-                                             lateral_skid_s=0.3)])
+@pytest.mark.parametrize('slip', [SlipParams.off(),
+                                  _slip(chi=1.4, longitudinal=0.05, cor_offset_m=0.06,
+                                        lateral_skid_s=0.3)])
 def test_sim_world_constant_commands_closed_form(if1, vl, vr, slip):
     """Constant belt speeds give a straight line or a circular arc about the fixed ICR whose
     geometry follows from the ICR formulas (Martinez et al.) evaluated here by hand."""
@@ -73,6 +80,7 @@ def test_sim_world_matches_planner_model(if1, d):
     """Slip and noise off: the PyBullet end effector equals ee_position() of the planner's
     two-wheel model integrated with the same track speeds and joint velocities."""
     params = if1.with_(d=d)
+    base = params.base_model()
     segments = [(0.5, (0.2, 0.2)), (1.0, (0.05, 0.3)), (1.0, (0.3, -0.1))]
     qd = np.array([0.2, -0.1, 0.15, 0.3, -0.2, 0.4])
     cfg = _exact_cfg()
@@ -87,11 +95,11 @@ def test_sim_world_matches_planner_model(if1, d):
     t = 0.0
     for (dur, (vl, vr)), te, ee, xs in zip(segments, t_end, ee_sim, x_sim):
         def xdot(_t, z, vl=vl, vr=vr):
-            return np.concatenate([base_velocity_from_tracks(params, z[2], vl, vr), qd])
+            return np.concatenate([base.base_velocity(z[2], vl, vr), qd])
         sol = solve_ivp(xdot, (t, te), x, rtol=1e-11, atol=1e-12)
         x, t = sol.y[:, -1], te
         u = xdot(t, x)
-        np.testing.assert_allclose(track_speeds(params, x, u), (vl, vr), atol=1e-12)
+        np.testing.assert_allclose(base.wheel_speeds(x[2], u), (vl, vr), atol=1e-12)
         np.testing.assert_allclose(xs[:3], x[:3], atol=1e-8)
         np.testing.assert_allclose(xs[3:], x[3:], atol=2e-5)   # position-motor tracking
         np.testing.assert_allclose(ee, ee_position(params, x), atol=1e-4)
@@ -118,8 +126,8 @@ def test_sim_world_commands_time_out(if1):
 def test_sim_world_track_encoders_measure_the_belts_not_the_ground(if1):
     """track_states: belt speed follows the command with the drive lag; the travel is its
     integral; with longitudinal slip the ground moves less than the belts."""
-    cfg = _exact_cfg(track=TrackParams(time_constant_s=0.05),
-                     slip=SlipParams(longitudinal=0.03))
+    cfg = _exact_cfg(track=replace(TrackParams.ideal(), time_constant_s=0.05),
+                     slip=_slip(longitudinal=0.03))
     with If1World(if1, cfg, np.random.default_rng(0)) as w:
         travel, speed = w.track_states()
         np.testing.assert_array_equal(np.r_[travel, speed], np.zeros(4))
@@ -137,14 +145,14 @@ def test_sim_world_arm_servo_lag_and_accel_limit(if1):
     """Limited-gain servo: first-order velocity lag q(t) = q0 + c (t - tau (1 - e^-t/tau));
     with an acceleration limit a, q(t) = q0 + a t^2 / 2 until the speed is reached."""
     tau, c, T = 0.2, 0.3, 0.6
-    with If1World(if1, _exact_cfg(arm=ArmServoParams(time_constant_s=tau)),
+    with If1World(if1, _exact_cfg(arm=replace(ArmServoParams.ideal(), time_constant_s=tau)),
                   np.random.default_rng(0)) as w:
         _drive(w, 0.0, 0.0, T, [c] * 6)
         q = w.joint_states()[0]
     expect = np.array(X0[3:]) + c * (T - tau * (1 - math.exp(-T / tau)))
     np.testing.assert_allclose(q, expect, atol=c * w.dt + 1e-5)
     a = 1.0
-    with If1World(if1, _exact_cfg(arm=ArmServoParams(max_accel_rad_s2=a)),
+    with If1World(if1, _exact_cfg(arm=replace(ArmServoParams.ideal(), max_accel_rad_s2=a)),
                   np.random.default_rng(0)) as w:
         _drive(w, 0.0, 0.0, 0.2, [c] * 6)       # reaches 0.2 rad/s < c: still ramping
         q, qd = w.joint_states()
@@ -164,7 +172,7 @@ def test_sim_world_joint_limits_hold(if1):
 def test_sim_world_cor_follows_centre_of_mass(if1):
     """With cor_gain on, swinging the arm backwards moves the ICR back; the base's lateral
     velocity (finite-differenced pose) then equals -x_ICR * omega."""
-    slip = SlipParams(cor_gain=0.5, cor_shift_max_m=1.0)
+    slip = _slip(cor_gain=0.5, cor_shift_max_m=1.0)
     with If1World(if1, _exact_cfg(slip=slip), np.random.default_rng(0)) as w:
         x_icr0 = w.truth().x_icr
         com0 = w.com_body_x()
@@ -188,7 +196,7 @@ def test_sim_world_cor_follows_centre_of_mass(if1):
 def _sticky_noisy(seed: int) -> SimConfig:
     return SimConfig(seed=seed, initial_state=X0, noise_enabled=True,
                      noise=PoseNoiseParams(jump_rate_hz=0.5, dropout_rate_hz=0.5),
-                     slip=SlipParams(chi=1.3, stick_rate_hz=1.0, stick_duration_s=0.5),
+                     slip=_slip(chi=1.3, stick_rate_hz=1.0, stick_duration_s=0.5),
                      command_timeout_s=10.0, physics_rate_hz=500.0)
 
 
@@ -211,7 +219,7 @@ def test_sim_world_seed_reproducible(if1):
     assert np.abs(x_a[:3] - x_c[:3]).max() > 1e-3      # sticking differs -> trajectory
     # sticking is what differs: the same seed without sticking drives further
     free = _sticky_noisy(5)
-    free = SimConfig.from_flat({'slip.stick_rate_hz': 0.0}, base=free)
+    free = from_flat(SimConfig, {'slip.stick_rate_hz': 0.0}, base=free)
     _, x_free = _run_traj(if1, free)
     moved = np.hypot(*(x_a[:2] - np.array(X0[:2])))
     assert moved < np.hypot(*(x_free[:2] - np.array(X0[:2]))) - 0.02
@@ -232,13 +240,13 @@ def test_sim_world_sensor_rates(if1):
     assert all(e.clock for e in ev if e.joint_states or e.ground_truth or e.odom)
 
 
-def test_sim_world_config_file_and_validation():
-    cfg = SimConfig.from_config()
+def test_sim_world_config_round_trip_and_validation():
+    cfg = SimConfig()
     assert cfg.decimation('odom_rate_hz') * cfg.odom_rate_hz == pytest.approx(
         cfg.physics_rate_hz)
-    assert SimConfig.from_flat(cfg.to_flat()) == cfg
-    with pytest.raises(SimConfigError, match='slip.nope'):
-        SimConfig.from_flat({'slip.nope': 1.0})
+    assert from_flat(SimConfig, to_flat(cfg)) == cfg
+    with pytest.raises(ConfigError, match='slip.nope'):
+        from_flat(SimConfig, {'slip.nope': 1.0})
     with pytest.raises(SimConfigError, match='odom_rate_hz'):
         SimConfig(odom_rate_hz=30.0, physics_rate_hz=500.0)
     with pytest.raises(SimConfigError, match='clock_rate_hz'):
@@ -246,4 +254,4 @@ def test_sim_world_config_file_and_validation():
     with pytest.raises(SimConfigError, match='initial_state'):
         SimConfig(initial_state=(0.0, 0.0))
     with pytest.raises(SimConfigError, match='chi'):
-        SimConfig.from_flat({'slip': {'chi': 0.5}})
+        from_flat(SimConfig, {'slip': {'chi': 0.5}})

@@ -1,12 +1,14 @@
 """Planner regression against a recorded run: ``slq-mpc regress BAG``.
 
-For every recorded plan (``/slq_mpc/plan``, decoded with
-:func:`slq_mpc.ros.conversions.plan_from_msg`) the ROS-free :class:`slq_mpc.planning.Planner`
-is given the inputs the planner node had when that solve started and re-plans:
+For every recorded plan (``/plan``, decoded with
+:func:`slq_mpc.ros.plan_message.plan_from_msg`) the ROS-free
+:class:`slq_mpc.mpc.planning.Planner` is given the inputs the planner node had when that
+solve started and re-plans:
 
 1. events are applied in log-time order: the base pose the planner read
-   (``/slq_mpc/base_estimate``, the controller's estimate, when the bag has it; else
-   ``/odom``, bags recorded before the planner planned from the estimate) and
+   (``/base_estimate``, the controller's estimate, when the bag has it; else ``/pose``;
+   bags recorded before the topic names became relative have ``/slq_mpc/plan``,
+   ``/slq_mpc/base_estimate`` and ``/odom``, which are read the same way) and
    ``/joint_states`` -> ``set_state`` (state (9,) = x, y, yaw from that pose, arm joints by
    name), ``/goal_pose`` -> ``set_goal_pose``, ``/goal_path`` -> ``set_goal_path``;
 2. the cut time of plan k is its ``plan_start`` when the bag's log times are on the planner's
@@ -18,7 +20,7 @@ is given the inputs the planner node had when that solve started and re-plans:
 3. the solve's start state is the recorded plan's first nominal state ``x_nom[0]`` (exactly
    the state the node solved from, whichever odometry sample that was);
 4. warm start: a plan whose predecessor (``seq - 1``) is in the bag is re-planned from that
-   predecessor, as the node did (record consecutive plan pairs: ``--every /slq_mpc/plan:N:2``);
+   predecessor, as the node did (record consecutive plan pairs: ``--every plan:N:2``);
    the first plan after a goal is a cold start (when no plan between them went unrecorded);
    any other plan is skipped (not compared), because its warm start is unknown. An
    unchanged planner then reproduces the recorded plans to rounding error;
@@ -39,12 +41,23 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import yaml
 
 from slq_mpc.bags.bagfile import BagReader
 from slq_mpc.bags.errors import BagError
+from slq_mpc.core.errors import PolicyError
+from slq_mpc.models.if1 import If1Params
+from slq_mpc.errors import ConfigError
+from slq_mpc.mpc.planning import GoalError, Planner, PlannerSettings, robot_defaults
+from slq_mpc.ros.conversions import (MessageError, goal_path_from_msg, goal_pose_from_msg,
+                                     joint_positions_from_msg, odometry_from_msg, time_to_sec)
+from slq_mpc.ros.plan_message import plan_from_msg
+from slq_mpc.settings import from_flat
 
-PLAN_TOPIC = '/slq_mpc/plan'
-POSE_TOPICS = ('/slq_mpc/base_estimate', '/odom')   # first one in the bag is the state
+#: plan topic, first one found (bags recorded before the names became relative used
+#: /slq_mpc/plan, /slq_mpc/base_estimate and /odom)
+PLAN_TOPICS = ('/plan', '/slq_mpc/plan')
+POSE_TOPICS = ('/base_estimate', '/slq_mpc/base_estimate', '/pose', '/odom')
 INPUT_TOPICS = ('/joint_states', '/goal_pose', '/goal_path')
 SAME_CLOCK_S = 5.0  # log time within this of plan_start -> log times are the planner clock
 GOAL_TOPICS = ('/goal_pose', '/goal_path')
@@ -170,50 +183,25 @@ def compare_policies(replayed: Any, recorded: Any, tol: Tolerances, index: int =
     return PlanComparison(index, seq, recorded.t_start, int(ts.size), ex, eu, eK, dx, du, dK)
 
 
-def _joint_names() -> list[str]:
-    from slq_mpc.config import load_yaml
-    cfg = load_yaml('if1')
-
-    def find(d):
-        if isinstance(d, dict):
-            j = d.get('joints')
-            if isinstance(j, list) and j and all(isinstance(e, dict) and 'name' in e for e in j):
-                return [str(e['name']) for e in j]
-            for v in d.values():
-                r = find(v)
-                if r:
-                    return r
-        return None
-
-    return find(cfg) or [f'joint_{i}' for i in range(1, 7)]
-
-
-def default_planner_factory(overrides: dict | None = None) -> Callable[[], Any]:
-    """A factory of planners as the planner node builds them (config/planner.yaml when it
-    exists, else :class:`PlannerSettings` defaults), with parameter ``overrides``."""
-    def make():
-        from slq_mpc.models.if1 import If1Params
-        from slq_mpc.planning import Planner, PlannerSettings
-        try:
-            from slq_mpc.config import node_params
-            params = node_params('planner', 'planner')
-        except FileNotFoundError:
-            params = {}
-        params.update(overrides or {})
-        return Planner(If1Params.from_config(), PlannerSettings.from_params(params))
+def default_planner_factory(overrides: dict | None = None) -> Callable[[], Planner]:
+    """A factory of planners as the planner node builds them (its default parameters and
+    the robot's), with planner parameter ``overrides`` (``{'horizon_s': 10.0}``)."""
+    def make() -> Planner:
+        model = If1Params.from_config()
+        values = dict(robot_defaults(model), **(overrides or {}))
+        return Planner(model, from_flat(PlannerSettings, values, where='regression overrides'))
     return make
 
 
-def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = None,
-                   tol: Tolerances = Tolerances(), plan_topic: str = PLAN_TOPIC,
+def run_regression(bag: str | Path, planner_factory: Callable[[], Planner] | None = None,
+                   tol: Tolerances = Tolerances(), plan_topic: str | None = None,
                    joint_names: list[str] | None = None) -> RegressionReport:
     """Re-plan every recorded plan of ``bag`` and compare (see module doc)."""
-    from slq_mpc.ros.conversions import (goal_path_from_msg, goal_pose_from_msg,
-                                         joint_positions_from_msg, odometry_from_msg,
-                                         plan_from_msg, time_to_sec)
     planner = (planner_factory or default_planner_factory())()
-    names = joint_names or _joint_names()
+    names = joint_names or list(planner.params.arm.names)
     with BagReader(bag) as reader:
+        if plan_topic is None:
+            plan_topic = next((t for t in PLAN_TOPICS if t in reader.topics), PLAN_TOPICS[0])
         if plan_topic not in reader.topics:
             raise BagError(f'bag {bag}: no plan topic {plan_topic}; it has '
                            f'{sorted(reader.topics)}')
@@ -225,7 +213,7 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = 
         if bm.topic == plan_topic:
             try:
                 pm = plan_from_msg(msg)
-            except Exception as exc:  # noqa: BLE001 - PolicyError / ValueError
+            except PolicyError as exc:
                 raise BagError(f'bag {bag}: {plan_topic} at {bm.log_time} ns: {exc}') from None
             plans.append((bm, pm))
     same_clock = bool(plans) and all(
@@ -256,7 +244,7 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = 
                     g = goal_path_from_msg(msg)
                     planner.set_goal_path(t_msg if t_msg is not None
                                           else time_to_sec(msg.header.stamp), g.waypoints)
-            except ValueError as exc:
+            except (MessageError, GoalError) as exc:
                 raise BagError(f'bag {bag}: {bm.topic} at {bm.log_time} ns: {exc}') from None
             if bm.topic in (pose_topic, '/joint_states') and odom is not None \
                     and joints is not None:
@@ -286,7 +274,6 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Any] | None = 
 
 
 def _parse_override(s: str) -> tuple[str, Any]:
-    import yaml
     if '=' not in s:
         raise argparse.ArgumentTypeError(f'--set expects NAME=VALUE, got {s!r}')
     k, v = s.split('=', 1)
@@ -296,10 +283,11 @@ def _parse_override(s: str) -> tuple[str, Any]:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='slq-mpc regress', description=__doc__.split('\n')[0])
     p.add_argument('bag', help='bag directory recorded from a planner run')
-    p.add_argument('--plan-topic', default=PLAN_TOPIC)
+    p.add_argument('--plan-topic', default=None,
+                   help=f'plan topic (default: the first of {", ".join(PLAN_TOPICS)} in the bag)')
     p.add_argument('--set', dest='overrides', type=_parse_override, action='append',
                    default=[], metavar='NAME=VALUE',
-                   help='override a planner parameter (config/planner.yaml name), YAML value')
+                   help='override a planner parameter (slq-mpc planner --help), YAML value')
     for f in Tolerances.__dataclass_fields__:
         p.add_argument(f'--{f.replace("_", "-")}', dest=f, type=float,
                        default=getattr(Tolerances, f), help=f'tolerance {f}')
@@ -313,7 +301,7 @@ def main(argv: list[str]) -> int:
     try:
         report = run_regression(args.bag, default_planner_factory(dict(args.overrides)), tol,
                                 args.plan_topic)
-    except BagError as exc:
+    except (BagError, ConfigError) as exc:
         print(f'slq-mpc regress: {exc}', file=sys.stderr)
         return 2
     print(report)

@@ -6,14 +6,14 @@ The track encoder speeds in ``/joint_states`` (``track_left``, ``track_right``; 
 before the encoders have none) or, without fresh ones (as in the controller, and always with
 ``--no-encoders``), the recorded track commands (log time = sim time of receipt) drive
 ``predict`` (base velocity from eq. (10) inverted with the model's b and d at the estimated
-heading), the recorded 20 Hz ``/odom`` poses drive ``correct``, and the estimate is scored
+heading), the recorded 20 Hz ``pose`` messages drive ``correct``, and the estimate is scored
 against
-``/sim/ground_truth/odom``: seconds per candidate setting instead of a minute per closed-loop
+``ground_truth/odom``: seconds per candidate setting instead of a minute per closed-loop
 run (docs/estimator.md). The first ``skip_s`` of each bag (start-up) is not scored.
 
 ``--resimulate N`` scores fresh data instead, to check a tuning on noise it was not fitted to:
 each bag's recorded track and arm commands (at their log times) drive the ROS-free PyBullet
-simulation (``slq_mpc.sim.world.Simulation``, config/simulator.yaml) N times, with seeds
+simulation (:class:`slq_mpc.sim.simulation.Simulation`, default settings) N times, with seeds
 ``S + N * i + j`` (slip and pose noise), and the estimator replays the poses and encoder
 speeds it produces. ``--command-delay`` makes the simulated robot apply each command that much
 later than the estimator sees it (a late start, as when the simulator is starved of CPU).
@@ -21,7 +21,6 @@ later than the estimator sees it (a late start, as when the simulator is starved
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import sys
@@ -29,8 +28,20 @@ from pathlib import Path
 
 import numpy as np
 
-TOPICS = ('/odom', '/sim/ground_truth/odom', '/track_controller/commands', '/joint_states')
-COMMAND_TOPICS = ('/track_controller/commands', '/arm_controller/commands')
+from slq_mpc.bags.bagfile import BagReader
+from slq_mpc.bags.errors import BagError
+from slq_mpc.errors import ConfigError
+from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
+from slq_mpc.mpc.estimation import BaseEstimator, EstimatorSettings
+from slq_mpc.settings import from_flat, to_flat
+from slq_mpc.sim.config import SimConfig
+from slq_mpc.sim.simulation import Simulation
+
+#: (role, candidate topics): the first one in the bag is read (bags recorded before the
+#: names became relative have the second names)
+ROLES = {'pose': ('/pose', '/odom'), 'truth': ('/ground_truth/odom', '/sim/ground_truth/odom'),
+         'tracks': ('/track_controller/commands',), 'arm': ('/arm_controller/commands',),
+         'joints': ('/joint_states',)}
 
 
 def _pose(msg) -> tuple[float, float, float, float]:
@@ -42,45 +53,53 @@ def _pose(msg) -> tuple[float, float, float, float]:
 
 def _track_speeds(msg) -> tuple[float, float] | None:
     """(left, right) belt speeds [m/s] of a sensor_msgs/JointState, or None without them."""
-    from slq_mpc.models.if1 import TRACK_JOINTS
     names = list(msg.name)
     if len(msg.velocity) != len(names) or not all(n in names for n in TRACK_JOINTS):
         return None
     return tuple(float(msg.velocity[names.index(n)]) for n in TRACK_JOINTS)
 
 
+def _read(bag: str | Path, roles: tuple[str, ...]) -> list[tuple[str, object, object]]:
+    """(role, BagMessage, message) of the bag's topics for ``roles``, in log-time order."""
+    with BagReader(bag) as r:
+        names = {}
+        for role in roles:
+            found = [t for t in ROLES[role] if t in r.topics]
+            if found:
+                names[found[0]] = role
+        return [(names[bm.topic], bm, msg) for bm, msg in r.decoded(list(names))]
+
+
 def load_run(bag: str | Path) -> tuple[list, np.ndarray]:
     """Time-ordered events ``(t, 'odom' | 'cmd' | 'enc', values)`` and ground truth (n, 4)."""
-    from slq_mpc.bags.bagfile import read_bag
     events, truth = [], []
-    for bm, msg in read_bag(bag, TOPICS):
-        if bm.topic == '/track_controller/commands':
+    for role, bm, msg in _read(bag, ('pose', 'truth', 'tracks', 'joints')):
+        if role == 'tracks':
             events.append((bm.log_time_s, 'cmd', tuple(msg.data)))
-        elif bm.topic == '/joint_states':
+        elif role == 'joints':
             v = _track_speeds(msg)
             if v is not None:
                 s = msg.header.stamp
                 events.append((s.sec + 1e-9 * s.nanosec, 'enc', v))
-        elif bm.topic == '/odom':
+        elif role == 'pose':
             t, *z = _pose(msg)
             events.append((t, 'odom', tuple(z)))
         else:
             truth.append(_pose(msg))
     if not truth or not any(e[1] == 'odom' for e in events):
-        raise ValueError(f'bag {bag}: needs /odom and /sim/ground_truth/odom messages')
+        raise BagError(f'bag {bag}: needs base pose and ground-truth messages')
     events.sort(key=lambda e: e[0])
     return events, np.array(sorted(truth))
 
 
 def load_commands(bag: str | Path) -> tuple[list, list]:
     """Recorded (log time [s], values) of the track [m/s] and arm [rad/s] commands."""
-    from slq_mpc.bags.bagfile import read_bag
-    out = {t: [] for t in COMMAND_TOPICS}
-    for bm, msg in read_bag(bag, COMMAND_TOPICS):
-        out[bm.topic].append((bm.log_time_s, tuple(msg.data)))
-    if not out[COMMAND_TOPICS[0]]:
-        raise ValueError(f'bag {bag}: needs {COMMAND_TOPICS[0]} messages')
-    return out[COMMAND_TOPICS[0]], out[COMMAND_TOPICS[1]]
+    out = {'tracks': [], 'arm': []}
+    for role, bm, msg in _read(bag, ('tracks', 'arm')):
+        out[role].append((bm.log_time_s, tuple(msg.data)))
+    if not out['tracks']:
+        raise BagError(f'bag {bag}: needs track command messages')
+    return out['tracks'], out['arm']
 
 
 def resimulate(tracks: list, arm: list, seed: int, config=None, params=None,
@@ -88,10 +107,8 @@ def resimulate(tracks: list, arm: list, seed: int, config=None, params=None,
     """Events and ground truth (as :func:`load_run`) of the commands re-driven through the
     ROS-free simulation with ``seed``; the robot applies each command ``command_delay_s``
     [s] after the estimator's 'cmd' event."""
-    from slq_mpc.models.if1 import If1Params
-    from slq_mpc.sim.world import SimConfig, Simulation
     params = params or If1Params.from_config()
-    cfg = dataclasses.replace(config or SimConfig.from_config(), seed=int(seed))
+    cfg = from_flat(SimConfig, {'seed': int(seed)}, base=config or SimConfig())
     events, truth, it, ia, ic = [], [], 0, 0, 0
     with Simulation(params, cfg) as sim:
         while sim.t < tracks[-1][0]:
@@ -119,19 +136,18 @@ def replay(events: list, truth: np.ndarray, settings, params=None, skip_s: float
            encoders: bool = True, encoder_timeout_s: float = 0.05) -> dict:
     """Run the estimator over ``events``; error statistics against ``truth`` [mm, mrad].
 
-    Dead reckoning as in :class:`slq_mpc.control.Controller`: from the last 'enc' speeds
-    while younger than ``encoder_timeout_s`` [s] (and ``encoders``), else the last 'cmd'."""
-    from slq_mpc.control import BaseEstimator
-    from slq_mpc.models.if1 import If1Params, base_velocity_from_tracks
-    params = params or If1Params.from_config()
+    Dead reckoning as in :class:`slq_mpc.mpc.control.Controller`: from the last 'enc'
+    speeds while younger than ``encoder_timeout_s`` [s] (and ``encoders``), else the last
+    'cmd'."""
+    base = (params or If1Params.from_config()).base_model()
     est, u, t_last, rows = BaseEstimator(settings), np.zeros(3), None, []
     enc, t_enc = None, -math.inf
     for t, kind, v in events:
         if t_last is not None:
             if encoders and enc is not None and est.pose is not None \
                     and t - t_enc <= encoder_timeout_s:
-                est.predict(t - t_last, base_velocity_from_tracks(
-                    params, float(est.pose[2]), *enc), measured=True)
+                est.predict(t - t_last, base.base_velocity(float(est.pose[2]), *enc),
+                            measured=True)
             else:
                 est.predict(t - t_last, u)
         t_last = t
@@ -140,7 +156,7 @@ def replay(events: list, truth: np.ndarray, settings, params=None, skip_s: float
         elif kind == 'enc':
             enc, t_enc = v, t
         elif est.pose is not None and len(v) == 2:
-            u = base_velocity_from_tracks(params, float(est.pose[2]), v[0], v[1])
+            u = base.base_velocity(float(est.pose[2]), v[0], v[1])
         if est.pose is not None:
             rows.append((t, *est.pose))
     a = np.array(rows)
@@ -156,16 +172,15 @@ def replay(events: list, truth: np.ndarray, settings, params=None, skip_s: float
             'poses_gated': est.n_gated, 'offsets_absorbed': est.n_forced}
 
 
-def _settings(pairs: list[str]):
-    from slq_mpc.control import EstimatorSettings
+def _settings(pairs: list[str]) -> EstimatorSettings:
+    """EstimatorSettings with ``NAME=VALUE`` changes (ConfigError naming a bad one)."""
     over = {}
     for p in pairs:
         name, sep, value = p.partition('=')
-        if not sep or name not in EstimatorSettings.__dataclass_fields__:
-            raise SystemExit(f'--set {p!r}: expected NAME=VALUE with NAME one of '
-                             f'{sorted(EstimatorSettings.__dataclass_fields__)}')
+        if not sep:
+            raise ConfigError(f'--set {p!r}: expected NAME=VALUE')
         over[name] = float(value)
-    return dataclasses.replace(EstimatorSettings(), **over)
+    return from_flat(EstimatorSettings, over, where='--set')
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -173,7 +188,8 @@ def main(argv: list[str] | None = None) -> int:
         '\n\n')[0])
     ap.add_argument('bags', nargs='+', help='bag directories (e.g. out/demo/B_seed0/bag)')
     ap.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
-                    help='estimator settings to change (controller.yaml names)')
+                    help='estimator settings to change (the estimator.* parameters, without '
+                    'the prefix)')
     ap.add_argument('--resimulate', type=int, default=0, metavar='N',
                     help='re-drive each bag\'s commands through the simulation N times with '
                     'fresh seeds and score those runs instead')
@@ -184,11 +200,14 @@ def main(argv: list[str] | None = None) -> int:
                     help='dead-reckon from the commands even where track encoder speeds exist')
     ap.add_argument('--json', type=Path, help='write the rows as JSON')
     a = ap.parse_args(argv)
-    settings = _settings(a.set)
+    try:
+        settings = _settings(a.set)
+    except ConfigError as exc:
+        print(f'slq-mpc bench estimator: {exc}', file=sys.stderr)
+        return 2
     rows = []
     print('bag  |  estimate error min-max x/y [mm], yaw [mrad]  |  RMS x/y [mm], yaw [mrad]  |'
           '  worst [mm] at t [s]  |  gated  absorbed')
-    from slq_mpc.bags.errors import BagError
     for i, bag in enumerate(a.bags):
         try:
             if a.resimulate > 0:
@@ -198,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
                         for s in seeds]
             else:
                 runs = [(str(bag), load_run(bag))]
-        except (BagError, ValueError) as exc:
+        except BagError as exc:
             print(f'slq-mpc bench estimator: {exc}', file=sys.stderr)
             return 2
         for name, run in runs:
@@ -208,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{len(rows)} runs: worst x/y min-max {max(xy):.1f} mm, mean {np.mean(xy):.1f} mm')
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
-        a.json.write_text(json.dumps({'settings': dataclasses.asdict(settings), 'runs': rows},
+        a.json.write_text(json.dumps({'settings': to_flat(settings), 'runs': rows},
                                      indent=1))
     return 0
 

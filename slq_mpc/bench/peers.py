@@ -98,7 +98,7 @@ def default_problems() -> list[BenchProblem]:
 # ----------------------------------------------------------------------------- evaluation
 _EVAL_CACHE: dict = {}
 #: the form in which slq_mpc's policy is evaluated: the controller's default
-#: (slq_mpc.control.ControllerSettings.policy_form)
+#: (slq_mpc.mpc.control.ControllerSettings.policy_form)
 SLQ_FORM = 'tracking'
 
 

@@ -29,7 +29,6 @@ P_DOCK      2      docking term of the terminal cost: weight w [1/m], scale eps 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -39,6 +38,7 @@ from slq_mpc.config import load_yaml
 from slq_mpc.core.errors import ProblemDefinitionError
 from slq_mpc.core.problem import OcpProblem, diagonal_weights
 from slq_mpc.models import irb4600
+from slq_mpc.models.base import DifferentialBase
 from slq_mpc.models.irb4600 import ArmParams
 
 NX = 9
@@ -91,6 +91,7 @@ class If1Params:
     base_geometry: dict
     docking_weight: float = 0.0
     docking_eps_m: float = 0.01
+    max_track_speed: float = 0.5
 
     @staticmethod
     def from_dict(cfg: dict) -> 'If1Params':
@@ -110,6 +111,7 @@ class If1Params:
                 horizon_s=float(plan.get('horizon_s', 15.0)),
                 docking_weight=float(plan.get('docking_weight', 0.0)),
                 docking_eps_m=float(plan.get('docking_eps_m', 0.01)),
+                max_track_speed=float(base.get('max_track_speed', 0.5)),
                 base_geometry={k: base[k] for k in (
                     'mass_kg', 'com_xyz', 'length', 'width', 'hull_height',
                     'track_length', 'track_width', 'track_height') if k in base})
@@ -136,6 +138,10 @@ class If1Params:
     def with_(self, **kw) -> 'If1Params':
         """A copy with some fields replaced (e.g. ``params.with_(d=0.1)``)."""
         return replace(self, **kw)
+
+    def base_model(self) -> DifferentialBase:
+        """The tracked base: half gauge b, CoR offset d, track speed limit."""
+        return DifferentialBase(self.b, self.d, self.max_track_speed)
 
     @property
     def x_lb(self) -> np.ndarray:
@@ -192,57 +198,6 @@ def ee_positions(params: If1Params, xs: np.ndarray) -> np.ndarray:
     c, s = np.cos(xs[:, 2]), np.sin(xs[:, 2])
     return np.stack([xs[:, 0] + c * pb[:, 0] - s * pb[:, 1],
                      xs[:, 1] + s * pb[:, 0] + c * pb[:, 1], pb[:, 2]], axis=1)
-
-
-def tracks_from_base_velocity(theta: float, u_base, b: float) -> tuple[float, float]:
-    """Eq. (10): world-frame base velocity ``[xdot, ydot, thetadot]`` -> ``(v_left,
-    v_right)`` [m/s] for heading ``theta`` [rad] and half gauge ``b`` [m] (any d)."""
-    xd, yd, td = (float(v) for v in np.asarray(u_base, float).reshape(-1)[:3])
-    v = xd * math.cos(theta) + yd * math.sin(theta)
-    return v - b * td, v + b * td
-
-
-def track_speeds(params: If1Params, x, u) -> tuple[float, float]:
-    """Track speeds of eq. (10), no slip: ``(v_left, v_right)`` [m/s].
-
-    ``v_r,l = xdot cos(theta) + ydot sin(theta) +/- b thetadot`` (valid for any d).
-    """
-    th = float(np.asarray(x, float).reshape(-1)[IX_THETA])
-    return tracks_from_base_velocity(th, u, params.b)
-
-
-def base_velocity_from_tracks(params: If1Params, theta: float, v_left: float,
-                              v_right: float) -> np.ndarray:
-    """Inverse of eq. (10) under the non-holonomic constraint: (xdot, ydot, thetadot)
-    with the model's b and d (see :func:`base_velocity_from_track_speeds`)."""
-    return base_velocity_from_track_speeds(theta, v_left, v_right, params.b, params.d)
-
-
-def base_velocity_from_track_speeds(theta: float, v_left: float, v_right: float, b: float,
-                                    d: float) -> np.ndarray:
-    """Inverse of eq. (10): world-frame (xdot, ydot, thetadot) [m/s, m/s, rad/s].
-
-    Forward speed ``(v_r + v_l)/2``, yaw rate ``(v_r - v_l)/(2b)`` and lateral velocity of
-    the reference point ``d * thetadot`` (body frame), rotated by ``theta`` [rad] into the
-    world frame; ``b`` half gauge, ``d`` CoR offset [m].
-    """
-    v = 0.5 * (v_right + v_left)
-    w = (v_right - v_left) / (2.0 * b)
-    c, s = math.cos(theta), math.sin(theta)
-    lat = d * w
-    return np.array([v * c - lat * s, v * s + lat * c, w])
-
-
-def nonholonomic_residual(params: If1Params, x, u) -> float:
-    """``ydot cos(theta) - xdot sin(theta) - thetadot d`` [m/s] (0 when no side slip)."""
-    th = float(np.asarray(x, float).reshape(-1)[IX_THETA])
-    u = np.asarray(u, float).reshape(-1)
-    return float(u[1] * np.cos(th) - u[0] * np.sin(th) - u[2] * params.d)
-
-
-def unwrap_heading(theta_now: float, theta_goal: float) -> float:
-    """``theta_goal + 2 pi k`` closest to ``theta_now`` (goal in (now - pi, now + pi]) [rad]."""
-    return float(theta_now + (np.pi - np.mod(np.pi - (theta_goal - theta_now), 2 * np.pi)))
 
 
 # ------------------------------------------------------------------------- reference
@@ -319,7 +274,8 @@ def if1_problem(params: If1Params, ee_mode: str = 'hold', ee_form: str = 'veloci
       ~ e R / T) is dearer than Qf e^2, i.e. below e ~ 2 R / (Qf T) (~4 cm with the paper's
       weights); the docking term's slope w keeps paying for it down to ~eps;
       heading_cost 'quadratic' uses the plain
-      difference theta - theta_r (pass an unwrapped goal, see :func:`unwrap_heading`,
+      difference theta - theta_r (pass an unwrapped goal, see
+      :func:`slq_mpc.models.planar.unwrap_heading`,
       which :func:`if1_parameters` callers should use), 'cosine' uses ``2 (1 - cos)``
       (wrap-free, but flat at 180 deg);
     * soft limits: joint positions and joint / base speeds (params.x_lb/x_ub/u_ub).
@@ -351,8 +307,7 @@ def if1_problem(params: If1Params, ee_mode: str = 'hold', ee_form: str = 'veloci
     w_dock, eps = p[P_DOCK.start], p[P_DOCK.start + 1]
     Phi = Phi + w_dock * (ca.sqrt(dx[IX_X] ** 2 + dx[IX_Y] ** 2 + eps ** 2) - eps)
 
-    th = x[IX_THETA]
-    g1_rows = [u[1] * ca.cos(th) - u[0] * ca.sin(th) - u[2] * params.d]
+    g1_rows = [params.base_model().constraint_sx(x[BASE], u[BASE])]
     g2 = None
     r_ee = ee_position_sx(params, x)
     if ee_mode != 'free':

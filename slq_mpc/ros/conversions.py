@@ -1,25 +1,10 @@
 """Paired ROS message conversions (``*_to_msg`` / ``*_from_msg``) for slq_mpc.
 
-The plan travels as one atomic ``std_msgs/Float64MultiArray`` whose layout is
-described in ``docs/ros_interface.md``:
-
-* ``layout.dim[0..2]`` are *shape* entries: labels ``nodes``, ``nx``, ``nu``,
-  ``size`` = N, nx, nu, ``stride`` = 0.
-* ``layout.dim[3..]`` are *blocks*, in this order: ``plan_start`` (1), ``seq`` (1),
-  ``times`` (N), ``x_nom`` (N*nx), ``u_nom`` (N*nu), ``u_ff`` (N*nu), ``K`` (N*nu*nx);
-  ``size`` = number of doubles, ``stride`` = offset of the block in ``data``.
-  Blocks are contiguous, row-major (C order), ``data_offset`` = 0.
-* ``plan_start`` is the absolute plan start time [s] on the publishing node's
-  clock (ROS time or sim time); ``times`` are node times *relative* to it [s]
-  (so float64 keeps sub-microsecond resolution), ``times[0] == 0``.
-
-Every decoder validates at the boundary and raises
-:class:`~slq_mpc.core.errors.PolicyError` (plans) or ``ValueError`` (other
-messages) naming the bad field.
+Every decoder validates at the boundary and raises :class:`MessageError` naming the bad
+field. The plan message has a module of its own (:mod:`slq_mpc.ros.plan_message`).
 """
 from __future__ import annotations
 
-import array
 import math
 from dataclasses import dataclass
 
@@ -30,28 +15,30 @@ from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from slq_mpc.core.errors import PolicyError
 from slq_mpc.core.policy import Policy
+from slq_mpc.errors import SlqError
 
-PLAN_SHAPE_LABELS = ('nodes', 'nx', 'nu')
-PLAN_BLOCK_LABELS = ('plan_start', 'seq', 'times', 'x_nom', 'u_nom', 'u_ff', 'K')
 MAX_ABS_POSITION_M = 1.0e6     #: |x|, |y| of odometry and goals beyond this are rejected [m]
 MAX_ABS_JOINT_RAD = 1.0e3      #: |q| of a joint state beyond this is rejected [rad]
+
+
+class MessageError(SlqError, ValueError):
+    """A received message that cannot be used; the text names the field."""
 
 
 # --------------------------------------------------------------------------- time
 
 def time_to_sec(stamp: TimeMsg) -> float:
-    """``builtin_interfaces/Time`` -> seconds (float); ``ValueError`` if nanosec >= 1e9."""
+    """``builtin_interfaces/Time`` -> seconds (float); :class:`MessageError` if nanosec >= 1e9."""
     if not 0 <= stamp.nanosec < 1_000_000_000:
-        raise ValueError(f'header.stamp.nanosec must be in [0, 1e9), got {stamp.nanosec}')
+        raise MessageError(f'header.stamp.nanosec must be in [0, 1e9), got {stamp.nanosec}')
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
 def sec_to_time(t: float) -> TimeMsg:
     """Seconds (float, >= 0) -> ``builtin_interfaces/Time`` (nanoseconds rounded)."""
     if not math.isfinite(t) or t < 0:
-        raise ValueError(f'time stamp must be finite and >= 0, got {t}')
+        raise MessageError(f'time stamp must be finite and >= 0, got {t}')
     ns = int(round(t * 1e9))
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
@@ -67,134 +54,17 @@ def quaternion_to_yaw(q: Quaternion) -> float:
     """Yaw [rad, (-pi, pi]] of a quaternion (roll and pitch ignored); rejects non-finite/zero."""
     v = (q.x, q.y, q.z, q.w)
     if not all(math.isfinite(c) for c in v):
-        raise ValueError('orientation quaternion contains NaN/Inf')
+        raise MessageError('orientation quaternion contains NaN/Inf')
     big = max(abs(c) for c in v)
     if big == 0.0 or sum((c / big) ** 2 for c in v) * big * big < 1e-12:
-        raise ValueError('orientation quaternion has zero norm')
+        raise MessageError('orientation quaternion has zero norm')
     x, y, z, w = (c / big for c in v)        # scaled: no overflow for huge components
     n2 = x * x + y * y + z * z + w * w
     num, den = 2.0 * (w * z + x * y), n2 - 2.0 * (y * y + z * z)
     if math.hypot(num, den) < 1e-3 * n2:
-        raise ValueError('orientation quaternion points the x axis (nearly) vertically: '
-                         'yaw is undefined')
+        raise MessageError('orientation quaternion points the x axis (nearly) vertically: '
+                           'yaw is undefined')
     return math.atan2(num, den)
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-# --------------------------------------------------------------------------- plan
-
-@dataclass(frozen=True)
-class PlanMessage:
-    """A decoded plan: the policy (absolute times [s]) and the planner's sequence number."""
-
-    policy: Policy
-    seq: int
-
-
-def _f64_array(a: np.ndarray) -> array.array:
-    out = array.array('d')
-    out.frombytes(np.ascontiguousarray(a, dtype=np.float64).tobytes())
-    return out
-
-
-def plan_to_msg(policy: Policy, seq: int = 0) -> Float64MultiArray:
-    """Encode a :class:`Policy` as one labelled ``Float64MultiArray`` (layout in module doc)."""
-    n, nx, nu = len(policy.times), policy.nx, policy.nu
-    t0 = float(policy.times[0])
-    blocks = (
-        ('plan_start', np.array([t0])),
-        ('seq', np.array([float(seq)])),
-        ('times', policy.times - t0),
-        ('x_nom', policy.x_nom),
-        ('u_nom', policy.u_nom),
-        ('u_ff', policy.u_ff),
-        ('K', policy.K),
-    )
-    msg = Float64MultiArray()
-    dims = [MultiArrayDimension(label=lab, size=s, stride=0)
-            for lab, s in zip(PLAN_SHAPE_LABELS, (n, nx, nu))]
-    offset = 0
-    for label, a in blocks:
-        dims.append(MultiArrayDimension(label=label, size=int(a.size), stride=offset))
-        offset += int(a.size)
-    msg.layout.dim = dims
-    msg.layout.data_offset = 0
-    msg.data = _f64_array(np.concatenate([np.ravel(a) for _, a in blocks]))
-    return msg
-
-
-def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
-    """Decode and validate a plan message; raise :class:`PolicyError` naming the bad field."""
-    dims = list(msg.layout.dim)
-    want = len(PLAN_SHAPE_LABELS) + len(PLAN_BLOCK_LABELS)
-    if len(dims) != want:
-        raise PolicyError(f'plan layout.dim has {len(dims)} entries, expected {want}')
-    labels = tuple(d.label for d in dims)
-    if labels != PLAN_SHAPE_LABELS + PLAN_BLOCK_LABELS:
-        bad = next(i for i, (a, b) in enumerate(
-            zip(labels, PLAN_SHAPE_LABELS + PLAN_BLOCK_LABELS)) if a != b)
-        raise PolicyError(f'plan layout.dim[{bad}] label is {labels[bad]!r}, expected '
-                          f'{(PLAN_SHAPE_LABELS + PLAN_BLOCK_LABELS)[bad]!r}')
-    if msg.layout.data_offset != 0:
-        raise PolicyError(f'plan layout.data_offset must be 0, got {msg.layout.data_offset}')
-    for i, d in enumerate(dims):
-        for f in ('size', 'stride'):
-            v = getattr(d, f)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-                raise PolicyError(f'plan layout.dim[{i}] ({d.label!r}) {f} must be an '
-                                  f'integer, got {v!r}')
-    for i, d in enumerate(dims[:3]):
-        if d.stride != 0:
-            raise PolicyError(f'plan layout.dim[{i}] ({d.label!r}) is a shape entry: stride '
-                              f'must be 0, got {d.stride}')
-    n, nx, nu = (int(d.size) for d in dims[:3])
-    if n < 2 or nx < 1 or nu < 1:
-        raise PolicyError(f'plan shape nodes={n}, nx={nx}, nu={nu} is invalid '
-                          '(need nodes >= 2, nx >= 1, nu >= 1)')
-    expect = dict(plan_start=1, seq=1, times=n, x_nom=n * nx, u_nom=n * nu, u_ff=n * nu,
-                  K=n * nu * nx)
-    try:
-        data = np.asarray(msg.data, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise PolicyError(f'plan data is not a float64 array: {exc}') from None
-    offset = 0
-    vals = {}
-    for d in dims[3:]:
-        if int(d.size) != expect[d.label]:
-            raise PolicyError(f'plan block {d.label!r} has size {d.size}, '
-                              f'expected {expect[d.label]}')
-        if int(d.stride) != offset:
-            raise PolicyError(f'plan block {d.label!r} starts at {d.stride}, expected {offset}')
-        vals[d.label] = data[offset:offset + d.size]
-        offset += int(d.size)
-    if data.size != offset:
-        raise PolicyError(f'plan data has {data.size} values, layout describes {offset}')
-    for label, v in vals.items():
-        if not np.all(np.isfinite(v)):
-            raise PolicyError(f'plan block {label!r} contains NaN/Inf')
-    if vals['plan_start'][0] < 0:
-        raise PolicyError(f'plan block \'plan_start\' must be >= 0, got {vals["plan_start"][0]}')
-    rel = vals['times']
-    if rel[0] != 0.0:
-        raise PolicyError(f'plan block \'times\' must start at 0 (relative), got {rel[0]}')
-    if np.any(np.diff(rel) <= 0):
-        raise PolicyError('plan block \'times\' is not strictly increasing')
-    seq = vals['seq'][0]
-    if seq != int(seq) or seq < 0:
-        raise PolicyError(f'plan block \'seq\' must be a non-negative integer, got {seq}')
-    if np.any(np.diff(vals['plan_start'][0] + rel) <= 0):
-        raise PolicyError('plan blocks \'plan_start\' + \'times\' are not strictly increasing '
-                          f'in float64 (plan_start {vals["plan_start"][0]:.6g} s too large)')
-    policy = Policy(vals['plan_start'][0] + rel,
-                    vals['x_nom'].reshape(n, nx).copy(),
-                    vals['u_nom'].reshape(n, nu).copy(),
-                    vals['u_ff'].reshape(n, nu).copy(),
-                    vals['K'].reshape(n, nu, nx).copy())
-    return PlanMessage(policy=policy, seq=int(seq))
 
 
 # --------------------------------------------------------------------------- odometry
@@ -240,18 +110,19 @@ def odometry_to_msg(pose: BasePose, child_frame_id: str = 'base_link',
 
 
 def odometry_from_msg(msg: Odometry) -> BasePose:
-    """Odometry -> :class:`BasePose`; ``ValueError`` on non-finite position or orientation."""
+    """Odometry -> :class:`BasePose`; :class:`MessageError` on a non-finite position or
+    orientation."""
     p = msg.pose.pose.position
     if not (math.isfinite(p.x) and math.isfinite(p.y)):
-        raise ValueError('odometry pose.position contains NaN/Inf')
+        raise MessageError('odometry pose.position contains NaN/Inf')
     if max(abs(p.x), abs(p.y)) > MAX_ABS_POSITION_M:
-        raise ValueError(f'odometry pose.position ({p.x:.6g}, {p.y:.6g}) is beyond '
-                         f'{MAX_ABS_POSITION_M:g} m')
+        raise MessageError(f'odometry pose.position ({p.x:.6g}, {p.y:.6g}) is beyond '
+                           f'{MAX_ABS_POSITION_M:g} m')
     try:
         yaw = quaternion_to_yaw(msg.pose.pose.orientation)
         t = time_to_sec(msg.header.stamp)
-    except ValueError as exc:
-        raise ValueError(f'odometry {exc}') from None
+    except MessageError as exc:
+        raise MessageError(f'odometry {exc}') from None
     return BasePose(t=t, frame_id=msg.header.frame_id,
                     x=float(p.x), y=float(p.y), yaw=yaw)
 
@@ -273,25 +144,25 @@ def joint_state_to_msg(t: float, names: list[str], positions: np.ndarray,
 def joint_positions_from_msg(msg: JointState, names: list[str]) -> np.ndarray:
     """Positions [rad] of ``names`` (in that order) from a JointState, mapped by name.
 
-    ``ValueError`` names a missing joint, a name/position length mismatch or a
+    :class:`MessageError` names a missing joint, a name/position length mismatch or a
     non-finite value.
     """
     if len(msg.position) != len(msg.name):
-        raise ValueError(f'joint_states has {len(msg.name)} names but '
-                         f'{len(msg.position)} positions')
+        raise MessageError(f'joint_states has {len(msg.name)} names but '
+                           f'{len(msg.position)} positions')
     index = {n: i for i, n in enumerate(msg.name)}
     if len(index) != len(msg.name):
-        raise ValueError('joint_states names contain duplicates')
+        raise MessageError('joint_states names contain duplicates')
     out = np.empty(len(names))
     for k, n in enumerate(names):
         if n not in index:
-            raise ValueError(f'joint_states lacks joint {n!r}')
+            raise MessageError(f'joint_states lacks joint {n!r}')
         v = float(msg.position[index[n]])
         if not math.isfinite(v):
-            raise ValueError(f'joint_states position of {n!r} is NaN/Inf')
+            raise MessageError(f'joint_states position of {n!r} is NaN/Inf')
         if abs(v) > MAX_ABS_JOINT_RAD:
-            raise ValueError(f'joint_states position of {n!r} is {v:.6g} rad, beyond '
-                             f'{MAX_ABS_JOINT_RAD:g} rad')
+            raise MessageError(f'joint_states position of {n!r} is {v:.6g} rad, beyond '
+                               f'{MAX_ABS_JOINT_RAD:g} rad')
         out[k] = v
     return out
 
@@ -300,26 +171,26 @@ def joint_velocities_from_msg(msg: JointState, names: list[str]) -> np.ndarray |
     """Velocities of ``names`` (in that order) from a JointState, mapped by name, or None if
     the message does not carry them all (an optional sensor, e.g. track encoders).
 
-    ``ValueError`` for a name/velocity length mismatch or a non-finite value.
+    :class:`MessageError` for a name/velocity length mismatch or a non-finite value.
     """
     if not msg.velocity or not all(n in msg.name for n in names):
         return None
     if len(msg.velocity) != len(msg.name):
-        raise ValueError(f'joint_states has {len(msg.name)} names but '
-                         f'{len(msg.velocity)} velocities')
+        raise MessageError(f'joint_states has {len(msg.name)} names but '
+                           f'{len(msg.velocity)} velocities')
     out = np.array([float(msg.velocity[list(msg.name).index(n)]) for n in names])
     if not np.all(np.isfinite(out)):
         bad = [n for n, v in zip(names, out) if not math.isfinite(v)]
-        raise ValueError(f'joint_states velocity of {bad[0]!r} is NaN/Inf')
+        raise MessageError(f'joint_states velocity of {bad[0]!r} is NaN/Inf')
     return out
 
 
 def joint_state_stamp(msg: JointState) -> float:
-    """Header stamp of a JointState [s]; ``ValueError`` naming the field if invalid."""
+    """Header stamp of a JointState [s]; :class:`MessageError` naming the field if invalid."""
     try:
         return time_to_sec(msg.header.stamp)
-    except ValueError as exc:
-        raise ValueError(f'joint_states {exc}') from None
+    except MessageError as exc:
+        raise MessageError(f'joint_states {exc}') from None
 
 
 # --------------------------------------------------------------------------- goals
@@ -342,7 +213,7 @@ def goal_pose_to_msg(t: float, frame_id: str, x: float, y: float, yaw: float) ->
 
 
 def goal_pose_from_msg(msg: PoseStamped) -> Goal:
-    """PoseStamped -> one-waypoint :class:`Goal`; ``ValueError`` on non-finite values."""
+    """PoseStamped -> one-waypoint :class:`Goal`; :class:`MessageError` on non-finite values."""
     return Goal(frame_id=msg.header.frame_id, waypoints=_pose_xyyaw(msg.pose, 'goal_pose')[None])
 
 
@@ -355,13 +226,13 @@ def _pose(x: float, y: float, yaw: float) -> Pose:
 
 def _pose_xyyaw(pose: Pose, what: str) -> np.ndarray:
     if not (math.isfinite(pose.position.x) and math.isfinite(pose.position.y)):
-        raise ValueError(f'{what} position contains NaN/Inf')
+        raise MessageError(f'{what} position contains NaN/Inf')
     if max(abs(pose.position.x), abs(pose.position.y)) > MAX_ABS_POSITION_M:
-        raise ValueError(f'{what} position is beyond {MAX_ABS_POSITION_M:g} m')
+        raise MessageError(f'{what} position is beyond {MAX_ABS_POSITION_M:g} m')
     try:
         yaw = quaternion_to_yaw(pose.orientation)
-    except ValueError as exc:
-        raise ValueError(f'{what} {exc}') from None
+    except MessageError as exc:
+        raise MessageError(f'{what} {exc}') from None
     return np.array([pose.position.x, pose.position.y, yaw])
 
 
@@ -380,17 +251,17 @@ def goal_path_to_msg(t: float, frame_id: str, waypoints: np.ndarray) -> Path:
 
 
 def goal_path_from_msg(msg: Path) -> Goal:
-    """nav_msgs/Path -> :class:`Goal`; ``ValueError`` if empty, non-finite, or mixed frames.
+    """nav_msgs/Path -> :class:`Goal`; :class:`MessageError` if empty, non-finite, or mixed frames.
 
     A pose with an empty frame id inherits the path's frame.
     """
     if not msg.poses:
-        raise ValueError('goal_path has no poses')
+        raise MessageError('goal_path has no poses')
     frame = msg.header.frame_id
     for i, ps in enumerate(msg.poses):
         if ps.header.frame_id and ps.header.frame_id != frame:
-            raise ValueError(f'goal_path pose {i} is in frame {ps.header.frame_id!r}, '
-                             f'path in {frame!r}')
+            raise MessageError(f'goal_path pose {i} is in frame {ps.header.frame_id!r}, '
+                               f'path in {frame!r}')
     wps = np.array([_pose_xyyaw(ps.pose, f'goal_path pose {i}')
                     for i, ps in enumerate(msg.poses)])
     return Goal(frame_id=frame, waypoints=wps)
@@ -423,18 +294,18 @@ def commands_to_msg(values: np.ndarray, labels: list[str]) -> Float64MultiArray:
     """Command vector -> ``Float64MultiArray`` with one labelled dimension (ros2_control style)."""
     v = np.asarray(values, float).reshape(-1)
     if v.size != len(labels):
-        raise ValueError(f'{v.size} command values for {len(labels)} labels')
+        raise MessageError(f'{v.size} command values for {len(labels)} labels')
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=','.join(labels), size=v.size, stride=v.size)]
-    msg.data = _f64_array(v)
+    msg.data = v.tolist()
     return msg
 
 
 def commands_from_msg(msg: Float64MultiArray, n: int) -> np.ndarray:
-    """``Float64MultiArray`` -> (n,) command vector; ``ValueError`` on size or NaN/Inf."""
+    """``Float64MultiArray`` -> (n,) command vector; :class:`MessageError` on size or NaN/Inf."""
     v = np.array(msg.data, dtype=float)
     if v.size != n:
-        raise ValueError(f'command message has {v.size} values, expected {n}')
+        raise MessageError(f'command message has {v.size} values, expected {n}')
     if not np.all(np.isfinite(v)):
-        raise ValueError('command message contains NaN/Inf')
+        raise MessageError('command message contains NaN/Inf')
     return v

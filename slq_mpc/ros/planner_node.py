@@ -1,23 +1,23 @@
 """Outer-loop planner node: base estimate + joint states + goal -> Constrained SLQ plans.
 
-Node ``planner``; parameters in ``config/planner.yaml`` (see ``SPECS``); the
-planning logic is :class:`slq_mpc.planning.Planner`.
+Node ``planner``; parameters: :class:`PlannerNodeSettings` (``slq-mpc planner --help``,
+docs/parameters.md); the planning logic is :class:`slq_mpc.mpc.planning.Planner`. Topic
+names are relative: ``-r __ns:=/robot1`` moves them.
 
 Subscriptions:
-  ``odom_topic`` (/slq_mpc/base_estimate, nav_msgs/Odometry, sensor-data QoS): base pose,
-  world frame; by default the controller's filtered estimate (measurements -> estimate ->
-  planner), so that the plan starts where the controller believes the robot is and the
-  end-effector hold point is not set from one noisy fiducial pose; ``/odom`` works too
-  ``joint_states_topic`` (/joint_states, sensor_msgs/JointState, sensor-data QoS),
-  mapped by ``joint_names``
-  ``goal_pose_topic`` (/goal_pose, geometry_msgs/PoseStamped, volatile reliable)
-  ``goal_path_topic`` (/goal_path, nav_msgs/Path, volatile reliable)
-  Goals and odometry in a frame not in ``accepted_frames`` are rejected with a logged reason.
+  ``base_estimate`` (nav_msgs/Odometry, sensor-data QoS): base pose, world frame; the
+  controller's filtered estimate (measurements -> estimate -> planner), so that the plan
+  starts where the controller believes the robot is (remap it to ``pose`` for raw poses)
+  ``joint_states`` (sensor_msgs/JointState, sensor-data QoS), by the robot's joint names
+  ``goal_pose`` (geometry_msgs/PoseStamped, volatile reliable)
+  ``goal_path`` (nav_msgs/Path, volatile reliable)
+  Goals and poses in a frame not in ``accepted_frames`` are rejected with a logged reason.
 Publishers:
-  ``plan_topic`` (/slq_mpc/plan, std_msgs/Float64MultiArray, reliable + transient local,
-  depth 1): the plan, layout in docs/ros_interface.md
-  ``planned_path_topic`` (/slq_mpc/planned_path, nav_msgs/Path): nominal base path
-  /diagnostics (diagnostic_msgs/DiagnosticArray): solve statistics at ``diagnostics_rate_hz``
+  ``plan`` (std_msgs/Float64MultiArray, reliable + transient local, depth 1): the plan,
+  layout in docs/ros_interface.md
+  ``planned_path`` (nav_msgs/Path): nominal base path
+  ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): solve statistics at
+  ``diagnostics_rate_hz``
 
 The solves run on a worker thread, back to back but at most ``replan_rate_hz``
 (wall-clock rate limit); plans are stamped with the node clock (``use_sim_time``
@@ -31,112 +31,66 @@ import re
 import sys
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slq_mpc.control import ClockWatch, InputGate
-from slq_mpc.env import apply_ros_env_defaults
+from slq_mpc.config import config_path
 from slq_mpc.models.if1 import If1Params
-from slq_mpc.planning import Planner, PlannerSettings
+from slq_mpc.mpc.gates import ClockWatch, GateSettings, InputGate
+from slq_mpc.mpc.planning import GoalError, Planner, PlannerSettings, robot_defaults
 from slq_mpc.ros import conversions as cv
-from slq_mpc.ros.controller_node import GATE_SPECS, gate_settings
-from slq_mpc.ros.params import (EXECUTORS, ParamSpec, declare_all, help_text, ros_args,
-                                run_node, store_params, validator)
+from slq_mpc.ros.node_main import EXECUTORS, node_main
+from slq_mpc.ros.params import current_values, declare_settings, settings_validator
+from slq_mpc.ros.plan_message import plan_to_msg
+from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS, SENSOR_QOS
+from slq_mpc.settings import from_flat, section, setting, validate
 
 NODE_NAME = 'planner'
-DEFAULT_JOINTS = [f'joint_{i}' for i in range(1, 7)]
-
-PLAN_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-GOAL_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
 
 
 GIL_SWITCH_INTERVAL_S = 5e-4   #: sys.setswitchinterval of the planner process [s]
 
 
-def _specs(model: If1Params) -> tuple[ParamSpec, ...]:
-    """Parameter specs; weight defaults come from config/if1.yaml (paper Sec. IV-C)."""
-    return (
-        ParamSpec('replan_rate_hz', 100.0, 'upper bound of the replanning rate [Hz]',
-                  0.1, 1000.0),
-        ParamSpec('horizon_s', float(model.horizon_s), 'fixed horizon length [s]', 0.5, 120.0),
-        ParamSpec('ee_mode', 'hold', "end effector: 'hold' (keep its position at goal "
-                  "arrival) or 'free'", choices=('hold', 'free')),
-        ParamSpec('ee_form', 'velocity', 'end-effector constraint form',
-                  choices=('velocity', 'position')),
-        ParamSpec('R_diag', [float(a) for a in model.R_diag], 'input weights of eq. (5), '
-                  '(9,) [xdot, ydot, thetadot, qdot1..6]', 1e-6, 1e6, length=9),
-        ParamSpec('Qf_diag', [float(a) for a in model.Qf_diag], 'terminal weights of eq. (5), '
-                  '(9,) [x, y, theta, q1..6]', 0.0, 1e6, length=9),
-        ParamSpec('ee_hold_gain', float(model.k_ee), 'end-effector hold gain k_ee [1/s]',
-                  0.0, 100.0),
-        ParamSpec('docking_weight', float(model.docking_weight), 'weight of the terminal '
-                  'docking term w (sqrt(|e|^2 + eps^2) - eps) on the final base position '
-                  'error [1/m]; 0 = the paper\'s quadratic terminal cost', 0.0, 1e4),
-        ParamSpec('docking_tolerance_m', 0.005, 'once the base is this close to the final '
-                  'waypoint (and within docking_yaw_tolerance_rad) the docking term is off '
-                  'until the next goal [m]', 0.0, 10.0),
-        ParamSpec('docking_yaw_tolerance_rad', 0.01, 'heading tolerance of that test [rad]',
-                  0.0, 3.2),
-        ParamSpec('max_iterations_initial', 8, 'SLQ iterations after a new goal', 1, 100),
-        ParamSpec('max_iterations_warm', 3, 'SLQ iterations when warm-started', 1, 100),
-        ParamSpec('waypoint_tolerance_m', 0.15, 'goal path: advance when the base is this '
-                  'close to the active waypoint [m]', 0.001, 10.0),
-        ParamSpec('state_timeout_s', 0.5, 'no replanning with an older state [s]', 0.01, 10.0),
-        ParamSpec('max_goal_distance_m', 20.0, 'goals farther than this from the base are '
-                  'rejected; no plan while the active waypoint is farther [m]', 0.01, 1e4),
-        ParamSpec('solver_section', 'receding_horizon', 'section of config/solver.yaml with '
-                  'the SLQ settings'),
-        ParamSpec('accepted_frames', ['world', 'odom', 'map'], 'frames accepted for goals '
-                  'and odometry', read_only=True),
-        ParamSpec('plan_frame', 'world', 'frame id of the planned path', read_only=True),
-        ParamSpec('joint_names', DEFAULT_JOINTS, 'names of arm joints 1-6 in /joint_states',
-                  length=6, read_only=True),
-        ParamSpec('odom_topic', '/slq_mpc/base_estimate', 'base pose input (nav_msgs/Odometry; '
-                  "the controller's estimate by default)", read_only=True),
-        ParamSpec('joint_states_topic', '/joint_states', 'joint state input', read_only=True),
-        ParamSpec('goal_pose_topic', '/goal_pose', 'goal pose input', read_only=True),
-        ParamSpec('goal_path_topic', '/goal_path', 'goal path input', read_only=True),
-        ParamSpec('plan_topic', '/slq_mpc/plan', 'plan output', read_only=True),
-        ParamSpec('planned_path_topic', '/slq_mpc/planned_path', 'planned base path output',
-                  read_only=True),
-        ParamSpec('planned_path_max_poses', 200, 'poses in the planned path', 2, 100000),
-        ParamSpec('diagnostics_rate_hz', 2.0, 'rate of /diagnostics [Hz]', 0.1, 100.0),
-        ParamSpec('executor', 'events', 'executor used by main(): events (EventsExecutor) or '
-                  'single (SingleThreadedExecutor)', read_only=True,
-                  choices=EXECUTORS),
-    ) + GATE_SPECS
+@dataclass(frozen=True)
+class PlannerNodeSettings:
+    """Parameters of the planner node: its own, the planner's and the input gates'."""
 
+    replan_rate_hz: float = setting(100.0, 'upper bound of the replanning rate', 'Hz', 0.1,
+                                    1000.0)
+    accepted_frames: tuple = setting(('world', 'odom', 'map'), 'frames accepted for goals '
+                                     'and poses', read_only=True)
+    plan_frame: str = setting('world', 'frame id of the planned path', read_only=True)
+    planned_path_max_poses: int = setting(200, 'poses in the planned path', '', 2, 100000)
+    diagnostics_rate_hz: float = setting(2.0, 'rate of /diagnostics', 'Hz', 0.1, 100.0)
+    executor: str = setting('events', 'executor: events (EventsExecutor) or single '
+                            '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
+    planner: PlannerSettings = section(PlannerSettings, prefix='')
+    gates: GateSettings = section(GateSettings, 'input gates of the pose and joint streams')
 
-SOLVER_PARAMS = ('horizon_s', 'ee_mode', 'ee_form', 'R_diag', 'Qf_diag', 'ee_hold_gain',
-                 'docking_weight', 'docking_tolerance_m', 'docking_yaw_tolerance_rad',
-                 'max_iterations_initial', 'max_iterations_warm', 'waypoint_tolerance_m',
-                 'state_timeout_s', 'solver_section', 'max_goal_distance_m')
+    def __post_init__(self):
+        validate(self)
 
 
 class PlannerNode(Node):
-    """Runs :class:`slq_mpc.planning.Planner` on a worker thread (parameters: ``_specs``)."""
+    """Runs :class:`slq_mpc.mpc.planning.Planner` on a worker thread."""
 
     def __init__(self, model: If1Params | None = None, start_worker: bool = True, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self.model = model or If1Params.from_config()
-        self.specs = _specs(self.model)
-        self._v = declare_all(self, self.specs)
-        v = self._v
-        self.planner = Planner(self.model, PlannerSettings.from_params(v))
-        self.add_on_set_parameters_callback(validator(self.specs))
+        self.cfg: PlannerNodeSettings = declare_settings(self, PlannerNodeSettings,
+                                                         robot_defaults(self.model))
+        cfg = self.cfg
+        self.joint_names = list(self.model.arm.names)
+        self.planner = Planner(self.model, cfg.planner)
+        self.add_on_set_parameters_callback(settings_validator(
+            PlannerNodeSettings, lambda: current_values(self, PlannerNodeSettings)))
         self.add_post_set_parameters_callback(self._on_params_set)
 
         self._lock = threading.Lock()
@@ -149,8 +103,8 @@ class PlannerNode(Node):
         self.seq = 0
         self.stats = {}
         self._solve_ends = collections.deque(maxlen=200)
-        self._odom_gate = InputGate(gate_settings(v))
-        self._js_gate = InputGate(gate_settings(v))
+        self._pose_gate = InputGate(cfg.gates)
+        self._js_gate = InputGate(cfg.gates)
         self._clock_watch = ClockWatch()
         self._time_reset = False     # set on a backwards clock jump; the worker resets
         self.rejected_inputs = 0
@@ -159,24 +113,25 @@ class PlannerNode(Node):
         self.rejected_solves = 0
         self.overruns = 0
 
-        self.plan_pub = self.create_publisher(Float64MultiArray, v['plan_topic'], PLAN_QOS)
-        self.path_pub = self.create_publisher(Path, v['planned_path_topic'], PLAN_QOS)
+        self.plan_pub = self.create_publisher(Float64MultiArray, 'plan', PLAN_QOS)
+        self.path_pub = self.create_publisher(Path, 'planned_path', PLAN_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Odometry, v['odom_topic'], self._on_odom,
-                                 qos_profile_sensor_data)
-        self.create_subscription(JointState, v['joint_states_topic'], self._on_joints,
-                                 qos_profile_sensor_data)
-        self.create_subscription(PoseStamped, v['goal_pose_topic'], self._on_goal_pose,
-                                 GOAL_QOS)
-        self.create_subscription(Path, v['goal_path_topic'], self._on_goal_path, GOAL_QOS)
-        self._diag_timer = self.create_timer(1.0 / v['diagnostics_rate_hz'],
+        self.create_subscription(Odometry, 'base_estimate', self._on_pose,
+                                 SENSOR_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joints,
+                                 SENSOR_QOS)
+        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, GOAL_QOS)
+        self.create_subscription(Path, 'goal_path', self._on_goal_path, GOAL_QOS)
+        self._diag_timer = self.create_timer(1.0 / cfg.diagnostics_rate_hz,
                                              self._publish_diagnostics)
         self._worker = threading.Thread(target=self._run, name='slq_planner', daemon=True)
         if start_worker:
             self._worker.start()
+        self.get_logger().info(f'robot from {config_path("if1")}')
         self.get_logger().info(
-            f'planner ready: horizon {v["horizon_s"]} s, ee_mode {v["ee_mode"]}, '
-            f'up to {v["replan_rate_hz"]} Hz, plan on {v["plan_topic"]}')
+            f'planner ready: horizon {cfg.planner.horizon_s} s, ee_mode '
+            f'{cfg.planner.ee_mode}, up to {cfg.replan_rate_hz} Hz, plan on '
+            f'{self.resolve_topic_name("plan")}')
 
     def now_s(self) -> float:
         """Node clock time [s] (sim time when ``use_sim_time``)."""
@@ -185,24 +140,23 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ parameters
     def _on_params_set(self, params) -> None:
         with self._lock:
-            store_params(self._v, params)
-            if any(p.name in SOLVER_PARAMS for p in params):
+            old = self.cfg
+            self.cfg = from_flat(PlannerNodeSettings, current_values(self, PlannerNodeSettings))
+            if self.cfg.planner != old.planner:
                 self._settings_dirty = True
-            if any(s.name == p.name for s in GATE_SPECS for p in params):
-                self._odom_gate.settings = gate_settings(self._v)
-                self._js_gate.settings = gate_settings(self._v)
-        if any(p.name == 'diagnostics_rate_hz' for p in params):
+            self._pose_gate.settings = self._js_gate.settings = self.cfg.gates
+        if self.cfg.diagnostics_rate_hz != old.diagnostics_rate_hz:
             self.destroy_timer(self._diag_timer)
-            self._diag_timer = self.create_timer(1.0 / self._v['diagnostics_rate_hz'],
+            self._diag_timer = self.create_timer(1.0 / self.cfg.diagnostics_rate_hz,
                                                  self._publish_diagnostics)
         self._wake.set()
 
     # ------------------------------------------------------------------ callbacks
     def _frame_ok(self, frame: str, what: str) -> bool:
-        if frame in self._v['accepted_frames']:
+        if frame in self.cfg.accepted_frames:
             return True
         self.get_logger().error(f'rejected {what}: frame {frame!r} is not one of '
-                                f'{self._v["accepted_frames"]}', throttle_duration_sec=1.0)
+                                f'{list(self.cfg.accepted_frames)}', throttle_duration_sec=1.0)
         return False
 
     def _clock_now(self) -> float:
@@ -213,7 +167,7 @@ class PlannerNode(Node):
         t = self.now_s()
         jump = self._clock_watch.update(t)
         if jump > 0.0:
-            self._odom_gate.reset()
+            self._pose_gate.reset()
             self._js_gate.reset()
             self._pose = self._q = None
             self._time_reset = True
@@ -232,33 +186,33 @@ class PlannerNode(Node):
             self._reject_log[key] = now
             self.get_logger().warning(f'rejected {what}: {why}')
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_pose(self, msg: Odometry) -> None:
         try:
             pose = cv.odometry_from_msg(msg)
-        except ValueError as e:
-            self._reject_input('odometry', str(e))
+        except cv.MessageError as e:
+            self._reject_input('base pose', str(e))
             return
-        if not self._frame_ok(pose.frame_id, 'odometry'):
+        if not self._frame_ok(pose.frame_id, 'base pose'):
             self.rejected_inputs += 1
             return
         with self._lock:
             t = self._clock_now()
-            why = self._odom_gate.check(t, pose.t, (pose.x, pose.y, pose.yaw))
+            why = self._pose_gate.check(t, pose.t, (pose.x, pose.y, pose.yaw))
             if not why:
                 self._pose = (t, pose)
-            note = self._odom_gate.note
+            note = self._pose_gate.note
         if why:
-            self._reject_input('odometry', why)
+            self._reject_input('base pose', why)
             return
         if note:
-            self.get_logger().warning(f'odometry: {note}')
+            self.get_logger().warning(f'base pose: {note}')
         self._wake.set()
 
     def _on_joints(self, msg: JointState) -> None:
         try:
-            q = cv.joint_positions_from_msg(msg, self._v['joint_names'])
+            q = cv.joint_positions_from_msg(msg, self.joint_names)
             stamp = cv.joint_state_stamp(msg)
-        except ValueError as e:
+        except cv.MessageError as e:
             self._reject_input('joint state', str(e))
             return
         with self._lock:
@@ -274,7 +228,7 @@ class PlannerNode(Node):
     def _on_goal_pose(self, msg: PoseStamped) -> None:
         try:
             goal = cv.goal_pose_from_msg(msg)
-        except ValueError as e:
+        except cv.MessageError as e:
             self.get_logger().error(f'rejected goal pose: {e}')
             return
         self._accept_goal(goal, 'goal pose')
@@ -282,7 +236,7 @@ class PlannerNode(Node):
     def _on_goal_path(self, msg: Path) -> None:
         try:
             goal = cv.goal_path_from_msg(msg)
-        except ValueError as e:
+        except cv.MessageError as e:
             self.get_logger().error(f'rejected goal path: {e}')
             return
         self._accept_goal(goal, 'goal path')
@@ -313,12 +267,11 @@ class PlannerNode(Node):
             self._goal = None
             dirty, self._settings_dirty = self._settings_dirty, False
             reset, self._time_reset = self._time_reset, False
-            v = dict(self._v)
         if reset:
             self.planner.reset_time()
         if dirty:
             t0 = time.perf_counter()
-            self.planner.update_settings(PlannerSettings.from_params(v))
+            self.planner.update_settings(self.cfg.planner)
             self.get_logger().info(f'planner settings updated ({time.perf_counter() - t0:.2f} s)')
         if pose is not None and q is not None:
             t = min(pose[0], q[0])      # the state is as old as its older part
@@ -327,14 +280,14 @@ class PlannerNode(Node):
         if goal is not None:
             try:
                 self.planner.set_goal_path(goal[0], goal[1].waypoints)
-            except ValueError as e:
+            except GoalError as e:
                 self.rejected_goals += 1
                 self.get_logger().error(f'{e}; the previous goal stays')
 
     def _run(self) -> None:
         last_start = -1e9
         while not self._stop.is_set():
-            period = 1.0 / self._v['replan_rate_hz']
+            period = 1.0 / self.cfg.replan_rate_hz
             wait = last_start + period - time.monotonic()
             if wait > 0:
                 self._stop.wait(wait)
@@ -375,13 +328,13 @@ class PlannerNode(Node):
         """Publish an accepted plan and its path; update the counters and statistics."""
         self._solve_ends.append(time.monotonic())
         # overrun: the solve took longer than one replanning period (wall clock)
-        self.overruns += res.wall_time_s > 1.0 / self._v['replan_rate_hz']
+        self.overruns += res.wall_time_s > 1.0 / self.cfg.replan_rate_hz
         accepted = self.planner.plan is res.policy
         if accepted:
             self.seq += 1
-            self.plan_pub.publish(cv.plan_to_msg(res.policy, self.seq))
+            self.plan_pub.publish(plan_to_msg(res.policy, self.seq))
             self.path_pub.publish(cv.planned_path_to_msg(
-                res.policy, self._v['plan_frame'], self._v['planned_path_max_poses']))
+                res.policy, self.cfg.plan_frame, self.cfg.planned_path_max_poses))
         else:
             self.rejected_solves += 1
             self.get_logger().error(f'{self.planner.skip_reason}; keeping the last good '
@@ -411,7 +364,7 @@ class PlannerNode(Node):
         st = dict(self.stats)
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
-        s = DiagnosticStatus(name='slq_mpc/planner', hardware_id='slq_mpc')
+        s = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id='slq_mpc')
         if not st:
             why = ('no state' if self.planner.state is None else
                    'no goal' if self.planner.waypoints is None else self.planner.skip_reason)
@@ -438,20 +391,13 @@ class PlannerNode(Node):
 
 def main(argv: list[str] | None = None) -> int:
     """Run the planner node; ``argv`` without the program name (ROS args allowed)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in ('-h', '--help'):
-        print(help_text('slq-mpc planner', __doc__.splitlines()[0],
-                        _specs(If1Params.from_config())))
-        return 0
-    apply_ros_env_defaults()
     # The solve thread drops the GIL in every call into the compiled kernels; with the
     # default 5 ms switch interval it then waits behind the executor thread's callbacks
     # (/clock, joint states) for up to 5 ms per call. 0.5 ms keeps solves near their
     # isolated time when the inputs are busy (docs/ros_interface.md).
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-    args, params_file = ros_args(argv, 'planner', 'slq_mpc_planner')
-    rclpy.init(args=args)
-    return run_node(PlannerNode, params_file)
+    return node_main(argv, 'slq-mpc planner', __doc__.splitlines()[0], PlannerNodeSettings,
+                     PlannerNode, lambda: robot_defaults(If1Params.from_config()))
 
 
 if __name__ == '__main__':

@@ -1,29 +1,29 @@
 """``simulator``: the PyBullet IF1 simulator as a ROS 2 node (thin layer over slq_mpc.sim).
 
 The physics runs on a dedicated stepping thread, paced against the wall clock by
-``real_time_factor``; ``/clock`` is published at ``clock_rate_hz`` (every physics step or
-every n-th) so nodes with ``use_sim_time`` tick.
-Stamps are sim time. Parameters: every field of :class:`slq_mpc.sim.world.SimConfig` under its
-dotted name (``slip.chi``, ``noise.jump_rate_hz``, ...), defaults from config/simulator.yaml,
-and ``executor`` (single | events).
+``real_time_factor``; ``/clock`` is published at ``clock_rate_hz`` so nodes with
+``use_sim_time`` tick. Stamps are sim time. Parameters: :class:`SimulatorNodeSettings`
+(every field of :class:`slq_mpc.sim.config.SimConfig` under its dotted name, ``slip.chi``,
+``noise.jump_rate_hz``, ..., and ``executor``; ``slq-mpc simulator --help``). Topic names
+other than /clock and /diagnostics are relative: ``-r __ns:=/robot1`` moves them.
 
 Publishers (reliable, depth 10):
   /clock (rosgraph_msgs/Clock): at clock_rate_hz
-  /odom (nav_msgs/Odometry, world -> base_link): noisy fiducial-style pose at odom_rate_hz
+  pose (nav_msgs/Odometry, world -> base_link): noisy fiducial-style pose at odom_rate_hz
       (nothing during dropouts); twist = true body twist of base_link [m/s, rad/s]
-  /joint_states (sensor_msgs/JointState): arm encoders joint_1..joint_6 [rad, rad/s] and
-      track encoders track_left, track_right: belt travel [m] and belt speed [m/s] (the
-      drives' lag and clip show, ground slip does not)
-  /sim/ground_truth/odom (nav_msgs/Odometry): true base pose and body twist
-  /sim/ground_truth/ee_point (geometry_msgs/PointStamped, world): true tool0 origin [m]
-  /diagnostics (diagnostic_msgs/DiagnosticArray): status ``slq_mpc/simulator`` once per wall
-      second: sim_time_s, real_time_factor (last second), track_commands, command_gaps
-      (track commands arriving more than 2 control periods of sim time = 8 ms after the
-      previous one: missed controller deadlines as the robot sees them), max_command_gap_s
+  joint_states (sensor_msgs/JointState): arm encoders [rad, rad/s] and track encoders
+      track_left, track_right: belt travel [m] and belt speed [m/s] (the drives' lag and
+      clip show, ground slip does not)
+  ground_truth/odom (nav_msgs/Odometry): true base pose and body twist
+  ground_truth/ee_point (geometry_msgs/PointStamped, world): true tool0 origin [m]
+  /diagnostics (diagnostic_msgs/DiagnosticArray): once per wall second: sim_time_s,
+      real_time_factor (last second), track_commands, command_gaps (track commands
+      arriving more than 2 control periods of sim time after the previous one: missed
+      controller deadlines as the robot sees them), max_command_gap_s
 
 Subscriptions (best effort, depth 1; stale after command_timeout_s):
-  /track_controller/commands (std_msgs/Float64MultiArray): [v_left, v_right] [m/s]
-  /arm_controller/commands (std_msgs/Float64MultiArray): joint_1..6 velocities [rad/s]
+  track_controller/commands (std_msgs/Float64MultiArray): [v_left, v_right] [m/s]
+  arm_controller/commands (std_msgs/Float64MultiArray): joint velocities [rad/s]
 """
 from __future__ import annotations
 
@@ -31,27 +31,42 @@ import math
 import sys
 import threading
 import time
+from dataclasses import dataclass
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from slq_mpc.sim.errors import SimConfigError
-from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
 from slq_mpc.ros import conversions as cv
-from slq_mpc.ros.params import EXECUTORS, ros_args, run_node
-from slq_mpc.sim.world import SimConfig, Simulation
+from slq_mpc.ros.node_main import EXECUTORS, node_main
+from slq_mpc.ros.params import declare_settings
+from slq_mpc.settings import section, setting, validate
+from slq_mpc.sim.config import SimConfig
+from slq_mpc.sim.errors import SimConfigError
+from slq_mpc.sim.simulation import Simulation
 
 WORLD_FRAME = 'world'
 BASE_FRAME = 'base_link'
+
+
+@dataclass(frozen=True)
+class SimulatorNodeSettings:
+    """Parameters of the simulator node: the executor and every simulator setting."""
+
+    executor: str = setting('events', 'executor: events (EventsExecutor: less CPU per '
+                            'command message) or single (SingleThreadedExecutor)',
+                            choices=EXECUTORS, read_only=True)
+    sim: SimConfig = section(SimConfig, prefix='')
+
+    def __post_init__(self):
+        validate(self, SimConfigError)
 
 
 def _set_stamp(stamp, t_ns: int) -> None:
@@ -73,19 +88,7 @@ class SimulatorNode(Node):
 
     def __init__(self, params: If1Params | None = None, **node_kwargs):
         super().__init__('simulator', **node_kwargs)
-        defaults = SimConfig().to_flat()
-        for name, value in defaults.items():
-            self.declare_parameter(name, value, ParameterDescriptor(
-                description=f'simulator setting {name} (see docs/simulator.md)',
-                read_only=True))
-        flat = {n: self.get_parameter(n).value for n in defaults}
-        kind = self.declare_parameter('executor', 'events', ParameterDescriptor(
-            description='events (rclpy.experimental.EventsExecutor: less CPU per command '
-            'message) | single (SingleThreadedExecutor); used by main()',
-            read_only=True)).value
-        if kind not in EXECUTORS:
-            raise SimConfigError(f'executor must be one of {EXECUTORS}, got {kind!r}')
-        self.cfg = SimConfig.from_flat(flat)
+        self.cfg: SimConfig = declare_settings(self, SimulatorNodeSettings).sim
         self.model = params or If1Params.from_config()
         self.sim = Simulation(self.model, self.cfg)
         self._lock = threading.Lock()
@@ -95,18 +98,18 @@ class SimulatorNode(Node):
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         cmd_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.pub_clock = self.create_publisher(Clock, '/clock', rel)
-        self.pub_odom = self.create_publisher(Odometry, '/odom', rel)
-        self.pub_joints = self.create_publisher(JointState, '/joint_states', rel)
-        self.pub_gt_odom = self.create_publisher(Odometry, '/sim/ground_truth/odom', rel)
-        self.pub_gt_ee = self.create_publisher(PointStamped, '/sim/ground_truth/ee_point', rel)
-        self.create_subscription(Float64MultiArray, '/track_controller/commands',
+        self.pub_odom = self.create_publisher(Odometry, 'pose', rel)
+        self.pub_joints = self.create_publisher(JointState, 'joint_states', rel)
+        self.pub_gt_odom = self.create_publisher(Odometry, 'ground_truth/odom', rel)
+        self.pub_gt_ee = self.create_publisher(PointStamped, 'ground_truth/ee_point', rel)
+        self.create_subscription(Float64MultiArray, 'track_controller/commands',
                                  self._on_track_cmd, cmd_qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.cmd_stats = {'track_commands': 0, 'command_gaps': 0, 'max_command_gap_s': 0.0}
         self._last_cmd_t: float | None = None
         self._diag_prev = (time.monotonic(), 0.0)
         self.create_timer(1.0, self._publish_diagnostics)
-        self.create_subscription(Float64MultiArray, '/arm_controller/commands',
+        self.create_subscription(Float64MultiArray, 'arm_controller/commands',
                                  self._on_arm_cmd, cmd_qos)
 
         # preallocated messages
@@ -133,7 +136,7 @@ class SimulatorNode(Node):
     def _on_track_cmd(self, msg: Float64MultiArray) -> None:
         if len(msg.data) != 2:
             self.get_logger().warning(
-                f'/track_controller/commands needs 2 values, got {len(msg.data)}',
+                f'track_controller/commands needs 2 values, got {len(msg.data)}',
                 throttle_duration_sec=5.0)
             return
         # no lock: set_track_command swaps in a new array (atomic under the GIL), so the
@@ -161,7 +164,7 @@ class SimulatorNode(Node):
             stats = dict(self.cmd_stats)
         w0, t0 = self._diag_prev
         self._diag_prev = (now, t_sim)
-        st = DiagnosticStatus(name='slq_mpc/simulator', hardware_id='pybullet',
+        st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id='pybullet',
                               level=DiagnosticStatus.OK, message='running')
         vals = dict(sim_time_s=t_sim, real_time_factor=(t_sim - t0) / max(1e-9, now - w0),
                     **stats)
@@ -175,7 +178,7 @@ class SimulatorNode(Node):
     def _on_arm_cmd(self, msg: Float64MultiArray) -> None:
         if len(msg.data) != 6:
             self.get_logger().warning(
-                f'/arm_controller/commands needs 6 values, got {len(msg.data)}',
+                f'arm_controller/commands needs 6 values, got {len(msg.data)}',
                 throttle_duration_sec=5.0)
             return
         try:
@@ -255,17 +258,6 @@ class SimulatorNode(Node):
 
 def main(argv: list[str] | None = None) -> int:
     """Run the simulator node; ``argv`` are extra ROS arguments (``--ros-args -p seed:=3``)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in ('-h', '--help'):
-        flat = SimConfig.from_config().to_flat()
-        print('usage: simulator [--ros-args [-p name:=value] [--params-file FILE] ...]\n\n'
-              'PyBullet IF1 simulator node. Parameters (defaults: config/simulator.yaml):\n'
-              + '\n'.join(f'  {k} (default {v!r})' for k, v in flat.items()))
-        return 0
-    apply_ros_env_defaults()
-    args, params_file = ros_args(argv, 'simulator', 'simulator')
-    rclpy.init(args=args)
-
     def make_node() -> SimulatorNode:
         node = SimulatorNode()
         try:
@@ -274,7 +266,8 @@ def main(argv: list[str] | None = None) -> int:
             node.destroy_node()
             raise
         return node
-    return run_node(make_node, params_file, config_errors=(SimConfigError,), prog='simulator')
+    return node_main(argv, 'slq-mpc simulator', __doc__.splitlines()[0],
+                     SimulatorNodeSettings, make_node)
 
 
 if __name__ == '__main__':

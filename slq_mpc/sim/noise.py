@@ -24,42 +24,39 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from slq_mpc.settings import setting, validate
 from slq_mpc.sim.errors import SimConfigError
 
 
 @dataclass(frozen=True)
 class PoseNoiseParams:
-    """Pose-estimate error settings (defaults: the proposal of if1-model.md).
+    """Pose-estimate error settings (defaults: the proposal of if1-model.md, all [P])."""
 
-    white_xy_std_m [m], white_yaw_std_rad [rad]: white noise std per sample
-    bias_rw_m [m/sqrt(s)], bias_clip_m [m]: position bias random walk and clip (per axis)
-    bias_yaw_rw_rad [rad/sqrt(s)], bias_yaw_clip_rad [rad]: yaw bias random walk and clip
-    jump_rate_hz [1/s]; jump_min_m, jump_max_m [m]; jump_yaw_min_rad, jump_yaw_max_rad [rad]
-    jump_decay_s [s]: time constant of the return after a jump (0 = one-sample outlier)
-    dropout_rate_hz [1/s]; dropout_min_s, dropout_max_s [s]: gap length range
-    """
-
-    white_xy_std_m: float = 0.0025
-    white_yaw_std_rad: float = 0.0026
-    bias_rw_m: float = 0.001
-    bias_clip_m: float = 0.005
-    bias_yaw_rw_rad: float = 0.0002
-    bias_yaw_clip_rad: float = 0.001
-    jump_rate_hz: float = 0.05
-    jump_min_m: float = 0.01
-    jump_max_m: float = 0.03
-    jump_yaw_min_rad: float = 0.0035
-    jump_yaw_max_rad: float = 0.0087
-    jump_decay_s: float = 1.0
-    dropout_rate_hz: float = 0.05
-    dropout_min_s: float = 0.1
-    dropout_max_s: float = 0.5
+    white_xy_std_m: float = setting(0.0025, 'white noise std per axis and sample', 'm', 0.0,
+                                    1.0)
+    white_yaw_std_rad: float = setting(0.0026, 'white yaw noise std per sample (0.15 deg)',
+                                       'rad', 0.0, 1.0)
+    bias_rw_m: float = setting(0.001, 'position bias random walk (per axis)', 'm/sqrt(s)',
+                               0.0, 1.0)
+    bias_clip_m: float = setting(0.005, 'clip of the position bias', 'm', 0.0, 100.0)
+    bias_yaw_rw_rad: float = setting(0.0002, 'yaw bias random walk', 'rad/sqrt(s)', 0.0, 1.0)
+    bias_yaw_clip_rad: float = setting(0.001, 'clip of the yaw bias', 'rad', 0.0, 10.0)
+    jump_rate_hz: float = setting(0.05, 'Poisson rate of pose jumps', '1/s', 0.0, 100.0)
+    jump_min_m: float = setting(0.01, 'smallest jump', 'm', 0.0, 10.0)
+    jump_max_m: float = setting(0.03, 'largest jump', 'm', 0.0, 10.0)
+    jump_yaw_min_rad: float = setting(0.0035, 'smallest yaw jump (0.2 deg)', 'rad', 0.0, 3.2)
+    jump_yaw_max_rad: float = setting(0.0087, 'largest yaw jump (0.5 deg)', 'rad', 0.0, 3.2)
+    jump_decay_s: float = setting(1.0, 'time constant of the return after a jump (0 = a '
+                                  'one-sample outlier)', 's', 0.0, 100.0)
+    dropout_rate_hz: float = setting(0.05, 'Poisson rate of dropout onsets', '1/s', 0.0,
+                                     100.0)
+    dropout_min_s: float = setting(0.1, 'shortest dropout', 's', 0.0, 100.0)
+    dropout_max_s: float = setting(0.4, 'longest dropout (+ one 50-ms period stays below the '
+                                   "nodes' 0.5-s state timeouts: normal dropouts are ridden "
+                                   'through)', 's', 0.0, 100.0)
 
     def __post_init__(self):
-        for name in self.__dataclass_fields__:
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and v >= 0.0):
-                raise SimConfigError(f'noise.{name} must be finite and >= 0, got {v!r}')
+        validate(self, SimConfigError)
         for lo, hi in (('jump_min_m', 'jump_max_m'), ('jump_yaw_min_rad', 'jump_yaw_max_rad'),
                        ('dropout_min_s', 'dropout_max_s')):
             if getattr(self, lo) > getattr(self, hi):

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from slq_mpc.settings import setting, validate
 from slq_mpc.sim.errors import SimConfigError
 
 
@@ -73,42 +74,35 @@ def se2_step(pose: np.ndarray, tw: BodyTwist, dt: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class SlipParams:
-    """Slip settings; the defaults are the exact no-slip two-wheel model.
+    """Slip settings (defaults: the IF1 proposal of docs/simulator.md; :meth:`off` is the
+    exact no-slip two-wheel model)."""
 
-    chi: ICR expansion factor, >= 1 [-]
-    longitudinal: longitudinal slip ratio s, effective belt speed (1 - s) V, in [0, 1) [-]
-    lateral_skid_s: lateral skid per centripetal acceleration k_lat [s] (m/s per m/s^2)
-    cor_offset_m: static CoR mismatch added to the planner's x_ICR = -d [m]
-    cor_gain: CoR shift per metre of CoM shift along base x [-]
-    cor_shift_max_m: clip of the CoM-driven CoR shift [m]
-    stick_rate_hz: rate at which each track starts sticking [1/s]
-    stick_duration_s: mean duration of a sticking episode [s]
-    stick_fraction: fraction of belt speed lost while stuck, in [0, 1] [-]
-    """
-
-    chi: float = 1.0
-    longitudinal: float = 0.0
-    lateral_skid_s: float = 0.0
-    cor_offset_m: float = 0.0
-    cor_gain: float = 0.0
-    cor_shift_max_m: float = 0.1
-    stick_rate_hz: float = 0.0
-    stick_duration_s: float = 1.0
-    stick_fraction: float = 0.5
+    chi: float = setting(1.3, 'ICR expansion factor (1.2-1.6 proposed, 1.41-1.47 measured on '
+                         'a P3-AT)', '', 1.0, 10.0)
+    longitudinal: float = setting(0.03, 'longitudinal slip ratio s: effective belt speed '
+                                  '(1 - s) V', '', 0.0, 0.99)
+    lateral_skid_s: float = setting(0.1, 'lateral skid per centripetal acceleration (m/s per '
+                                    'm/s^2)', 's', 0.0, 10.0)
+    cor_offset_m: float = setting(0.03, "static CoR mismatch added to the planner's x_ICR = "
+                                  '-d', 'm', -1.0, 1.0)
+    cor_gain: float = setting(0.5, 'CoR shift per metre of CoM shift along base x', '',
+                              -10.0, 10.0)
+    cor_shift_max_m: float = setting(0.1, 'clip of the CoM-driven CoR shift', 'm', 0.0, 1.0)
+    stick_rate_hz: float = setting(0.0, 'rate at which each track starts sticking (e.g. 0.2 '
+                                   'for the ground of Fig. 5)', '1/s', 0.0, 100.0)
+    stick_duration_s: float = setting(1.0, 'mean duration of a sticking episode', 's', 0.0,
+                                      100.0, lo_open=True)
+    stick_fraction: float = setting(0.5, 'fraction of belt speed lost while stuck', '', 0.0,
+                                    1.0)
 
     def __post_init__(self):
-        checks = {
-            'chi': self.chi >= 1.0,
-            'longitudinal': 0.0 <= self.longitudinal < 1.0,
-            'lateral_skid_s': self.lateral_skid_s >= 0.0,
-            'cor_shift_max_m': self.cor_shift_max_m >= 0.0,
-            'stick_rate_hz': self.stick_rate_hz >= 0.0,
-            'stick_duration_s': self.stick_duration_s > 0.0,
-            'stick_fraction': 0.0 <= self.stick_fraction <= 1.0,
-        }
-        for name, ok in checks.items():
-            if not ok or not math.isfinite(float(getattr(self, name))):
-                raise SimConfigError(f'slip.{name} out of range: {getattr(self, name)!r}')
+        validate(self, SimConfigError)
+
+    @staticmethod
+    def off() -> 'SlipParams':
+        """No slip: the planner's exact two-wheel model."""
+        return SlipParams(chi=1.0, longitudinal=0.0, lateral_skid_s=0.0, cor_offset_m=0.0,
+                          cor_gain=0.0)
 
 
 class TrackSlip:

@@ -15,8 +15,8 @@
      ``arm.max_torque_nm``), so gravity and torque saturation act on the arm,
   4. calls ``stepSimulation``.
 
-* :class:`Simulation` adds the sensors (noisy 20 Hz pose estimate, joint encoders, ground
-  truth) on integer step decimations, with all randomness from one ``numpy`` Generator.
+The sensors (noisy 20 Hz pose estimate, joint encoders, ground truth) are added by
+:class:`slq_mpc.sim.simulation.Simulation`.
 
 State layout ``x`` (9,) is the planner's (:mod:`slq_mpc.models.if1`): ``[x_c, y_c, theta,
 q1..q6]`` [m, m, rad, rad x6], base_link = base reference point, world frame.
@@ -25,212 +25,21 @@ from __future__ import annotations
 
 import math
 import tempfile
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pybullet as pb
 
-from slq_mpc.sim.errors import SimConfigError
-from slq_mpc.models.if1 import NX, If1Params
+from slq_mpc.models.if1 import If1Params
 from slq_mpc.models.if1_urdf import (PYBULLET_LINK_INDEX, base_inertial_offset,
                                      write_if1_urdf)
-from slq_mpc.sim.noise import FiducialPoseNoise, PoseNoiseParams
-from slq_mpc.sim.slip import BodyTwist, SlipParams, TrackSlip, se2_step
+from slq_mpc.sim.config import SimConfig
+from slq_mpc.sim.errors import SimConfigError
+from slq_mpc.sim.slip import BodyTwist, TrackSlip, se2_step
 
 ARM_JOINTS = tuple(PYBULLET_LINK_INDEX[f'link_{i}'] for i in range(1, 7))  # joint idx 1..6
 TOOL0 = PYBULLET_LINK_INDEX['tool0']
-
-
-# ----------------------------------------------------------------------------- settings
-@dataclass(frozen=True)
-class TrackParams:
-    """Track belt drives.
-
-    time_constant_s: first-order lag of the belt speed behind the command [s] (0 = none)
-    max_speed_m_s: belt speed clip [m/s]
-    """
-
-    time_constant_s: float = 0.0
-    max_speed_m_s: float = 1.0
-
-
-@dataclass(frozen=True)
-class ArmServoParams:
-    """Limited-gain arm joint servo (the safety-limited gain of the paper, Sec. V).
-
-    time_constant_s: first-order lag of joint velocity behind the command [s] (0 = perfect)
-    max_accel_rad_s2: joint acceleration limit [rad/s^2] (0 = unlimited)
-    max_torque_nm: motor torque limit of the PyBullet position motors [N m]
-    """
-
-    time_constant_s: float = 0.0
-    max_accel_rad_s2: float = 0.0
-    max_torque_nm: float = 10000.0
-
-
-#: parameters of the simulator node in config/simulator.yaml that are not physics settings
-NODE_PARAMETERS = ('use_sim_time', 'executor')
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """Everything the simulator needs (config/simulator.yaml; dotted names are sections).
-
-    seed: seed of the single numpy Generator (slip sticking, pose noise)
-    gui: PyBullet GUI instead of DIRECT
-    physics_rate_hz: physics step rate [Hz]
-    clock_rate_hz: /clock publishing rate [Hz] (must divide physics_rate_hz; >= the fastest
-        sim-time timer, the controller's 250 Hz; like gazebo_ros' pub_clock_frequency)
-    real_time_factor: sim seconds per wall second (1 = real time; <= 0 = as fast as possible)
-    max_catch_up_s: how far behind its wall-clock schedule the stepping thread may fall and
-        still catch up by stepping without sleeping [s, wall]; further behind, sim time is
-        re-anchored (it slows down instead of running a burst of steps in which no command
-        can arrive, like Gazebo under load)
-    command_timeout_s: commands older than this are replaced by zero [s]
-    command_rate_hz: the rate the controller commands at [Hz]; a track-command gap longer
-        than 2 of its periods (sim time) counts as a missed deadline (diagnostics only)
-    initial_state: (9,) [x_c, y_c, theta, q1..q6] [m, m, rad, rad x6]
-    odom_rate_hz, joint_state_rate_hz, ground_truth_rate_hz: sensor rates [Hz], each must
-        divide physics_rate_hz
-    noise_enabled: add the pose-estimate errors of ``noise`` (False = exact pose, no dropouts)
-    """
-
-    seed: int = 0
-    gui: bool = False
-    physics_rate_hz: float = 500.0
-    clock_rate_hz: float = 500.0
-    real_time_factor: float = 1.0
-    max_catch_up_s: float = 0.004
-    command_timeout_s: float = 0.5
-    command_rate_hz: float = 250.0
-    initial_state: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    odom_rate_hz: float = 20.0
-    joint_state_rate_hz: float = 250.0
-    ground_truth_rate_hz: float = 100.0
-    noise_enabled: bool = True
-    track: TrackParams = field(default_factory=TrackParams)
-    arm: ArmServoParams = field(default_factory=ArmServoParams)
-    slip: SlipParams = field(default_factory=SlipParams)
-    noise: PoseNoiseParams = field(default_factory=PoseNoiseParams)
-
-    def __post_init__(self):
-        x0 = np.asarray(self.initial_state, float)
-        if x0.shape != (NX,) or not np.all(np.isfinite(x0)):
-            raise SimConfigError(f'initial_state must be 9 finite numbers, got {x0.shape}')
-        object.__setattr__(self, 'initial_state', tuple(float(v) for v in x0))
-        if not self.physics_rate_hz > 0.0:
-            raise SimConfigError('physics_rate_hz must be > 0')
-        if not self.command_timeout_s > 0.0:
-            raise SimConfigError('command_timeout_s must be > 0')
-        if not (math.isfinite(self.command_rate_hz) and self.command_rate_hz > 0.0):
-            raise SimConfigError('command_rate_hz must be finite and > 0')
-        if not 0.0 <= self.max_catch_up_s <= 10.0:
-            raise SimConfigError('max_catch_up_s must be in [0, 10] s')
-        for name in ('clock_rate_hz', 'odom_rate_hz', 'joint_state_rate_hz',
-                     'ground_truth_rate_hz'):
-            self.decimation(name)
-        for name, v in (('track.time_constant_s', self.track.time_constant_s),
-                        ('track.max_speed_m_s', self.track.max_speed_m_s),
-                        ('arm.time_constant_s', self.arm.time_constant_s),
-                        ('arm.max_accel_rad_s2', self.arm.max_accel_rad_s2),
-                        ('arm.max_torque_nm', self.arm.max_torque_nm)):
-            if not (math.isfinite(v) and v >= 0.0):
-                raise SimConfigError(f'{name} must be finite and >= 0, got {v!r}')
-
-    @property
-    def dt(self) -> float:
-        """Physics step [s]."""
-        return 1.0 / self.physics_rate_hz
-
-    def decimation(self, rate_name: str) -> int:
-        """Physics steps per sample of the sensor ``rate_name`` (e.g. 'odom_rate_hz')."""
-        rate = float(getattr(self, rate_name))
-        n = self.physics_rate_hz / rate if rate > 0 else 0.0
-        if rate <= 0 or n < 1.0 - 1e-9 or abs(n - round(n)) > 1e-6:
-            raise SimConfigError(f'{rate_name}={rate} must be > 0 and divide '
-                                 f'physics_rate_hz={self.physics_rate_hz}')
-        return int(round(n))
-
-    # --- flat dotted parameters (ROS parameters) <-> config
-    def to_flat(self) -> dict:
-        """Flat ``{'slip.chi': 1.0, ...}`` dict of every setting (ROS parameter names)."""
-        out = {}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if is_dataclass(v):
-                out.update({f'{f.name}.{g.name}': getattr(v, g.name) for g in fields(v)})
-            else:
-                out[f.name] = list(v) if isinstance(v, tuple) else v
-        return out
-
-    @staticmethod
-    def from_flat(flat: dict, base: 'SimConfig | None' = None) -> 'SimConfig':
-        """Build from flat dotted names (or a nested YAML dict); unknown names are errors."""
-        flat = _flatten(flat)
-        base = base or SimConfig()
-        top, sub = {}, {}
-        names = {f.name: f for f in fields(base)}
-        for key, v in flat.items():
-            head, _, tail = key.partition('.')
-            if head not in names:
-                raise SimConfigError(f'unknown simulator parameter {key!r}')
-            if tail:
-                sub.setdefault(head, {})[tail] = v
-            else:
-                top[head] = v
-        try:
-            for head, kv in sub.items():
-                section = getattr(base, head)
-                if not is_dataclass(section):
-                    raise SimConfigError(f'unknown simulator parameter {head}.{next(iter(kv))}')
-                known = {g.name: g for g in fields(section)}
-                for k in kv:
-                    if k not in known:
-                        raise SimConfigError(f'unknown simulator parameter {head}.{k}')
-                top[head] = replace(section, **{k: _cast(getattr(section, k), v)
-                                                for k, v in kv.items()})
-            for k, v in list(top.items()):
-                if not is_dataclass(v):
-                    top[k] = _cast(getattr(base, k), v)
-            return replace(base, **top)
-        except (TypeError, ValueError) as exc:
-            if isinstance(exc, SimConfigError):
-                raise
-            raise SimConfigError(f'bad simulator parameter: {exc}') from exc
-
-    @staticmethod
-    def from_config(name: str = 'simulator', node: str = 'simulator') -> 'SimConfig':
-        """Load the ``ros__parameters`` of ``node`` in ``config/<name>.yaml``."""
-        from slq_mpc.config import node_params
-        params = node_params(name, node)
-        for key in NODE_PARAMETERS:
-            params.pop(key, None)
-        return SimConfig.from_flat(params)
-
-
-def _flatten(d: dict, prefix: str = '') -> dict:
-    out = {}
-    for k, v in d.items():
-        key = f'{prefix}{k}'
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + '.'))
-        else:
-            out[key] = v
-    return out
-
-
-def _cast(default, v):
-    if isinstance(default, bool):
-        if not isinstance(v, (bool, np.bool_)):
-            raise SimConfigError(f'expected a bool, got {v!r}')
-        return bool(v)
-    if isinstance(default, int):
-        return int(v)
-    if isinstance(default, float):
-        return float(v)
-    if isinstance(default, tuple):
-        return tuple(float(a) for a in v)
-    return v
 
 
 # ----------------------------------------------------------------------------- world
@@ -261,7 +70,6 @@ class If1World:
 
     def __init__(self, params: If1Params, config: SimConfig, rng: np.random.Generator,
                  urdf_path: str | Path | None = None):
-        import pybullet as pb  # local: keep `import slq_mpc.sim` light
         self._pb = pb
         self.params, self.config = params, config
         self.dt = config.dt
@@ -479,74 +287,6 @@ class If1World:
             self._tmp = None
 
     def __enter__(self) -> 'If1World':
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-# ----------------------------------------------------------------------------- simulation
-@dataclass(frozen=True)
-class StepEvents:
-    """Which sensor samples are due after a step (the node publishes these)."""
-
-    odom: bool
-    joint_states: bool
-    ground_truth: bool
-    clock: bool = True
-
-
-class Simulation:
-    """World + sensors on fixed step decimations; one seed drives every random draw.
-
-    The seed's Generator spawns two independent child streams (slip, pose noise), so turning
-    one component on or off does not change the other's sequence.
-    """
-
-    def __init__(self, params: If1Params, config: SimConfig,
-                 urdf_path: str | Path | None = None):
-        self.config = config
-        rng = np.random.default_rng(config.seed)
-        rng_slip, rng_noise = rng.spawn(2)
-        self.world = If1World(params, config, rng_slip, urdf_path)
-        noise = config.noise if config.noise_enabled else PoseNoiseParams.off()
-        self.noise = FiducialPoseNoise(noise, rng_noise)
-        self.n_odom = config.decimation('odom_rate_hz')
-        self.n_joints = config.decimation('joint_state_rate_hz')
-        self.n_truth = config.decimation('ground_truth_rate_hz')
-        self.n_clock = config.decimation('clock_rate_hz')
-        self.last_estimate: np.ndarray | None = None
-
-    @property
-    def t(self) -> float:
-        return self.world.t
-
-    def step(self) -> StepEvents:
-        """One physics step; draws the pose estimate when it is due (``last_estimate``,
-        None during a dropout)."""
-        self.world.step()
-        k = self.world.step_count
-        odom = k % self.n_odom == 0
-        if odom:
-            self.last_estimate = self.noise.measure(self.world.t, self.world.pose)
-            odom = self.last_estimate is not None
-        joints, truth = k % self.n_joints == 0, k % self.n_truth == 0
-        # /clock also goes out with every sensor sample (never behind a message's stamp)
-        due = k % self.n_clock == 0 or joints or truth or k % self.n_odom == 0
-        return StepEvents(odom, joints, truth, due)
-
-    def run(self, duration_s: float) -> list[tuple[float, np.ndarray]]:
-        """Step for ``duration_s`` [s]; returns the pose estimates ``(t, (3,))`` produced."""
-        out = []
-        for _ in range(int(round(duration_s / self.world.dt))):
-            if self.step().odom:
-                out.append((self.world.t, self.last_estimate))
-        return out
-
-    def close(self) -> None:
-        self.world.close()
-
-    def __enter__(self) -> 'Simulation':
         return self
 
     def __exit__(self, *exc) -> None:

@@ -1,4 +1,4 @@
-"""Receding-horizon planner core for IF1 (outer loop, Sec. II-C / IV-C), ROS-free, clock-free.
+"""Receding-horizon planner core (outer loop, Sec. II-C / IV-C), ROS-free, clock-free.
 
 The caller passes time in; nothing here reads a clock or imports rclpy, so the
 same object runs in the planner node and in the bag regression tool and is
@@ -6,12 +6,11 @@ deterministic for the same inputs.
 
 Per :meth:`Planner.replan` at time ``t``:
 
-* the problem is the IF1 factory's (``slq_mpc.models.if1.if1_problem``) with the
+* the problem is the robot factory's (``slq_mpc.models.if1.if1_problem``) with the
   configured ``ee_mode`` (``hold``: the end effector keeps the world position it
   had when the goal arrived, as in the paper's experiments A-C; ``free``: no
-  end-effector constraint) and weights (paper Sec. IV-C by default, from
-  ``config/if1.yaml``);
-* the horizon has a fixed length ``horizon_s`` (15 s): ``[t, t + horizon_s]``;
+  end-effector constraint) and weights (the robot's by default);
+* the horizon has a fixed length ``horizon_s``: ``[t, t + horizon_s]``;
 * the first solve after a new goal starts from the zero policy with up to
   ``max_iterations_initial`` iterations; later solves are warm-started from the
   previous plan (``plan.shifted(t, t + horizon_s)``) with up to
@@ -30,113 +29,87 @@ a rank deficiency or a numerical error; the previous plan is then kept.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from slq_mpc.config import load_yaml
+from slq_mpc.core.errors import PolicyError
 from slq_mpc.core.policy import Policy
 from slq_mpc.core.slq import SlqSettings, SlqSolver, SolveResult, Status
-from slq_mpc.models.if1 import (NX, If1Params, ee_position, if1_parameters, if1_problem,
-                                unwrap_heading)
+from slq_mpc.errors import ConfigError
+from slq_mpc.models.if1 import NX, If1Params, ee_position, if1_parameters, if1_problem
+from slq_mpc.models.planar import unwrap_heading
+from slq_mpc.settings import setting, validate
 
 EE_MODES = ('hold', 'free')
+EE_FORMS = ('velocity', 'position')
 ACCEPTED_STATUS = (Status.CONVERGED, Status.MAX_ITERATIONS, Status.LINE_SEARCH_FAILED)
+
+
+class GoalError(ConfigError):
+    """A goal (pose or path) the planner cannot accept; the message says why."""
+
+
+def solver_settings(section: str) -> SlqSettings:
+    """The SLQ settings of ``section`` of config/solver.yaml (ConfigError if it has none)."""
+    presets = load_yaml('solver')
+    if section not in presets:
+        raise ConfigError(f'config/solver.yaml has no section {section!r}; sections: '
+                          f'{", ".join(presets)}')
+    return SlqSettings.from_dict(presets[section])
 
 
 @dataclass(frozen=True)
 class PlannerSettings:
-    """Planner settings (``config/planner.yaml``, node ``planner``).
+    """Receding-horizon planner settings (node ``planner``)."""
 
-    horizon_s: fixed horizon length [s];  ee_mode: 'hold' | 'free';  ee_form: 'velocity' |
-    'position' (end-effector constraint form, see if1_problem)
-    R_diag, Qf_diag: (9,) weights of eq. (5), None -> config/if1.yaml (paper Sec. IV-C)
-    k_ee: end-effector hold gain [1/s], None -> config/if1.yaml
-    docking_weight: weight of the terminal docking term [1/m] (0: the paper's cost),
-        None -> config/if1.yaml
-    docking_tolerance_m, docking_yaw_tolerance_rad: once the base is this close to the final
-        waypoint in position [m] and heading [rad], the goal counts as reached and the
-        docking term is switched off until the next goal, so estimate noise of a few mm does
-        not start new parking manoeuvres (0: never)
-    max_iterations_initial / max_iterations_warm: SLQ iteration caps (cold / warm start)
-    waypoint_tolerance_m: goal-path advance radius [m]
-    state_timeout_s: no replanning with a state older than this [s]
-    max_goal_distance_m: goals (every waypoint) farther than this from the base are rejected,
-        and no plan is made while the active waypoint is farther (e.g. after a pose jump) [m]
-    solver: other SLQ settings (max_iterations is overridden per solve)
-    """
-
-    horizon_s: float = 15.0
-    ee_mode: str = 'hold'
-    ee_form: str = 'velocity'
-    R_diag: tuple[float, ...] | None = None
-    Qf_diag: tuple[float, ...] | None = None
-    k_ee: float | None = None
-    docking_weight: float | None = None
-    docking_tolerance_m: float = 0.005
-    docking_yaw_tolerance_rad: float = 0.01
-    max_iterations_initial: int = 8
-    max_iterations_warm: int = 3
-    waypoint_tolerance_m: float = 0.15
-    state_timeout_s: float = 0.5
-    max_goal_distance_m: float = 20.0
-    solver: SlqSettings = field(default_factory=SlqSettings)
+    horizon_s: float = setting(15.0, 'fixed horizon length', 's', 0.5, 120.0)
+    ee_mode: str = setting('hold', "end effector: 'hold' (keep its position at goal "
+                           "arrival) or 'free'", choices=EE_MODES)
+    ee_form: str = setting('velocity', 'end-effector constraint form: velocity (in g1, '
+                           'v_ee = -k_ee (r_ee - r_hold)) or position (g2)', choices=EE_FORMS)
+    R_diag: tuple = setting((), "input weights of eq. (5), one per input; empty: the "
+                            "robot's", lo=1e-6, hi=1e6, kind='floats')
+    Qf_diag: tuple = setting((), "terminal weights of eq. (5), one per state; empty: the "
+                             "robot's", lo=0.0, hi=1e6, kind='floats')
+    ee_hold_gain: float = setting(-1.0, "end-effector hold gain k_ee; -1: the robot's",
+                                  '1/s', -1.0, 100.0)
+    docking_weight: float = setting(
+        -1.0, 'weight w of the terminal docking term w (sqrt(|e|^2 + eps^2) - eps) on the '
+        "final base position error; 0: the paper's quadratic terminal cost; -1: the robot's",
+        '1/m', -1.0, 1e4)
+    docking_tolerance_m: float = setting(
+        0.005, 'once the base is this close to the final waypoint (and within '
+        'docking_yaw_tolerance_rad) the docking term is off until the next goal (0: never)',
+        'm', 0.0, 10.0)
+    docking_yaw_tolerance_rad: float = setting(0.01, 'heading tolerance of that test', 'rad',
+                                               0.0, 3.2)
+    max_iterations_initial: int = setting(8, 'SLQ iterations after a new goal', '', 1, 100)
+    max_iterations_warm: int = setting(3, 'SLQ iterations when warm-started', '', 1, 100)
+    waypoint_tolerance_m: float = setting(0.15, 'goal path: advance when the base is this '
+                                          'close to the active waypoint', 'm', 0.001, 10.0)
+    state_timeout_s: float = setting(0.5, 'no replanning with an older state', 's', 0.01,
+                                     10.0)
+    max_goal_distance_m: float = setting(20.0, 'goals farther than this from the base are '
+                                         'rejected; no plan while the active waypoint is '
+                                         'farther', 'm', 0.01, 1e4)
+    solver_section: str = setting('receding_horizon', 'section of config/solver.yaml with '
+                                  'the SLQ settings')
 
     def __post_init__(self):
-        if not (self.horizon_s > 0 and math.isfinite(self.horizon_s)):
-            raise ValueError(f'horizon_s must be > 0, got {self.horizon_s}')
-        if self.ee_mode not in EE_MODES:
-            raise ValueError(f'ee_mode must be one of {EE_MODES}, got {self.ee_mode!r}')
-        if self.max_iterations_initial < 1 or self.max_iterations_warm < 1:
-            raise ValueError('max_iterations_initial and max_iterations_warm must be >= 1')
-        for nm in ('R_diag', 'Qf_diag'):
+        validate(self)
+        for nm, n in (('R_diag', NX), ('Qf_diag', NX)):
             v = getattr(self, nm)
-            if v is not None and len(v) != NX:
-                raise ValueError(f'{nm} must have {NX} entries, got {len(v)}')
-        if self.docking_weight is not None and not (
-                self.docking_weight >= 0 and math.isfinite(self.docking_weight)):
-            raise ValueError(f'docking_weight must be >= 0, got {self.docking_weight}')
-        if not (self.docking_tolerance_m >= 0 and math.isfinite(self.docking_tolerance_m)):
-            raise ValueError(f'docking_tolerance_m must be >= 0, got '
-                             f'{self.docking_tolerance_m}')
-        if not self.waypoint_tolerance_m > 0:
-            raise ValueError('waypoint_tolerance_m must be > 0')
-        if not (self.max_goal_distance_m > 0 and math.isfinite(self.max_goal_distance_m)):
-            raise ValueError(f'max_goal_distance_m must be finite and > 0, '
-                             f'got {self.max_goal_distance_m}')
+            if v and len(v) != n:
+                raise ConfigError(f'{nm} must have {n} entries (or none), got {len(v)}')
 
-    @staticmethod
-    def from_params(v: dict) -> 'PlannerSettings':
-        """From a flat dict of planner node parameters (config/planner.yaml names).
 
-        The SLQ settings are the ``solver_section`` (default ``receding_horizon``) of
-        config/solver.yaml; ``SlqSettings()`` defaults if that file or section is missing.
-        """
-        section = str(v.get('solver_section', 'receding_horizon'))
-        try:
-            solver = SlqSettings.from_config('solver', section=section)
-        except FileNotFoundError:
-            solver = SlqSettings()
-        except KeyError as exc:
-            raise ValueError(f'config/solver.yaml has no section {section!r}') from exc
-        R, Qf = v.get('R_diag'), v.get('Qf_diag')
-        k_ee = v.get('ee_hold_gain')
-        dock = v.get('docking_weight')
-        return PlannerSettings(
-            horizon_s=float(v.get('horizon_s', 15.0)),
-            ee_mode=str(v.get('ee_mode', 'hold')),
-            ee_form=str(v.get('ee_form', 'velocity')),
-            R_diag=None if R is None or len(R) == 0 else tuple(float(a) for a in R),
-            Qf_diag=None if Qf is None or len(Qf) == 0 else tuple(float(a) for a in Qf),
-            k_ee=None if k_ee is None or k_ee < 0 else float(k_ee),
-            docking_weight=None if dock is None or dock < 0 else float(dock),
-            docking_tolerance_m=float(v.get('docking_tolerance_m', 0.005)),
-            docking_yaw_tolerance_rad=float(v.get('docking_yaw_tolerance_rad', 0.01)),
-            max_iterations_initial=int(v.get('max_iterations_initial', 8)),
-            max_iterations_warm=int(v.get('max_iterations_warm', 3)),
-            waypoint_tolerance_m=float(v.get('waypoint_tolerance_m', 0.15)),
-            state_timeout_s=float(v.get('state_timeout_s', 0.5)),
-            max_goal_distance_m=float(v.get('max_goal_distance_m', 20.0)),
-            solver=solver)
+def robot_defaults(model: If1Params) -> dict:
+    """The planner parameters whose defaults come from the robot (weights, gains, horizon)."""
+    return {'horizon_s': float(model.horizon_s), 'R_diag': tuple(map(float, model.R_diag)),
+            'Qf_diag': tuple(map(float, model.Qf_diag)), 'ee_hold_gain': float(model.k_ee),
+            'docking_weight': float(model.docking_weight)}
 
 
 class Planner:
@@ -166,26 +139,28 @@ class Planner:
 
     @staticmethod
     def from_config(settings: PlannerSettings | None = None) -> 'Planner':
-        """IF1 model from config/if1.yaml, settings from config/planner.yaml."""
-        from slq_mpc.config import node_params
-        if settings is None:
-            settings = PlannerSettings.from_params(node_params('planner', 'planner'))
-        return Planner(If1Params.from_config(), settings)
+        """IF1 model from config/if1.yaml, settings :class:`PlannerSettings` (defaults)."""
+        return Planner(If1Params.from_config(), settings or PlannerSettings())
 
     def _build(self) -> None:
         s = self.settings
         weights = {}
-        if s.R_diag is not None:
+        if s.R_diag:
             weights['R_diag'] = np.asarray(s.R_diag, float)
-        if s.Qf_diag is not None:
+        if s.Qf_diag:
             weights['Qf_diag'] = np.asarray(s.Qf_diag, float)
         problem = if1_problem(self.params, ee_mode=s.ee_mode, ee_form=s.ee_form,
                               weights=weights or None)
-        self._cold_settings = s.solver.replace(max_iterations=s.max_iterations_initial)
-        self._warm_settings = s.solver.replace(max_iterations=s.max_iterations_warm)
+        self._set_solver_settings()
         # one solver (one compiled problem); its settings are swapped per solve
         self._solver = SlqSolver(problem, self._cold_settings)
         self.problem = problem
+
+    def _set_solver_settings(self) -> None:
+        s = self.settings
+        solver = solver_settings(s.solver_section)
+        self._cold_settings = solver.replace(max_iterations=s.max_iterations_initial)
+        self._warm_settings = solver.replace(max_iterations=s.max_iterations_warm)
 
     def update_settings(self, settings: PlannerSettings) -> None:
         """Apply new settings; rebuilds the problem (compiled code) only when needed."""
@@ -197,10 +172,7 @@ class Planner:
             self._build()
             self.plan, self._cold = None, True
         else:
-            self._cold_settings = settings.solver.replace(
-                max_iterations=settings.max_iterations_initial)
-            self._warm_settings = settings.solver.replace(
-                max_iterations=settings.max_iterations_warm)
+            self._set_solver_settings()
         if old.ee_mode != settings.ee_mode and self.state is not None:
             self.ee_hold = ee_position(self.params, self.state)
 
@@ -209,7 +181,7 @@ class Planner:
         """Current state (9,) [m, m, rad, rad x6] at ``t`` [s]; the yaw may be wrapped."""
         x = np.asarray(x, float).reshape(-1).copy()
         if x.shape != (NX,) or not np.all(np.isfinite(x)) or not math.isfinite(t):
-            raise ValueError(f'state must be {NX} finite values at a finite time')
+            raise PolicyError(f'state must be {NX} finite values at a finite time')
         if self.state is not None:
             x[2] = unwrap_heading(self.state[2], x[2])
         self.state, self.t_state = x, float(t)
@@ -246,11 +218,11 @@ class Planner:
     def set_goal_path(self, t: float, waypoints: np.ndarray) -> None:
         """A goal path (M, 3) of [x, y, yaw] (world frame); replaces any previous goal.
 
-        ``ValueError`` (the previous goal stays) if :meth:`check_goal` rejects it.
+        :class:`GoalError` (the previous goal stays) if :meth:`check_goal` rejects it.
         """
         why = self.check_goal(waypoints)
         if why:
-            raise ValueError(f'goal rejected: {why}')
+            raise GoalError(f'goal rejected: {why}')
         wps = np.asarray(waypoints, float).reshape(-1, 3).copy()
         ref = self.state[2] if self.state is not None else 0.0
         for k in range(len(wps)):
@@ -292,10 +264,11 @@ class Planner:
         """The problem's parameter vector for the current goal and hold point."""
         ee = self.ee_hold if self.settings.ee_mode == 'hold' else None
         w = self.settings.docking_weight
-        w = self.params.docking_weight if w is None else w
+        w = self.params.docking_weight if w < 0 else w
         if self.goal_reached:
             w = 0.0
-        return if1_parameters(self.goal_state(), ee, k_ee=self.settings.k_ee,
+        k_ee = self.settings.ee_hold_gain
+        return if1_parameters(self.goal_state(), ee, k_ee=None if k_ee < 0 else k_ee,
                               params=self.params, docking=(w, self.params.docking_eps_m))
 
     def _advance_waypoint(self) -> bool:

@@ -1,0 +1,1 @@
+"""Closed-loop experiments: scenarios, metrics, the node launcher, the demo and the soak."""

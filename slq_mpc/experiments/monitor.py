@@ -1,0 +1,153 @@
+"""An observer of the running system (demo, soak, benchmarks): ground truth, the end
+effector, planned paths and diagnostics; it also sends the goals.
+
+It runs in its own rclpy context and never subscribes to /clock: "now" is the newest
+ground-truth stamp (sim time), which spares it the /clock callbacks on a machine the nodes
+already share.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
+
+from slq_mpc.ros import conversions as cv
+from slq_mpc.ros.node_main import spin_for
+from slq_mpc.ros.qos import GOAL_QOS
+
+
+@dataclass
+class SystemLog:
+    """What the monitor collected (sim times in s, wall times from time.monotonic)."""
+
+    truth_t: list = field(default_factory=list)
+    truth_pose: list = field(default_factory=list)     # (x, y, yaw)
+    truth_wall: list = field(default_factory=list)
+    ee_t: list = field(default_factory=list)
+    ee: list = field(default_factory=list)
+    path_wall: list = field(default_factory=list)      # wall receive times of planned paths
+    paths: list = field(default_factory=list)          # (sim t, (K, 2) xy), every Nth path
+    iterations: list = field(default_factory=list)     # planner LQ iterations per report
+    diagnostics: dict = field(default_factory=dict)    # node name -> last key/values
+    status: dict = field(default_factory=dict)         # node name -> last status message
+    reports: dict = field(default_factory=dict)        # node name -> [(sim t, key/values)]
+
+
+def _node_key(status_name: str) -> str:
+    """'/robot1/controller' -> 'controller' (the node's own name)."""
+    return status_name.rstrip('/').split('/')[-1]
+
+
+class SystemMonitor:
+    """Subscribes to a robot's ``ground_truth/*``, ``planned_path`` and ``/diagnostics`` in
+    ``namespace``; publishes ``goal_pose`` / ``goal_path``. Use as a context manager."""
+
+    def __init__(self, domain_id: int, namespace: str = '', plot_every_path: int = 100,
+                 ee: bool = True, paths: bool = True, name: str = 'slq_mpc_monitor'):
+        self.log = SystemLog()
+        self._plot_every = max(1, plot_every_path)
+        self.ctx = rclpy.Context()
+        # Ctrl-C must raise KeyboardInterrupt in the caller (which stops the children), not
+        # silently shut the context down
+        rclpy.init(context=self.ctx, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(name, namespace=namespace or '/', context=self.ctx)
+        n = self.node
+        n.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, 50)
+        if ee:
+            n.create_subscription(PointStamped, 'ground_truth/ee_point', self._on_ee, 50)
+        if paths:
+            n.create_subscription(PathMsg, 'planned_path', self._on_path, 10, raw=True)
+        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
+        self._goal_pose = n.create_publisher(PoseStamped, 'goal_pose', GOAL_QOS)
+        self._goal_path = n.create_publisher(PathMsg, 'goal_path', GOAL_QOS)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(n)
+        self._now = 0.0
+
+    def __enter__(self) -> 'SystemMonitor':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+    # ------------------------------------------------------------------ time and spin
+    def now(self) -> float:
+        """Sim time [s]: the newest ground-truth stamp seen."""
+        return self._now
+
+    def spin(self, duration_s: float) -> None:
+        """Process messages for ``duration_s`` of wall time."""
+        spin_for(self.executor, duration_s)
+
+    def _stamp(self, m) -> float:
+        self._now = max(self._now, cv.time_to_sec(m.header.stamp))
+        return self._now
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_truth(self, m: Odometry) -> None:
+        log = self.log
+        log.truth_t.append(self._stamp(m))
+        log.truth_wall.append(time.monotonic())
+        log.truth_pose.append((m.pose.pose.position.x, m.pose.pose.position.y,
+                               cv.quaternion_to_yaw(m.pose.pose.orientation)))
+
+    def _on_ee(self, m: PointStamped) -> None:
+        self.log.ee_t.append(self._stamp(m))
+        self.log.ee.append((m.point.x, m.point.y, m.point.z))
+
+    def _on_path(self, data: bytes) -> None:
+        # raw: only every Nth path is deserialised (for the overhead plot); the others only
+        # give their arrival time (replanning rate) without building Python messages
+        log = self.log
+        log.path_wall.append(time.monotonic())
+        if len(log.path_wall) % self._plot_every == 1 or self._plot_every == 1:
+            m = deserialize_message(data, PathMsg)
+            xy = np.array([(p.pose.position.x, p.pose.position.y) for p in m.poses])
+            log.paths.append((self._now, xy))
+
+    def _on_diag(self, m: DiagnosticArray) -> None:
+        log = self.log
+        for st in m.status:
+            key = _node_key(st.name)
+            kv = {v.key: v.value for v in st.values}
+            log.status[key] = st.message
+            if not kv:
+                continue
+            log.diagnostics[key] = kv
+            log.reports.setdefault(key, []).append((self._now, kv))
+            if key == 'planner' and 'lq_iterations' in kv:
+                log.iterations.append(float(kv['lq_iterations']))
+
+    # ------------------------------------------------------------------ goals and graph
+    def send_goal(self, waypoints: np.ndarray, frame: str = 'world') -> None:
+        """``goal_pose`` for one waypoint (x, y, yaw), ``goal_path`` for several."""
+        wps = np.asarray(waypoints, float).reshape(-1, 3)
+        if len(wps) == 1:
+            self._goal_pose.publish(cv.goal_pose_to_msg(self._now, frame, *map(float, wps[0])))
+        else:
+            self._goal_path.publish(cv.goal_path_to_msg(self._now, frame, wps))
+
+    def goal_listeners(self) -> int:
+        """Subscribers of ``goal_pose`` (the planner, and a recorder if one runs)."""
+        return self._goal_pose.get_subscription_count()
+
+    def count_subscribers(self, topic: str) -> int:
+        return self.node.count_subscribers(self.node.resolve_topic_name(topic))
+
+    def count_publishers(self, topic: str) -> int:
+        return self.node.count_publishers(self.node.resolve_topic_name(topic))

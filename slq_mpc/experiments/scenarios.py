@@ -1,0 +1,86 @@
+"""The paper's IF1 experiments A, B, C (Sec. IV-C) as set-ups, ROS-free.
+
+* A: rotate the base about 90 deg on the spot while holding the end-effector position;
+* B: reposition the base by 1.5-3.0 m (drawn from the seed) while holding it;
+* C: a V-shaped base motion through two waypoints while holding it.
+
+The end effector starts at ``EE_HEIGHT_M`` above ground at a hold point chosen so that it
+stays within the arm's reach along the whole motion; the start arm pose comes from a small
+inverse-kinematics solve.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from slq_mpc.errors import ConfigError
+from slq_mpc.models.if1 import If1Params, ee_position
+
+EE_HEIGHT_M = 1.8
+EXPERIMENTS = ('A', 'B', 'C')
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One run's set-up: start state x0 (9,), base waypoints (K, 3) [x, y, yaw] in the world
+    frame, the end-effector hold point (3,) [m], and a time limit [s] (simulated)."""
+
+    name: str
+    seed: int
+    x0: np.ndarray
+    waypoints: np.ndarray
+    ee_hold: np.ndarray
+    timeout_s: float
+    description: str
+
+
+def arm_ik(params: If1Params, base: np.ndarray, target: np.ndarray,
+           q_guess: np.ndarray) -> np.ndarray:
+    """Joint angles (6,) placing tool0 at ``target`` (world, m) for the base pose
+    ``base`` = (x, y, yaw); regularised towards ``q_guess`` and away from q5 = 0."""
+    lb, ub = params.x_lb[3:], params.x_ub[3:]
+
+    def res(q):
+        x = np.concatenate([base, q])
+        return np.concatenate([(ee_position(params, x) - target) * 10.0,
+                               0.05 * (q - q_guess)])
+
+    sol = least_squares(res, np.clip(q_guess, lb + 1e-3, ub - 1e-3), bounds=(lb, ub),
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    q = sol.x
+    err = np.linalg.norm(ee_position(params, np.concatenate([base, q])) - target)
+    if err > 1e-4:
+        raise ConfigError(f'end-effector target {target} unreachable from base {base} '
+                          f'(residual {err:.3g} m)')
+    return q
+
+
+def experiment(name: str, seed: int = 0, params: If1Params | None = None) -> Experiment:
+    """The set-up of experiment ``name`` (A, B or C) for run ``seed``."""
+    params = params or If1Params.from_config()
+    base0 = np.zeros(3)
+    q_guess = np.array([0.0, 0.3, -0.3, 0.0, 0.8, 0.0])
+    mount_x = float(params.mount_xyz[0])
+    if name == 'A':
+        ee = np.array([1.9, 0.0, EE_HEIGHT_M])
+        wps = np.array([[0.0, 0.0, np.pi / 2]])
+        timeout, desc = 150.0, 'rotate the base by 90 deg on the spot, end effector held'
+    elif name == 'B':
+        dist = float(np.random.default_rng(seed).uniform(1.5, 3.0))
+        # axis 1 travels from mount_x to dist + mount_x: hold beside the middle of that path
+        ee = np.array([0.5 * dist + mount_x, 1.0, EE_HEIGHT_M])
+        q_guess = np.array([np.arctan2(1.0, 0.5 * dist), 0.3, -0.3, 0.0, 0.8, 0.0])
+        wps = np.array([[dist, 0.0, 0.0]])
+        timeout = 60.0 + 30.0 * dist
+        desc = f'reposition the base by {dist:.2f} m, end effector held'
+    elif name == 'C':
+        ee = np.array([1.0 + mount_x, 1.5, EE_HEIGHT_M])
+        q_guess = np.array([np.arctan2(1.5, 1.0), 0.3, -0.3, 0.0, 0.8, 0.0])
+        wps = np.array([[1.0, 0.4, 0.0], [2.0, 0.0, 0.0]])
+        timeout, desc = 150.0, 'V-shaped base motion through two waypoints, end effector held'
+    else:
+        raise ConfigError(f'unknown experiment {name!r}; choose one of {EXPERIMENTS}')
+    q0 = arm_ik(params, base0, ee, q_guess)
+    return Experiment(name, seed, np.concatenate([base0, q0]), wps, ee, timeout, desc)

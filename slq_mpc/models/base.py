@@ -1,0 +1,82 @@
+"""Mobile bases: the planar part of a mobile manipulator's kinematic model (ROS-free).
+
+The base state is ``(x, y, theta)`` of the base reference point in the world frame
+[m, m, rad]; its input is the world-frame velocity ``(xdot, ydot, thetadot)``
+[m/s, m/s, rad/s] (the planner's input layout).
+
+:class:`DifferentialBase`: tracked or wheeled (Sec. IV-A of the paper). The reference point
+sits ``d`` ahead of the centre of rotation (CoR); rolling without side slip is the
+non-holonomic constraint ``g1 = ydot cos(theta) - xdot sin(theta) - d thetadot = 0``, and the
+left/right wheel (track) speeds follow from eq. (10).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from slq_mpc.errors import ConfigError
+from slq_mpc.models.planar import body_to_world, world_to_body
+
+
+@dataclass(frozen=True)
+class DifferentialBase:
+    """Differential drive: half gauge ``half_gauge_m`` (b) [m], CoR -> reference point
+    offset ``cor_offset_m`` (d, + forward) [m], wheel (track) speed limit
+    ``max_wheel_speed_mps`` [m/s]."""
+
+    half_gauge_m: float
+    cor_offset_m: float = 0.0
+    max_wheel_speed_mps: float = math.inf
+
+    kind = 'differential'
+    n_constraints = 1
+    wheel_names = ('left', 'right')
+
+    def __post_init__(self):
+        if not (self.half_gauge_m > 0 and math.isfinite(self.half_gauge_m)):
+            raise ConfigError(f'base half_gauge_m must be finite and > 0, got '
+                              f'{self.half_gauge_m!r}')
+        if not math.isfinite(self.cor_offset_m):
+            raise ConfigError(f'base cor_offset_m must be finite, got {self.cor_offset_m!r}')
+        if not self.max_wheel_speed_mps > 0:
+            raise ConfigError(f'base max_wheel_speed_mps must be > 0, got '
+                              f'{self.max_wheel_speed_mps!r}')
+
+    def wheel_speeds(self, theta: float, u_base) -> np.ndarray:
+        """Eq. (10): ``(v_left, v_right)`` [m/s] for the world-frame base velocity ``u_base``
+        (3,) at heading ``theta`` [rad]: ``v = xdot cos + ydot sin -/+ b thetadot`` (any d)."""
+        v, _, w = world_to_body(theta, u_base)
+        b = self.half_gauge_m
+        return np.array([v - b * w, v + b * w])
+
+    def base_velocity(self, theta: float, v_left: float, v_right: float) -> np.ndarray:
+        """Inverse of eq. (10) without side slip: world-frame ``(xdot, ydot, thetadot)``.
+
+        Forward speed ``(v_r + v_l) / 2``, yaw rate ``(v_r - v_l) / (2 b)``, lateral speed of
+        the reference point ``d thetadot`` (body frame).
+        """
+        w = (v_right - v_left) / (2.0 * self.half_gauge_m)
+        return body_to_world(theta, (0.5 * (v_right + v_left), self.cor_offset_m * w, w))
+
+    def body_twist(self, theta: float, u_base) -> np.ndarray:
+        """Body-frame twist ``(v_x, v_y, omega)`` of the reference point (v_y = d omega when
+        the constraint holds)."""
+        return world_to_body(theta, u_base)
+
+    def constraint_sx(self, x_base: ca.SX, u_base: ca.SX) -> ca.SX:
+        """The non-holonomic constraint g1 (1, 1) [m/s] as CasADi SX."""
+        th = x_base[2]
+        return u_base[1] * ca.cos(th) - u_base[0] * ca.sin(th) - u_base[2] * self.cor_offset_m
+
+    def constraint_residual(self, theta: float, u_base) -> float:
+        """Numeric twin of :meth:`constraint_sx` [m/s]."""
+        return float(u_base[1] * math.cos(theta) - u_base[0] * math.sin(theta)
+                     - u_base[2] * self.cor_offset_m)
+
+    def speed_ratio(self, theta: float, u_base) -> tuple[np.ndarray, float]:
+        """Wheel speeds (2,) [m/s] and their largest ratio to ``max_wheel_speed_mps``."""
+        v = self.wheel_speeds(theta, u_base)
+        return v, float(np.max(np.abs(v))) / self.max_wheel_speed_mps

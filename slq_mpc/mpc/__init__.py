@@ -1,0 +1,1 @@
+"""ROS-free runtime of the running system: planner, estimator, controller, input gates."""
