@@ -1,10 +1,17 @@
-"""Table-I tasks: goals as specified, IF1-inf provably beyond a fixed base's reach, bench CLI."""
+"""Benchmark tasks: Table-I goals as specified, IF1-inf provably beyond a fixed base's reach,
+IF1-hold as the peers, scaling and replan benchmarks use it, bench table1 CLI."""
 import json
+from types import SimpleNamespace as It
 
 import numpy as np
+import pytest
 
+from slq_mpc.bench import table1
+from slq_mpc.core.slq import SlqSettings
+from slq_mpc.errors import ConfigError
 from slq_mpc.models import if1, if2
-from slq_mpc.models.tasks import table1_tasks
+from slq_mpc.models.tasks import (IF1_HOLD_SPACING_S, Task, if1_hold_case, if1_hold_task,
+                                  peer_tasks, select_tasks, table1_tasks)
 
 
 def _tasks():
@@ -53,13 +60,45 @@ def test_models_if1_inf_requires_base_motion():
     np.testing.assert_allclose(if1.ee_position(prm, task.x0), ref[0], atol=1e-12)
 
 
+def test_models_if1_hold_task_holds_the_end_effector_while_the_base_moves():
+    task = if1_hold_task()
+    prm = if1.If1Params.from_config()
+    assert (task.name, task.horizon_s, task.robot) == ('IF1-hold', 15.0, 'if1')
+    assert task.problem.n1 == 4 and task.problem.n2 == 0         # velocity form, g1 only
+    assert task.n_intervals == 150 == round(task.horizon_s / IF1_HOLD_SPACING_S)
+    assert if1_hold_task(30.0).n_intervals == 300
+    np.testing.assert_allclose(task.p[if1.P_XR][:3], [2.0, 0.5, task.x0[2]], atol=0)
+    np.testing.assert_allclose(task.p[if1.P_EE], if1.ee_position(prm, task.x0), atol=0)
+    g1 = np.asarray(task.problem.g1(task.x0, np.zeros(task.problem.nu), 0.0, task.p))
+    assert np.max(np.abs(g1)) < 1e-15                              # standing still is feasible
+    for section in (task.solver_section, *task.extra_sections):
+        SlqSettings.from_config(section=section)                  # every section exists
+    prob, x0, p = if1_hold_case()
+    np.testing.assert_array_equal(x0, task.x0)
+    np.testing.assert_array_equal(p, task.p)
+    assert prob.nx == task.problem.nx and prob.name == task.problem.name
+
+
+def test_models_task_selection_and_solver_sections():
+    assert [t.name for t in peer_tasks()] == ['IF1-inf', 'IF1-hold', 'IF2-A']
+    tasks = table1_tasks()
+    assert [t.name for t in select_tasks(tasks, ['IF1-inf', 'IF2-A'])] == ['IF2-A', 'IF1-inf']
+    assert select_tasks(tasks, None) == tasks and select_tasks(tasks, []) == tasks
+    with pytest.raises(ConfigError, match='nope'):
+        select_tasks(tasks, ['IF2-A', 'nope'])
+    assert [t.solver_section for t in tasks] == ['table1_if2', 'table1_if2', 'table1_if1_inf']
+    t = tasks[0]
+    assert Task('x', t.problem, t.x0, 1.0, t.p).solver_section == 'default'
+    assert Task('x', t.problem, t.x0, 1.0, t.p, robot='if1').solver_section == 'table1_if1'
+
+
 def test_models_bench_table1_cli(tmp_path):
-    from slq_mpc.bench import table1
     out = tmp_path / 'table1.json'
     rc = table1.main(['--json', str(out), '--runs', '1', '--tasks', 'IF1-inf',
                       '--png-dir', str(tmp_path)])
     assert rc == 0
-    rows = json.loads(out.read_text())['tasks']
+    data = json.loads(out.read_text())
+    rows = data['tasks']
     assert [r['name'] for r in rows] == ['IF1-inf']
     r = rows[0]
     for k in ('name', 'horizon_s', 'iterations', 'constraint_ise', 'cpu_time_s', 'converged'):
@@ -75,8 +114,6 @@ def test_models_bench_table1_cli(tmp_path):
 def test_models_bench_table1_original_rule_stop():
     """The C++ original's rule fires at the first small absolute cost change (or step below
     0.05) with ISE(g1) <= 1e-3, wherever slq_mpc's own rule went on."""
-    from types import SimpleNamespace as It
-    from slq_mpc.bench import table1
     its = [It(cost=c, alpha=a, ise_g1=e, wall_s=1.0) for c, a, e in (
         (10.0, 1.0, 1e-6), (9.0, 0.5, 1e-6), (8.9995, 1.0, 1e-2),   # small change, ISE too big
         (8.999, 0.25, 1e-6), (8.5, 0.03, 1e-6))]

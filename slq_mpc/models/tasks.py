@@ -1,7 +1,8 @@
-"""The simulation tasks of Table I (IF2-A, IF2-B, IF1-inf), ROS-free.
+"""The benchmark tasks, ROS-free: Table I (IF2-A, IF2-B, IF1-inf) and the IF1 hold
+repositioning (IF1-hold) of ``bench peers``, ``bench scaling`` and ``bench replan``.
 
 Each :class:`Task` carries its problem (from the robot factories), a start state, the horizon,
-the parameter vector and the paper's row for comparison.
+the parameter vector, its solver settings section and, for Table I, the paper's row.
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from slq_mpc.core.problem import OcpProblem
+from slq_mpc.errors import ConfigError
 from slq_mpc.models import if1, if2
 
 
@@ -24,10 +26,14 @@ class PaperRow:
 
 @dataclass(frozen=True)
 class Task:
-    """One Table-I task.
+    """One benchmark task.
 
     problem: the OcpProblem;  x0: (nx,) start state;  horizon_s: [s];  p: (np,) parameters;
-    ise_bound: constraint ISE the solution should stay below;  paper: the published row.
+    ise_bound: constraint ISE the solution should stay below;  paper: the published row
+    (both None outside Table I);  robot: 'if1', 'if2' or '' (another problem);
+    settings_section: section of config/solver.yaml;  n_intervals: the peer solvers' uniform
+    interval count (None: slq_mpc's node count);  extra_sections: further solver settings
+    sections that ``bench peers`` reports as extra rows.
     """
 
     name: str
@@ -35,14 +41,19 @@ class Task:
     x0: np.ndarray
     horizon_s: float
     p: np.ndarray
-    ise_bound: float
-    paper: PaperRow
+    ise_bound: float | None = None
+    paper: PaperRow | None = None
     robot: str = ''
-    settings_section: str = ''   #: section of config/solver.yaml ('' -> table1_<robot>)
+    settings_section: str = ''   #: '' -> table1_<robot> ('default' without a robot)
+    n_intervals: int | None = None
+    extra_sections: tuple[str, ...] = ()
 
     @property
     def solver_section(self) -> str:
-        return self.settings_section or f'table1_{self.robot}'
+        """The section of config/solver.yaml the task is solved with."""
+        if self.settings_section:
+            return self.settings_section
+        return f'table1_{self.robot}' if self.robot else 'default'
 
 
 # Start arm pose of IF1-inf [P]: upper arm 0.5 rad forward, wrist bent -0.5 rad (away from
@@ -93,3 +104,55 @@ def if2_tasks(params: if2.If2Params | None = None) -> list[Task]:
 def table1_tasks() -> list[Task]:
     """The three Table-I tasks in paper order: IF2-A, IF2-B, IF1-inf."""
     return if2_tasks() + [if1_inf_task()]
+
+
+#: IF1-hold start state [m, m, rad, rad x 6]: base at the origin, upper arm 0.5 rad forward,
+#: wrist bent -0.5 rad.
+IF1_HOLD_X0 = np.array([0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, -0.5, 0.0])
+#: IF1-hold base goal (x, y) [m]; the goal heading is the start heading.
+IF1_HOLD_GOAL_XY = (2.0, 0.5)
+#: node spacing of the peers' uniform grid on IF1-hold, at every horizon [s]
+IF1_HOLD_SPACING_S = 0.1
+#: horizons [s] of ``bench scaling`` and of the scaling part of ``bench peers``
+SCALING_HORIZONS_S = (5.0, 10.0, 15.0, 30.0, 60.0)
+
+
+def if1_hold_task(horizon_s: float = 15.0, params: if1.If1Params | None = None) -> Task:
+    """IF1-hold: the base drives to :data:`IF1_HOLD_GOAL_XY` while the end effector stays at
+    its start position (velocity form, g1 only: non-holonomic + end-effector velocity).
+
+    Solver section ``if1_hold`` (extra rows ``table1_if1``, ``receding_horizon``); the peers
+    use ``horizon_s / IF1_HOLD_SPACING_S`` intervals.
+    """
+    params = params or if1.If1Params.from_config()
+    x0 = IF1_HOLD_X0.copy()
+    xg = x0.copy()
+    xg[:2] = IF1_HOLD_GOAL_XY
+    p = if1.if1_parameters(xg, if1.ee_position(params, x0), params=params)
+    prob = if1.if1_problem(params, ee_mode='hold', ee_form='velocity')
+    return Task('IF1-hold', prob, x0, horizon_s, p, robot='if1', settings_section='if1_hold',
+                n_intervals=int(round(horizon_s / IF1_HOLD_SPACING_S)),
+                extra_sections=('table1_if1', 'receding_horizon'))
+
+
+def if1_hold_case(
+        params: if1.If1Params | None = None) -> tuple[OcpProblem, np.ndarray, np.ndarray]:
+    """(problem, x0 (9,), p (np,)) of :func:`if1_hold_task`."""
+    task = if1_hold_task(params=params)
+    return task.problem, task.x0, task.p
+
+
+def peer_tasks() -> list[Task]:
+    """The problems of ``bench peers`` in table order: IF1-inf, IF1-hold (15 s), IF2-A."""
+    return [if1_inf_task(), if1_hold_task(), if2_tasks()[0]]
+
+
+def select_tasks(tasks: list[Task], names: list[str] | None) -> list[Task]:
+    """The tasks named in ``names`` (all for None or empty), in the order of ``tasks``;
+    raises ConfigError naming any unknown name."""
+    if not names:
+        return list(tasks)
+    unknown = sorted(set(names) - {t.name for t in tasks})
+    if unknown:
+        raise ConfigError(f'unknown tasks {unknown}; known: {[t.name for t in tasks]}')
+    return [t for t in tasks if t.name in names]
