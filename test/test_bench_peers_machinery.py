@@ -1,13 +1,20 @@
 """Peers bench machinery on a small non-holonomic unicycle: IPOPT, FATROP and slq_mpc agree."""
+import dataclasses
 import json
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from slq_mpc.bench import peers
+from slq_mpc.bench import common, peers, precision
+from slq_mpc.bench.crocoddyl_peer import CrocoddylPeer, crocoddyl_available
 from slq_mpc.bench.transcription import NlpPeer, rk4_stage, solve_nlp
+from slq_mpc.control import ControllerSettings
+from slq_mpc.core.errors import PolicyError
+from slq_mpc.core.policy import Policy
 from slq_mpc.core.problem import OcpProblem
+from slq_mpc.core.slq import SlqSettings, SlqSolver
+from slq_mpc.models.tasks import Task
 
 X0 = np.zeros(3)
 T = 4.0
@@ -23,14 +30,15 @@ def unicycle() -> OcpProblem:
 
 
 @pytest.fixture(scope='module')
-def bench_problem():
+def unicycle_task():
     prob = unicycle()
-    return peers.BenchProblem('unicycle', prob, X0, T, prob.p_default, 'default', N)
+    return Task('unicycle', prob, X0, T, prob.p_default, settings_section='default',
+                n_intervals=N)
 
 
 @pytest.fixture(scope='module')
-def entry(bench_problem):
-    return peers.bench_problem(bench_problem, runs=1, modes=('sx',), tol=1e-8,
+def entry(unicycle_task):
+    return peers.bench_problem(unicycle_task, runs=1, modes=('sx',), tol=1e-8,
                                log=lambda *a: None)
 
 
@@ -77,8 +85,8 @@ def test_bench_peers_grid_evaluation_matches_closed_form():
     w = np.array([0.0, 0.2, 0.0])           # sideways: g1 = 0.2
     p = prob.p_default
     for u, ise in ((v, 0.0), (w, 0.04 * T)):
-        ev = peers.evaluate_on_grid(prob, X0, 0.0, T, p, lambda t, u=u: np.tile(u, (len(t), 1)),
-                                    400)
+        ev = common.evaluate_on_grid(prob, X0, 0.0, T, p,
+                                     lambda t, u=u: np.tile(u, (len(t), 1)), 400)
         xf = X0 + u * T
         assert ev.x_final == pytest.approx(xf, abs=1e-12)
         assert ev.cost == pytest.approx(T * u @ u + 30 * np.sum((xf - p) ** 2), rel=1e-12)
@@ -96,8 +104,8 @@ def test_bench_peers_zoh_signal_is_exact_on_a_multiple_grid():
     x = X0.copy()
     for k in range(N):
         x = np.asarray(F(x, us[k], tn[k], prob.p_default)[0]).reshape(-1)
-    ev = peers.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, peers.zoh_signal(tn, us),
-                                N * 7)
+    ev = common.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, common.zoh_signal(tn, us),
+                                 N * 7)
     assert ev.x_final == pytest.approx(x, abs=1e-10)
     assert ev.cost == pytest.approx(T / N * np.sum(us ** 2) + 30 * np.sum(
         (x - prob.p_default) ** 2), rel=1e-10)
@@ -127,22 +135,21 @@ def test_bench_peers_foh_transcription_converges_to_collocation_reference():
         err.append(abs(sol.cost - ref.cost))
     assert err[2] < err[1] < err[0]
     assert err[0] / err[2] > 8.0          # ~16 for second order; first order would give 4
-    ev = peers.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default,
-                                peers.linear_signal(sol.t, sol.u), 1000)
+    ev = common.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default,
+                                 common.linear_signal(sol.t, sol.u), 1000)
     assert ev.cost == pytest.approx(sol.cost, rel=1e-3)   # the re-simulation is consistent
 
 
 def test_bench_peers_closed_loop_evaluation_matches_exponential():
     """u = a (c - x): x(t) = c + (x0 - c) exp(-a t), evaluated through a Policy's u_ff, K."""
-    from slq_mpc.core.policy import Policy
     prob = unicycle()
     a, c = 0.7, np.array([0.5, -0.2, 0.1])
     ts = np.linspace(0.0, T, 5)
     K = np.tile(-a * np.eye(3), (5, 1, 1))
     uff = np.tile(a * c, (5, 1))
     pol = Policy(ts, np.zeros((5, 3)), uff, uff, K)
-    f_ff, f_k = peers.policy_signals(pol)
-    ev = peers.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, f_ff, 2000, f_k)
+    f_ff, f_k = common.policy_signals(pol)
+    ev = common.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, f_ff, 2000, f_k)
     assert ev.x_final == pytest.approx(c + (X0 - c) * np.exp(-a * T), abs=1e-10)
     # running cost int |a (c - x)|^2 dt = a |c - x0|^2 (1 - exp(-2 a T)) / 2
     run = a * np.sum((c - X0) ** 2) * (1 - np.exp(-2 * a * T)) / 2
@@ -152,21 +159,21 @@ def test_bench_peers_closed_loop_evaluation_matches_exponential():
 
 def test_bench_peers_crocoddyl_penalty_solution_matches_ipopt():
     """FDDP on the same RK4 stages with a stiff penalty approaches the constrained optimum."""
-    if not peers.crocoddyl_available():
+    if not crocoddyl_available():
         pytest.skip('crocoddyl not installed (optional extra "peers")')
     prob = unicycle()
     ip = NlpPeer(prob, X0, 0.0, T, N, solver='ipopt', tol=1e-9).solve()
-    cr = peers.CrocoddylPeer(prob, X0, 0.0, T, N, penalty=1e6, jit=False).solve()
+    cr = CrocoddylPeer(prob, X0, 0.0, T, N, penalty=1e6, jit=False).solve()
     assert cr.success
     assert cr.cost == pytest.approx(ip.cost, rel=1e-3)
     assert np.max(np.abs(cr.x - ip.x)) < 1e-2
 
 
-def test_bench_peers_cli_writes_json_png_and_markdown(bench_problem, tmp_path):
+def test_bench_peers_cli_writes_json_png_and_markdown(unicycle_task, tmp_path):
     js, png, md = tmp_path / 'p.json', tmp_path / 'p.png', tmp_path / 'p.md'
     rc = peers.main(['--json', str(js), '--png', str(png), '--md', str(md), '--runs', '1',
                      '--modes', 'sx', '--scaling-modes', 'sx', '--horizons', '2', '4',
-                     '--no-crocoddyl'], problems=[bench_problem], scale_problem=bench_problem)
+                     '--no-crocoddyl'], tasks=[unicycle_task], scale_task=unicycle_task)
     assert rc == 0
     data = json.loads(js.read_text())
     assert [e['name'] for e in data['problems']] == ['unicycle']
@@ -178,6 +185,24 @@ def test_bench_peers_cli_writes_json_png_and_markdown(bench_problem, tmp_path):
     lines = md.read_text().splitlines()
     assert sum(ln.startswith('| slq_mpc |') for ln in lines) == 1      # one problem row
     assert sum(ln.startswith('| 2 | 20 |') or ln.startswith('| 4 | 40 |') for ln in lines) == 2
+    _assert_meta(data, runs=1)
+
+
+def _assert_meta(data, runs):
+    """The JSON records its command, options and the solver settings used."""
+    meta = data['meta']
+    assert set(meta) == {'git', 'command', 'settings', 'date_utc', 'machine'}
+    assert meta['settings']['options']['runs'] == runs
+    assert meta['settings']['solver']['default'] == dataclasses.asdict(
+        SlqSettings.from_config(section='default'))
+    assert meta['machine']['cores'] >= 1
+
+
+def test_bench_peers_cli_rejects_unknown_problem_names(tmp_path, capsys):
+    assert peers.main(['--json', str(tmp_path / 'p.json'), '--problems', 'IF1-hold',
+                       'nope', '--no-crocoddyl']) == 2
+    assert "unknown tasks ['nope']" in capsys.readouterr().err
+    assert not (tmp_path / 'p.json').exists()
 
 
 def test_timed_solves_run_round_robin():
@@ -191,7 +216,7 @@ def test_timed_solves_run_round_robin():
             return len(calls)
         return solve
 
-    out = peers._interleaved({'a': solver('a'), 'b': solver('b'), 'c': solver('c')},
+    out = common.interleaved({'a': solver('a'), 'b': solver('b'), 'c': solver('c')},
                              {'a': 3, 'b': 1, 'c': 2})
     assert calls == ['a', 'b', 'c', 'a', 'c', 'a']
     assert [len(out[k][1]) for k in 'abc'] == [3, 1, 2]
@@ -200,7 +225,6 @@ def test_timed_solves_run_round_robin():
 
 
 def test_precision_matching_picks_the_fastest_run_at_least_as_good():
-    from slq_mpc.bench import precision
     slq = [dict(factor=f, cpu_s=c, cost=j, constraint_ise=e, converged=ok)
            for f, c, j, e, ok in ((0.5, 4.0, 1.000, 1e-8, True), (1.0, 2.0, 1.001, 1e-6, True),
                                   (2.0, 1.0, 1.004, 1e-5, True), (4.0, 0.5, 0.900, 1e-7, False))]
@@ -227,11 +251,11 @@ def test_precision_matching_picks_the_fastest_run_at_least_as_good():
     assert s['unmatched_intervals'] == [40]
 
 
-def test_precision_cli_writes_json_png_and_markdown(bench_problem, tmp_path):
+def test_precision_cli_writes_json_png_and_markdown(unicycle_task, tmp_path):
     js, png, md = tmp_path / 'w.json', tmp_path / 'w.png', tmp_path / 'w.md'
     rc = peers.main(['--precision', '--json', str(js), '--png', str(png), '--md', str(md),
                      '--runs', '1', '--modes', 'sx', '--no-crocoddyl'],
-                    problems=[bench_problem])
+                    tasks=[unicycle_task])
     assert rc == 0
     (e,) = json.loads(js.read_text())['precision']
     names = [r['solver'] for r in e['runs']]
@@ -242,14 +266,13 @@ def test_precision_cli_writes_json_png_and_markdown(bench_problem, tmp_path):
     assert {s['solver'] for s in e['summary']} == {'ipopt-foh-sx', 'fatrop-foh-sx'}
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert 'least favourable matched speed-up' in md.read_text()
+    _assert_meta(json.loads(js.read_text()), runs=1)
 
 
 def test_tracking_form_agrees_at_the_nodes_and_meets_g1_better_between_them():
     """The controller's policy form u_nom + K (x - x_nom(t)) (x_nom a cubic spline) equals
     u_ff + K x at every node and, on the unicycle's solution, integrates to a fine-grid
     closed loop with less than half the constraint ISE of the linear u_ff + K x."""
-    from slq_mpc.control import ControllerSettings
-    from slq_mpc.core.slq import SlqSettings, SlqSolver
     prob = unicycle()
     pol = SlqSolver(prob, SlqSettings()).solve(X0, 0.0, T, p=prob.p_default).policy
     rng = np.random.default_rng(5)
@@ -260,8 +283,8 @@ def test_tracking_form_agrees_at_the_nodes_and_meets_g1_better_between_them():
         np.testing.assert_allclose(pol.x_spline(pol.times[k]), pol.x_nom[k], atol=1e-12)
     ev = {}
     for form in ('affine', 'tracking'):
-        uff, gain = peers.policy_signals(pol, form)
-        ev[form] = peers.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, uff, 2000, gain)
+        uff, gain = common.policy_signals(pol, form)
+        ev[form] = common.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, uff, 2000, gain)
         t = np.linspace(0.0, T, 37)[1:-1]          # the bench signal is the Policy's law
         x = rng.normal(size=(len(t), 3))
         u_sig = uff(t) + np.einsum('kij,kj->ki', gain(t), x)
@@ -269,6 +292,8 @@ def test_tracking_form_agrees_at_the_nodes_and_meets_g1_better_between_them():
         np.testing.assert_allclose(u_sig, u_pol, atol=1e-10)
     assert ev['tracking'].ise < 0.5 * ev['affine'].ise
     assert ev['tracking'].cost == pytest.approx(ev['affine'].cost, rel=2e-3)
-    assert peers.SLQ_FORM == ControllerSettings().policy_form == 'tracking'
-    with pytest.raises(Exception, match='form'):
+    assert common.SLQ_FORM == ControllerSettings().policy_form == 'tracking'
+    with pytest.raises(PolicyError, match='form'):
         pol.evaluate(0.1, X0, 'cubic')
+    with pytest.raises(PolicyError, match='form'):
+        common.policy_signals(pol, 'cubic')

@@ -23,16 +23,22 @@ Soft limits are already part of ``L``.
 from __future__ import annotations
 
 import contextlib
-import os
 import glob
+import os
 import tempfile
 import time
 from dataclasses import dataclass
+from typing import Iterator
 
 import casadi as ca
 import numpy as np
 
+from slq_mpc.core.errors import ProblemDefinitionError
 from slq_mpc.core.problem import OcpProblem
+from slq_mpc.errors import ConfigError
+
+SOLVERS = ('ipopt', 'fatrop')
+TRANSCRIPTIONS = ('ms', 'foh', 'trap')
 
 
 @dataclass(frozen=True)
@@ -49,8 +55,10 @@ class NlpSolution:
     solver: str
 
 
-def transcribe(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=None):
-    """Build the NLP; returns (w, g, J, lbg, ubg, unpack) with stage-wise variable order."""
+def transcribe(prob: OcpProblem, x0: np.ndarray, t0: float, horizon_s: float, n: int,
+               p: np.ndarray | None = None) -> tuple:
+    """Trapezoidal collocation on n intervals; returns (w, g, J, lbg, ubg, unpack) with
+    stage-wise variable order; ``unpack(w)`` gives t (n+1,), x (n+1, nx), u (n+1, nu)."""
     p = prob.check_p(p)
     nx, nu = prob.nx, prob.nu
     dt = horizon_s / n
@@ -90,32 +98,16 @@ def transcribe(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=None
     return w, ca.vertcat(*g), J, np.concatenate(lbg), np.concatenate(ubg), unpack
 
 
-def solve_nlp(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int = 400, p=None,
-              solver: str = 'ipopt', w0: np.ndarray | None = None, tol: float = 1e-9,
+def solve_nlp(prob: OcpProblem, x0: np.ndarray, t0: float, horizon_s: float, n: int = 400,
+              p: np.ndarray | None = None, solver: str = 'ipopt',
+              w0: np.ndarray | None = None, tol: float = 1e-9,
               options: dict | None = None) -> NlpSolution:
-    """Solve the transcription with IPOPT or FATROP; ``w0`` is the initial guess (default
-    x = x0, u = 0, the same guess SLQ's zero policy gives)."""
-    w, g, J, lbg, ubg, unpack = transcribe(prob, x0, t0, horizon_s, n, p)
-    nlp = {'x': w, 'f': J, 'g': g}
-    if solver == 'ipopt':
-        opts = {'ipopt.print_level': 0, 'print_time': False, 'ipopt.tol': tol,
-                'ipopt.max_iter': 500, 'ipopt.sb': 'yes'}
-    elif solver == 'fatrop':
-        opts = {'print_time': False, 'structure_detection': 'auto',
-                'fatrop.print_level': 0, 'fatrop.tol': tol, 'equality': [True] * g.shape[0]}
-    else:
-        raise ValueError(f'unknown NLP solver {solver!r}')
-    opts.update(options or {})
-    S = ca.nlpsol('ref', solver, nlp, opts)
-    if w0 is None:
-        w0 = np.tile(np.concatenate([np.asarray(x0, float), np.zeros(prob.nu)]), n + 1)
-    t_start = time.perf_counter()
-    sol = S(x0=w0, lbg=lbg, ubg=ubg)
-    wall = time.perf_counter() - t_start
-    st = S.stats()
-    t, x, u = unpack(sol['x'])
-    return NlpSolution(t, x, u, float(sol['f']), int(st.get('iter_count', -1)), wall,
-                       bool(st.get('success', False)), solver)
+    """Solve the trapezoidal collocation on n intervals with ``solver`` (IPOPT; FATROP rejects
+    its structure), at most 500 iterations; ``w0`` is the initial guess (default x = x0,
+    u = 0, the guess SLQ's zero policy gives)."""
+    peer = NlpPeer(prob, x0, t0, horizon_s, n, p, solver=solver, transcription='trap',
+                   tol=tol, options=options, max_iter=500)
+    return peer.solve(w0)
 
 
 # ----------------------------------------------------------------------------- multiple shooting
@@ -149,8 +141,13 @@ def _stage_symbols(n: int, nz: int, n_last: int, t0: float, dt: float, p: ca.DM)
             ca.repmat(p, 1, n))
 
 
-def transcribe_ms(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=None,
-                  substeps: int = 1):
+def _check_intervals(n: int) -> None:
+    if n < 2:
+        raise ProblemDefinitionError(f'multiple shooting needs n >= 2 intervals, got {n}')
+
+
+def transcribe_ms(prob: OcpProblem, x0: np.ndarray, t0: float, horizon_s: float, n: int,
+                  p: np.ndarray | None = None, substeps: int = 1) -> tuple:
     """RK4 multiple shooting; returns (w, g, J, lbg, ubg, unpack), all stage-wise ordered.
 
     One symbol ``w = [x0 u0 x1 u1 ... xN]`` is sliced by reshapes and the stage functions
@@ -158,8 +155,7 @@ def transcribe_ms(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=N
     ``n``. Constraints: ``[gap0, x0 - x_init, g1_0, (gap_k, g1_k, g2_k) k=1..n-1, g2_n]``.
     ``unpack(w)`` gives t (n+1,), x (n+1, nx), u (n, nu) with u[k] held on [t_k, t_{k+1}).
     """
-    if n < 2:
-        raise ValueError('multiple shooting needs n >= 2 intervals')
+    _check_intervals(n)
     p = ca.DM(prob.check_p(p))
     nx, nu = prob.nx, prob.nu
     nz = nx + nu
@@ -207,7 +203,8 @@ def rk4_stage_foh(prob: OcpProblem, dt: float) -> ca.Function:
                        ['xf', 'uf', 'q'])
 
 
-def transcribe_foh(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=None):
+def transcribe_foh(prob: OcpProblem, x0: np.ndarray, t0: float, horizon_s: float, n: int,
+                   p: np.ndarray | None = None) -> tuple:
     """RK4 multiple shooting with piecewise-linear inputs; returns (w, g, J, lbg, ubg,
     unpack) like :func:`transcribe_ms`.
 
@@ -215,8 +212,7 @@ def transcribe_foh(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=
     (gap_k, g1_k, g2_k) k=1..n-1, (g1_n, g2_n)]`` with gap_k = (x, u)_{k+1} - F(...).
     ``unpack(w)`` gives t (n+1,), x (n+1, nx), u (n+1, nu), u linear between nodes.
     """
-    if n < 2:
-        raise ValueError('multiple shooting needs n >= 2 intervals')
+    _check_intervals(n)
     p = ca.DM(prob.check_p(p))
     nx, nu = prob.nx, prob.nu
     ns = nx + nu                    # stage state (x, u)
@@ -246,15 +242,17 @@ def transcribe_foh(prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=
     return w, g, J, zeros, zeros.copy(), unpack
 
 
-def _solver_options(solver: str, n_g: int, tol: float, jit: bool, expand: bool) -> dict:
+def _solver_options(solver: str, n_g: int, tol: float, jit: bool, expand: bool,
+                    max_iter: int) -> dict:
+    """nlpsol options of IPOPT or FATROP (quiet, all n_g constraints equalities)."""
     if solver == 'ipopt':
         opts = {'ipopt.print_level': 0, 'print_time': False, 'ipopt.tol': tol,
-                'ipopt.max_iter': 1000, 'ipopt.sb': 'yes'}
+                'ipopt.max_iter': max_iter, 'ipopt.sb': 'yes'}
     elif solver == 'fatrop':
         opts = {'print_time': False, 'structure_detection': 'auto', 'fatrop.print_level': 0,
-                'fatrop.tol': tol, 'fatrop.max_iter': 1000, 'equality': [True] * n_g}
+                'fatrop.tol': tol, 'fatrop.max_iter': max_iter, 'equality': [True] * n_g}
     else:
-        raise ValueError(f'unknown NLP solver {solver!r}')
+        raise ConfigError(f'unknown NLP solver {solver!r}; known: {SOLVERS}')
     if expand:
         opts['expand'] = True
     if jit:
@@ -264,7 +262,7 @@ def _solver_options(solver: str, n_g: int, tol: float, jit: bool, expand: bool) 
 
 
 @contextlib.contextmanager
-def _in_private_dir(enabled: bool):
+def private_build_dir(enabled: bool) -> Iterator[str | None]:
     """CasADi's shell JIT writes its C source into the current directory: build inside a
     private temp directory so nothing lands in the working tree."""
     if not enabled:
@@ -288,10 +286,10 @@ class NlpPeer:
     (``build_s`` includes it); ``expand`` turns the MX graph into SX first.
     """
 
-    def __init__(self, prob: OcpProblem, x0, t0: float, horizon_s: float, n: int, p=None,
-                 solver: str = 'ipopt', transcription: str = 'ms', tol: float = 1e-6,
-                 jit: bool = False, expand: bool = False, substeps: int = 1,
-                 options: dict | None = None):
+    def __init__(self, prob: OcpProblem, x0: np.ndarray, t0: float, horizon_s: float, n: int,
+                 p: np.ndarray | None = None, solver: str = 'ipopt', transcription: str = 'ms',
+                 tol: float = 1e-6, jit: bool = False, expand: bool = False, substeps: int = 1,
+                 options: dict | None = None, max_iter: int = 1000):
         t_build = time.perf_counter()
         x0 = np.asarray(x0, float)
         if transcription == 'ms':
@@ -306,10 +304,11 @@ class NlpPeer:
             w, g, J, lbg, ubg, unpack = transcribe(prob, x0, t0, horizon_s, n, p)
             w_init = np.tile(np.concatenate([x0, np.zeros(prob.nu)]), n + 1)
         else:
-            raise ValueError(f'unknown transcription {transcription!r}')
-        opts = _solver_options(solver, g.shape[0], tol, jit, expand)
+            raise ConfigError(f'unknown transcription {transcription!r}; known: '
+                              f'{TRANSCRIPTIONS}')
+        opts = _solver_options(solver, g.shape[0], tol, jit, expand, max_iter)
         opts.update(options or {})
-        with _in_private_dir(jit) as tmp:
+        with private_build_dir(jit) as tmp:
             self.solver_fn = ca.nlpsol(f'{solver}_{transcription}', solver,
                                        {'x': w, 'f': J, 'g': g}, opts)
         if tmp is not None:   # the C source is compiled; CasADi removes .o/.so on unload
