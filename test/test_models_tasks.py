@@ -108,6 +108,10 @@ def test_models_bench_table1_cli(tmp_path):
     assert (tmp_path / 'if1_inf_singularity.png').stat().st_size > 1000
     o = r['original_rule']
     assert o['iterations'] is None or 2 <= o['iterations'] <= r['iterations']
+    meta = data['meta']
+    assert meta['settings']['options']['tasks'] == ['IF1-inf']
+    assert meta['settings']['solver']['table1_if1_inf']['max_step_s'] == 0.025
+    assert meta['command'] and meta['date_utc'].endswith('+00:00')
     assert table1.main(['--json', str(out), '--tasks', 'nope']) == 2
 
 

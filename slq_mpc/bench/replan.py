@@ -10,15 +10,15 @@ The baseline in the same process is the cold solve.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from slq_mpc.bench.scaling import if1_hold_case
+from slq_mpc.bench.common import command_settings, write_json
 from slq_mpc.core.slq import SlqSettings, SlqSolver
+from slq_mpc.models.tasks import if1_hold_case
 
 
 def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
@@ -69,8 +69,7 @@ def main(argv: list[str]) -> int:
           f'p95 {r["replan_wall_p95_s"] * 1e3:.2f} ms -> {r["replan_rate_hz_median"]:.0f} Hz '
           f'median, {r["replan_rate_hz_p5"]:.0f} Hz at p95; iterations median '
           f'{r["iterations_median"]:.0f}, max {r["iterations_max"]}; {r["status_counts"]}')
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(r, indent=2))
+    write_json(args.json, r, command_settings(args, ('receding_horizon',)))
     return 0
 
 

@@ -8,33 +8,30 @@ slope of time per iteration against the horizon shows the complexity (1 = linear
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
+from slq_mpc.bench.common import command_settings, write_json
 from slq_mpc.core.slq import SlqSettings, SlqSolver
-from slq_mpc.models import if1
+from slq_mpc.models.tasks import SCALING_HORIZONS_S, if1_hold_case
 
-HORIZONS_S = (5.0, 10.0, 15.0, 30.0, 60.0)
-X0 = np.array([0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, -0.5, 0.0])
-
-
-def if1_hold_case(params: if1.If1Params | None = None, goal_xy=(2.0, 0.5)):
-    """(problem, x0, p) of the IF1 hold repositioning used by the benchmarks."""
-    params = params or if1.If1Params.from_config()
-    prob = if1.if1_problem(params, ee_mode='hold', ee_form='velocity')
-    xg = X0.copy()
-    xg[:2] = goal_xy
-    p = if1.if1_parameters(xg, if1.ee_position(params, X0), params=params)
-    return prob, X0.copy(), p
+#: solver settings section of the scaling runs (at least 30 iterations allowed)
+SECTION = 'receding_horizon'
 
 
-def run(horizons=HORIZONS_S, runs: int = 3, settings: SlqSettings | None = None) -> dict:
-    """Measure nodes and time per iteration for each horizon [s]."""
-    settings = settings or SlqSettings.from_config(section='receding_horizon')
-    settings = settings.replace(max_iterations=max(settings.max_iterations, 30))
+def scaling_settings(settings: SlqSettings | None = None) -> SlqSettings:
+    """``settings`` (default: section :data:`SECTION`) with at least 30 iterations."""
+    settings = settings or SlqSettings.from_config(section=SECTION)
+    return settings.replace(max_iterations=max(settings.max_iterations, 30))
+
+
+def run(horizons: tuple[float, ...] = SCALING_HORIZONS_S, runs: int = 3,
+        settings: SlqSettings | None = None) -> dict:
+    """Measure nodes and time per iteration [s] for each horizon [s] of the IF1-hold task."""
+    settings = scaling_settings(settings)
     prob, x0, p = if1_hold_case()
     solver = SlqSolver(prob, settings)
     solver.solve(x0, 0.0, horizons[0], p=p)  # warm the caches
@@ -60,12 +57,10 @@ def run(horizons=HORIZONS_S, runs: int = 3, settings: SlqSettings | None = None)
 
 def plot(result: dict, path: Path) -> None:
     """Log-log plot of time per iteration and nodes against the horizon."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
     h = np.array(result['horizons_s'])
     t = np.array(result['time_per_iteration_s']) * 1e3
-    fig, ax = plt.subplots(figsize=(5, 3.5))
+    fig = Figure(figsize=(5, 3.5))
+    ax = fig.subplots()
     ax.loglog(h, t, 'o-', label=f'time / iteration (slope {result["loglog_slope"]:.2f})')
     ax.loglog(h, t[0] * h / h[0], 'k:', label='linear reference')
     ax.set_xlabel('horizon [s]')
@@ -76,11 +71,12 @@ def plot(result: dict, path: Path) -> None:
     ax.legend(loc='upper left', fontsize=8)
     ax.grid(True, which='both', alpha=0.3)
     fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
-def main(argv: list[str]) -> int:
+def main(argv: list[str] | None = None) -> int:
+    """CLI entry: JSON (and optional PNG) of the scaling runs."""
     ap = argparse.ArgumentParser(prog='slq-mpc bench scaling', description=__doc__)
     ap.add_argument('--json', type=Path, required=True, help='output JSON path')
     ap.add_argument('--png', type=Path, help='optional log-log plot')
@@ -94,8 +90,7 @@ def main(argv: list[str]) -> int:
         print(f'{h:12.1f} {n:7d} {t * 1e3:9.3f} {k:6d}')
     print(f'log-log slope of time per iteration: {res["loglog_slope"]:.3f} '
           f'(nodes: {res["nodes_loglog_slope"]:.3f})')
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(res, indent=2))
+    write_json(args.json, res, command_settings(args, solvers={SECTION: scaling_settings()}))
     if args.png:
         plot(res, args.png)
     return 0

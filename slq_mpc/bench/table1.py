@@ -8,16 +8,20 @@ process, all threads), mean over runs. Writes JSON and, with ``--png-dir``, top-
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
+import matplotlib
 import numpy as np
+from matplotlib.figure import Figure
 
+from slq_mpc.bench.common import command_settings, result_ise, write_json
+from slq_mpc.core.slq import SlqSettings, SlqSolver, SolveResult
+from slq_mpc.errors import ConfigError
 from slq_mpc.models import if1, if2
 from slq_mpc.models.irb4600 import wrist_singularity_distance
-from slq_mpc.models.tasks import Task, table1_tasks
+from slq_mpc.models.tasks import Task, select_tasks, table1_tasks
 
 
 #: The stopping rule of the C++ original (GSLQP, OCS2's SLQ of the paper's time, its
@@ -26,7 +30,8 @@ from slq_mpc.models.tasks import Task, table1_tasks
 ORIGINAL_RULE = dict(abs_cost_change=1e-3, min_step=0.05, ise_g1=1e-3)
 
 
-def original_rule_stop(iterations, abs_cost_change: float = ORIGINAL_RULE['abs_cost_change'],
+def original_rule_stop(iterations: list,
+                       abs_cost_change: float = ORIGINAL_RULE['abs_cost_change'],
                        min_step: float = ORIGINAL_RULE['min_step'],
                        ise_g1: float = ORIGINAL_RULE['ise_g1']) -> dict:
     """Where the C++ original's stopping rule would have ended slq_mpc's own iterates
@@ -43,25 +48,20 @@ def original_rule_stop(iterations, abs_cost_change: float = ORIGINAL_RULE['abs_c
     return dict(iterations=None, cost=None, wall_fraction=None)
 
 
-def _settings(task: Task):
-    """Solver settings for a task: its section of config/solver.yaml."""
-    from slq_mpc.core.slq import SlqSettings
-    return SlqSettings.from_config(section=task.solver_section)
-
-
-def solve_task(task: Task, runs: int, settings=None) -> tuple[dict, object]:
-    """Solve ``task`` ``runs`` times; return (JSON row, last SolveResult)."""
-    from slq_mpc.core.slq import SlqSolver
-    solver = SlqSolver(task.problem, settings or _settings(task))
+def solve_task(task: Task, runs: int,
+               settings: SlqSettings | None = None) -> tuple[dict, SolveResult]:
+    """Solve ``task`` ``runs`` times (settings default: the task's section of
+    config/solver.yaml); return (JSON row, last SolveResult)."""
+    settings = settings or SlqSettings.from_config(section=task.solver_section)
+    solver = SlqSolver(task.problem, settings)
     cpu, wall, res = [], [], None
     for _ in range(max(1, runs)):
         c0, w0 = time.process_time(), time.perf_counter()
         res = solver.solve(task.x0, 0.0, task.horizon_s, p=task.p)
         cpu.append(time.process_time() - c0)
         wall.append(time.perf_counter() - w0)
-    ise = float(res.ise_g1) + (float(res.ise_g2) if np.isfinite(res.ise_g2) else 0.0)
     row = dict(name=task.name, horizon_s=task.horizon_s, iterations=len(res.iterations),
-               constraint_ise=ise, ise_g1=float(res.ise_g1), ise_g2=float(res.ise_g2),
+               constraint_ise=result_ise(res), ise_g1=float(res.ise_g1), ise_g2=float(res.ise_g2),
                ise_bound=task.ise_bound, cpu_time_s=float(np.mean(cpu)),
                cpu_time_std_s=float(np.std(cpu)), wall_time_s=float(np.mean(wall)),
                runs=len(cpu), converged=bool(res.converged), status=res.status.value,
@@ -76,10 +76,10 @@ def solve_task(task: Task, runs: int, settings=None) -> tuple[dict, object]:
     return row, res
 
 
-def ee_position_ise(task: Task, res, n: int = 5001) -> float:
+def ee_position_ise(task: Task, res: SolveResult, n: int = 5001) -> float:
     """int |r_ee(x_nom(t)) - r_ref(t)|^2 dt [m^2 s] of an IF1 tracking solution on a fine
-    uniform grid (the position-level tracking error, whichever form of eq. 11 was solved)."""
-    from slq_mpc.models import if1
+    uniform grid of n points (the position-level tracking error, whichever form of eq. 11
+    was solved)."""
     prm = if1.If1Params.from_config()
     pol = res.policy
     ts = np.linspace(pol.t_start, pol.t_end, n)
@@ -107,7 +107,8 @@ def format_table(rows: list[dict]) -> str:
 
 
 # ----------------------------------------------------------------------------- plots
-def _rect(ax, cx, cy, yaw, length, width, **kw):
+def _rect(ax, cx: float, cy: float, yaw: float, length: float, width: float, **kw) -> None:
+    """Outline of a length x width [m] rectangle centred at (cx, cy), heading yaw [rad]."""
     c, s = np.cos(yaw), np.sin(yaw)
     pts = np.array([[length, width], [length, -width], [-length, -width], [-length, width],
                     [length, width]]) / 2
@@ -115,16 +116,20 @@ def _rect(ax, cx, cy, yaw, length, width, **kw):
     ax.plot(w[:, 0], w[:, 1], **kw)
 
 
-def plot_if2(task: Task, res, path: Path, n_snap: int = 7) -> None:
+def _save(fig: Figure, path: Path) -> None:
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def plot_if2(task: Task, res: SolveResult, path: Path, n_snap: int = 7) -> None:
     """Top view of an IF2 solution: trunk outline and wheels at equidistant times."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
     prm = if2.If2Params.from_config()
     pol = res.policy
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig = Figure(figsize=(6, 6))
+    ax = fig.subplots()
     ax.plot(pol.x_nom[:, 3], pol.x_nom[:, 4], 'k-', lw=1, label='trunk path')
-    cmap = plt.get_cmap('viridis')
+    cmap = matplotlib.colormaps['viridis']
     length = 2 * (np.max(prm.hips[:, 0]) + prm.hip_offset)
     width = 2 * np.max(prm.hips[:, 1])
     for k, t in enumerate(np.linspace(pol.t_start, pol.t_end, n_snap)):
@@ -143,16 +148,11 @@ def plot_if2(task: Task, res, path: Path, n_snap: int = 7) -> None:
     ax.set_ylabel('y [m]')
     ax.set_title(f'{task.name}: top view, {n_snap} equidistant snapshots (red: wheels)')
     ax.legend(loc='best')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
-def plot_if1(task: Task, res, path: Path, n_snap: int = 9) -> None:
+def plot_if1(task: Task, res: SolveResult, path: Path, n_snap: int = 9) -> None:
     """Top view of the IF1-inf solution: base, arm projection, end-effector path vs reference."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
     prm = if1.If1Params.from_config()
     pol = res.policy
     ts = np.linspace(pol.t_start, pol.t_end, 400)
@@ -160,11 +160,12 @@ def plot_if1(task: Task, res, path: Path, n_snap: int = 9) -> None:
     ee = if1.ee_positions(prm, xs)
     ref = if1.figure_eight_np(ts, task.p)
     g = prm.base_geometry
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig = Figure(figsize=(7, 5))
+    ax = fig.subplots()
     ax.plot(ref[:, 0], ref[:, 1], 'r--', lw=1, label='reference r_ref(t)')
     ax.plot(ee[:, 0], ee[:, 1], 'b-', lw=1, label='end effector')
     ax.plot(xs[:, 0], xs[:, 1], 'k-', lw=2, label='base reference point')
-    cmap = plt.get_cmap('viridis')
+    cmap = matplotlib.colormaps['viridis']
     for k, t in enumerate(np.linspace(pol.t_start, pol.t_end, n_snap)):
         x, _ = pol.nominal(t)
         col = cmap(k / max(1, n_snap - 1))
@@ -180,31 +181,26 @@ def plot_if1(task: Task, res, path: Path, n_snap: int = 9) -> None:
     ax.set_ylabel('y [m]')
     ax.set_title(f'{task.name}: top view (arm projected, {n_snap} snapshots)')
     ax.legend(loc='best', fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
-def plot_singularity(task: Task, res, path: Path) -> None:
+def plot_singularity(task: Task, res: SolveResult, path: Path) -> None:
     """Fig. 4: delta = q5^2 (squared distance to the q5 = 0 wrist singularity) over time."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
     pol = res.policy
     ts = np.linspace(pol.t_start, pol.t_end, 400)
     q = np.array([pol.nominal(t)[0][3:9] for t in ts])
-    fig, ax = plt.subplots(figsize=(6, 3))
+    fig = Figure(figsize=(6, 3))
+    ax = fig.subplots()
     ax.plot(ts, wrist_singularity_distance(q), 'b-')
     ax.set_xlabel('t [s]')
     ax.set_ylabel('delta = q5^2 [rad^2]')
     ax.set_title(f'{task.name}: distance to the wrist singularity (joints 4, 6)')
     ax.grid(True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """CLI entry: solve the tasks, print the table, write JSON (and snapshot PNGs)."""
     ap = argparse.ArgumentParser(prog='slq-mpc bench table1', description=__doc__.split('\n')[0])
     ap.add_argument('--json', type=Path, required=True, help='output JSON path')
     ap.add_argument('--runs', type=int, default=20, help='solves per task (CPU time is the mean)')
@@ -214,16 +210,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.runs < 1:
         print('--runs must be >= 1', file=sys.stderr)
         return 2
-    tasks = table1_tasks()
-    if args.tasks:
-        unknown = set(args.tasks) - {t.name for t in tasks}
-        if unknown:
-            print(f'unknown tasks {sorted(unknown)}', file=sys.stderr)
-            return 2
-        tasks = [t for t in tasks if t.name in args.tasks]
+    try:
+        tasks = select_tasks(table1_tasks(), args.tasks)
+    except ConfigError as exc:
+        print(exc, file=sys.stderr)
+        return 2
     rows = []
-    if args.png_dir:
-        args.png_dir.mkdir(parents=True, exist_ok=True)
     for task in tasks:
         row, res = solve_task(task, args.runs)
         rows.append(row)
@@ -235,8 +227,8 @@ def main(argv: list[str] | None = None) -> int:
                 plot_if1(task, res, args.png_dir / f'{stem}_top.png')
                 plot_singularity(task, res, args.png_dir / f'{stem}_singularity.png')
     print(format_table(rows))
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({'tasks': rows}, indent=2), encoding='utf-8')
+    write_json(args.json, {'tasks': rows},
+               command_settings(args, [t.solver_section for t in tasks]))
     return 0
 
 
