@@ -27,7 +27,7 @@ def test_models_table1_task_below_paper_ise_bound(name):
     'IF2-A', 'IF1-inf',
     pytest.param('IF2-B', marks=pytest.mark.xfail(
         strict=True, reason='known gap: IF2-B does not converge in 40 Gauss-Newton iterations, '
-        'the paper takes 17 (issue 3, docs/algorithm.md)'))])
+        'the paper takes 17 (docs/algorithm.md)'))])
 def test_models_table1_task_converges_within_paper_iterations(name):
     task, res = _solve(name)
     assert res.converged, res.reason
@@ -45,8 +45,8 @@ class _KeepLast(SlqSolver):
 @pytest.mark.slow
 def test_models_table1_if2b_reaches_a_second_order_local_minimum():
     """IF2-B with the projected forward pass: every iterate rolls (ISE(g1) is round-off), the
-    cost falls at every iteration, no convergence is claimed on a backtracked step (until
-    session 7 it stopped at 23 iterations that way, at 43.195), and where Gauss-Newton
+    cost falls at every iteration, no convergence is claimed on a backtracked step (a
+    stop there would end at 23 iterations, at 43.195), and where Gauss-Newton
     converges the exact-Hessian Riccati sweep needs no shift: no conjugate point, a local
     minimum."""
     task = TASKS['IF2-B']
