@@ -18,11 +18,21 @@
     gates.jump_slack_rad: 0.1
     # once no plausible pose came for this long, the next pose is accepted as a re-initialisation (relocalisation); 0 = never [s]; in [0, 3600]
     gates.reinit_after_s: 2.0
+    # realtime: each node on its own schedule; lockstep: the nodes wait for each other, deterministic for a seed (slq_mpc.ros.lockstep); one of realtime, lockstep; start-up only
+    sync.mode: realtime
+    # lockstep: the planner replans at the multiples of this sim time [s]; in [0.001, 10]
+    sync.replan_period_s: 0.02
+    # lockstep: a plan starting at t is used from t + this on (the planning delay it models) [s]; in [0, 10]
+    sync.plan_latency_s: 0.02
+    # lockstep: a node waits at most this long (wall) for a peer, then goes on and logs an error [s]; in [0.01, 3600]
+    sync.timeout_s: 10.0
 
 planner:
   ros__parameters:
-    # upper bound of the replanning rate [Hz]; in [0.1, 1000]
+    # upper bound of the replanning rate (real time) [Hz]; in [0.1, 1000]
     replan_rate_hz: 100.0
+    # the published plan covers its first this many seconds (the controller's plan_timeout_s and some margin; the planner keeps the whole horizon for its warm start); 0: the whole horizon (e.g. to record plans for `slq-mpc regress`, which warm-starts from them) [s]; in [0, 1000]
+    plan_window_s: 2.0
     # frames accepted for goals and poses; start-up only
     accepted_frames: [world, odom, map]
     # frame id of the planned path; start-up only
@@ -66,8 +76,14 @@ planner:
 
 controller:
   ros__parameters:
-    # control loop rate [Hz]; in [1, 2000]
+    # control loop rate [Hz]; in [1, 2000]; start-up only
     control_rate_hz: 250.0
+    # SCHED_FIFO priority of the control loop thread (0: normal scheduling); refused without an rtprio limit, with a warning; in [0, 99]; start-up only
+    realtime_priority: 80
+    # CPUs the control loop thread may run on (empty: all); each in [0, 1023]; start-up only
+    cpu_affinity: []
+    # mlockall the process (no page faults in the loop); start-up only
+    lock_memory: false
     # base estimate publication rate (a divisor of control_rate_hz is exact; 0 = off) [Hz]; in [0, 2000]
     estimate_rate_hz: 50.0
     # minimum period of repeated zero-command logs [s]; in [0, 60]
@@ -139,6 +155,8 @@ simulator:
   ros__parameters:
     # executor: events (EventsExecutor: less CPU per command message) or single (SingleThreadedExecutor); one of events, single; start-up only
     executor: events
+    # SCHED_FIFO priority of the stepping thread (0: normal scheduling; above 0 its DDS threads, at normal priority, can fall behind it and drop samples to slow readers); in [0, 99]; start-up only
+    realtime_priority: 0
     # seed of the one numpy Generator (slip sticking, pose noise); in [0, 2.14748e+09]
     seed: 0
     # PyBullet GUI instead of headless DIRECT; start-up only

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from rclpy.parameter import Parameter
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
@@ -54,12 +55,15 @@ def _nonholonomic_residual(x_nom: np.ndarray, u_nom: np.ndarray, d: float) -> np
     return u_nom[:, 1] * np.cos(th) - u_nom[:, 0] * np.sin(th) - u_nom[:, 2] * d
 
 
-def test_planning_node_publishes_valid_plan():
+@pytest.mark.parametrize('window_s', [0.0, 2.0])
+def test_planning_node_publishes_valid_plan(window_s):
+    """A plan over the whole horizon (plan_window_s 0) or its first 2 s (the default)."""
     args = ['test', '--ros-args', '--params-file', str(config_path('slq_mpc'))]
     d = float(load_yaml('if1')['base']['cor_offset_d'])
     pose0 = (0.2, -0.1, 0.3)
     with ros_context(16, args) as ctx:
-        planner = PlannerNode(context=ctx)
+        planner = PlannerNode(context=ctx, parameter_overrides=[
+            Parameter('plan_window_s', value=window_s)])
         h = Harness(ctx)
         sp = Spinner(ctx, planner, h)
         try:
@@ -97,6 +101,10 @@ def test_planning_node_publishes_valid_plan():
     pm = pmsg.plan_from_msg(h.plans[0])
     pol = pm.policy
     assert pm.seq == 1
+    if window_s > 0:        # the first node past the window's end closes it
+        assert window_s <= pol.t_end - pol.t_start < window_s + 0.11
+        assert pol.times[-2] - pol.t_start < window_s
+        return
     assert pol.t_end - pol.t_start == pytest.approx(15.0, abs=1e-6)   # fixed horizon
     np.testing.assert_allclose(pol.x_nom[0, :3], pose0, atol=1e-6)
     np.testing.assert_allclose(pol.x_nom[0, 3:], Q0, atol=1e-6)

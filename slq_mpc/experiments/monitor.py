@@ -134,13 +134,18 @@ class SystemMonitor:
                 log.iterations.append(float(kv['lq_iterations']))
 
     # ------------------------------------------------------------------ goals and graph
-    def send_goal(self, waypoints: np.ndarray, frame: str = 'world') -> None:
-        """``goal_pose`` for one waypoint (x, y, yaw), ``goal_path`` for several."""
+    def send_goal(self, waypoints: np.ndarray, frame: str = 'world',
+                  stamp: float | None = None) -> float:
+        """``goal_pose`` for one waypoint (x, y, yaw), ``goal_path`` for several, stamped
+        ``stamp`` (default: now; in lockstep the planner takes a goal from its stamp on);
+        returns the stamp."""
+        t = self._now if stamp is None else float(stamp)
         wps = np.asarray(waypoints, float).reshape(-1, 3)
         if len(wps) == 1:
-            self._goal_pose.publish(cv.goal_pose_to_msg(self._now, frame, *map(float, wps[0])))
+            self._goal_pose.publish(cv.goal_pose_to_msg(t, frame, *map(float, wps[0])))
         else:
-            self._goal_path.publish(cv.goal_path_to_msg(self._now, frame, wps))
+            self._goal_path.publish(cv.goal_path_to_msg(t, frame, wps))
+        return t
 
     def goal_listeners(self) -> int:
         """Subscribers of ``goal_pose`` (the planner, and a recorder if one runs)."""

@@ -3,6 +3,12 @@
 Node ``controller``; parameters: :class:`ControllerNodeSettings` (``slq-mpc controller
 --help``, docs/parameters.md). Topic names are relative: ``-r __ns:=/robot1`` moves them.
 
+The control loop runs in a thread of its own (:mod:`slq_mpc.ros.control_loop`), on
+``SCHED_FIFO`` at ``realtime_priority`` where the OS permits it, and does only the tick's
+work: advance the estimate, evaluate the plan, limit, convert, publish. Plans are decoded
+and checked, poses fused and diagnostics assembled by the executor thread; the two meet
+under one short lock.
+
 Subscriptions:
   ``plan`` (std_msgs/Float64MultiArray, reliable + transient local, depth 1): the plan
   ``pose`` (nav_msgs/Odometry, sensor-data QoS): absolute base pose, world frame
@@ -25,23 +31,25 @@ from __future__ import annotations
 import math
 import re
 import sys
+import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 
 from slq_mpc.config import config_path
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
 from slq_mpc.mpc.control import Controller, ControllerSettings
 from slq_mpc.mpc.gates import ClockWatch, GateSettings, InputGate
+from slq_mpc.mpc.scheduling import LatencyHistogram, make_realtime
 from slq_mpc.ros import conversions as cv
+from slq_mpc.ros import lockstep as ls
+from slq_mpc.ros.control_loop import Tick, TickClock
 from slq_mpc.ros.node_main import EXECUTORS, node_main
 from slq_mpc.ros.params import current_values, declare_settings, settings_validator
 from slq_mpc.ros.plan_message import plan_from_msg
@@ -49,13 +57,22 @@ from slq_mpc.ros.qos import COMMAND_QOS, PLAN_QOS, SENSOR_QOS
 from slq_mpc.settings import from_flat, section, setting, validate
 
 NODE_NAME = 'controller'
+SWITCH_INTERVAL_S = 1e-4   #: sys.setswitchinterval: the control thread gets the GIL fast
 
 
 @dataclass(frozen=True)
 class ControllerNodeSettings:
     """Parameters of the controller node: its own, the controller's and the input gates'."""
 
-    control_rate_hz: float = setting(250.0, 'control loop rate', 'Hz', 1.0, 2000.0)
+    control_rate_hz: float = setting(250.0, 'control loop rate', 'Hz', 1.0, 2000.0,
+                                     read_only=True)
+    realtime_priority: int = setting(80, 'SCHED_FIFO priority of the control loop thread '
+                                     '(0: normal scheduling); refused without an rtprio '
+                                     'limit, with a warning', '', 0, 99, read_only=True)
+    cpu_affinity: tuple = setting((), 'CPUs the control loop thread may run on (empty: all)',
+                                  lo=0, hi=1023, kind='ints', read_only=True)
+    lock_memory: bool = setting(False, 'mlockall the process (no page faults in the loop)',
+                                read_only=True)
     estimate_rate_hz: float = setting(50.0, 'base estimate publication rate (a divisor of '
                                       'control_rate_hz is exact; 0 = off)', 'Hz', 0.0, 2000.0)
     log_throttle_s: float = setting(1.0, 'minimum period of repeated zero-command logs', 's',
@@ -75,6 +92,7 @@ class ControllerNodeSettings:
                             '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
     controller: ControllerSettings = section(ControllerSettings, prefix='')
     gates: GateSettings = section(GateSettings, 'input gates of the pose and joint streams')
+    sync: ls.SyncSettings = section(ls.SyncSettings, 'real time or lockstep')
 
     def __post_init__(self):
         validate(self)
@@ -82,16 +100,35 @@ class ControllerNodeSettings:
             raise PolicyError("track_order must contain 'left' and 'right'")
 
 
-class ControllerNode(Node):
-    """Runs :class:`slq_mpc.mpc.control.Controller` on a timer."""
+class TickStats:
+    """What the control loop measured (written by the control thread only)."""
 
-    def __init__(self, model: If1Params | None = None, **kwargs):
+    def __init__(self):
+        self.lateness = LatencyHistogram()        # [s] wall, see control_loop
+        self.duration = LatencyHistogram()        # tick's own work [s] wall
+        self.plan_age = LatencyHistogram(1e-4, 100.0)   # t - plan start when used [s]
+        self.ticks = self.skipped = self.lockstep_timeouts = 0
+
+    def values(self) -> dict:
+        out = {'ticks': self.ticks, 'ticks_skipped': self.skipped,
+               'lockstep_timeouts': self.lockstep_timeouts}
+        for name, h in (('lateness', self.lateness), ('tick_duration', self.duration),
+                        ('plan_age', self.plan_age)):
+            out.update({f'{name}_{k}_ms': v for k, v in h.summary().items() if k != 'count'})
+        return out
+
+
+class ControllerNode(Node):
+    """Runs :class:`slq_mpc.mpc.control.Controller` in a real-time control thread."""
+
+    def __init__(self, model: If1Params | None = None, start_loop: bool = True, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self.model = model or If1Params.from_config()
         self.cfg: ControllerNodeSettings = declare_settings(self, ControllerNodeSettings)
         cfg = self.cfg
         self.controller = Controller(self.model.base_model(), self.model.arm.qd_max,
                                      cfg.controller)
+        self._lock = threading.Lock()          # the controller core, shared by the threads
         self.joint_names = list(self.model.arm.names)
         self._pose_gate = InputGate(cfg.gates)
         self._js_gate = InputGate(cfg.gates)
@@ -100,7 +137,28 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(settings_validator(
             ControllerNodeSettings, lambda: current_values(self, ControllerNodeSettings)))
         self.add_post_set_parameters_callback(self._on_params_set)
+        self._make_interfaces()
+        self.plan_seq = -1
+        self.rejected_plans = 0
+        self._reject_log: dict = {}
+        self.last_command = None
+        self.stats = TickStats()
+        self._pending_plans: list = []          # lockstep: plans not yet active
+        self._newest_seq = -1                   # lockstep: newest plan received
+        self._received = {'joint_states': -1.0, 'pose': -1.0}   # newest stamps [s]
+        self._inputs = threading.Condition()
+        self._stop = threading.Event()
+        self._ticks = TickClock(self, 1.0 / cfg.control_rate_hz)
+        self._thread = threading.Thread(target=self._loop, name='control_loop', daemon=True)
+        self.get_logger().info(f'robot from {config_path("if1")}')
+        self.get_logger().info(f'controller at {cfg.control_rate_hz} Hz, '
+                               f'b={self.model.b} m, plan on {self.resolve_topic_name("plan")}'
+                               f', sync {cfg.sync.mode}')
+        if start_loop:
+            self._thread.start()
 
+    def _make_interfaces(self) -> None:
+        cfg = self.cfg
         self.track_pub = self.create_publisher(Float64MultiArray, 'track_controller/commands',
                                                COMMAND_QOS)
         self.arm_pub = self.create_publisher(Float64MultiArray, 'arm_controller/commands',
@@ -109,24 +167,20 @@ class ControllerNode(Node):
         self._arm_msg = cv.commands_to_msg([0.0] * len(self.joint_names), self.joint_names)
         self.create_subscription(Float64MultiArray, 'plan', self._on_plan, PLAN_QOS)
         self.create_subscription(Odometry, 'pose', self._on_pose, SENSOR_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_joints,
-                                 SENSOR_QOS)
-        self._timer = self.create_timer(1.0 / cfg.control_rate_hz, self._on_timer)
+        self.create_subscription(JointState, 'joint_states', self._on_joints, SENSOR_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.estimate_pub = self.create_publisher(Odometry, 'base_estimate', 10)
+        self.create_timer(1.0, self._publish_diagnostics)
         self._pose_frame = 'world'
-        self._periods = deque(maxlen=2500)   # wall-clock control periods [s], last ~10 s
-        self._t_wall_last = None
-        self._ticks = 0
-        self._was_ok = None
-        self._last_log = -math.inf
-        self.plan_seq = -1
-        self.rejected_plans = 0
-        self._reject_log: dict = {}
-        self.last_command = None
-        self.get_logger().info(f'robot from {config_path("if1")}')
-        self.get_logger().info(f'controller at {cfg.control_rate_hz} Hz, '
-                               f'b={self.model.b} m, plan on {self.resolve_topic_name("plan")}')
+        self._step_answers = ls.Answers()
+        self._planner_answers = ls.Answers()
+        if cfg.sync.lockstep:
+            self.create_subscription(Header, ls.STEP_TOPIC, self._step_answers.on_message,
+                                     ls.LOCKSTEP_QOS)
+            self.create_subscription(Header, ls.PLANNER_TOPIC, self._planner_answers.on_message,
+                                     ls.LOCKSTEP_QOS)
+            self.answer_pub = self.create_publisher(Header, ls.CONTROLLER_TOPIC,
+                                                    ls.LOCKSTEP_QOS)
 
     # ------------------------------------------------------------------ helpers
     def now_s(self) -> float:
@@ -134,22 +188,20 @@ class ControllerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_params_set(self, params) -> None:
-        old = self.cfg
         self.cfg = from_flat(ControllerNodeSettings,
                              current_values(self, ControllerNodeSettings))
-        self.controller.update_settings(self.cfg.controller)
+        with self._lock:
+            self.controller.update_settings(self.cfg.controller)
         self._pose_gate.settings = self._js_gate.settings = self.cfg.gates
-        if self.cfg.control_rate_hz != old.control_rate_hz:
-            self.destroy_timer(self._timer)
-            self._timer = self.create_timer(1.0 / self.cfg.control_rate_hz, self._on_timer)
 
     def _clock_now(self) -> float:
         """Node clock [s]; a backwards jump resets the controller and the input gates."""
         t = self.now_s()
         jump = self._clock_watch.update(t)
         if jump > 0.0:
-            self.controller.reset()
-            self.controller.clock_resets += 1
+            with self._lock:
+                self.controller.reset()
+                self.controller.clock_resets += 1
             self._pose_gate.reset()
             self._js_gate.reset()
             self.get_logger().error(
@@ -158,7 +210,8 @@ class ControllerNode(Node):
         return t
 
     def _reject_input(self, what: str, why: str) -> None:
-        self.controller.rejected_inputs += 1
+        with self._lock:
+            self.controller.rejected_inputs += 1
         # throttled per kind of reason (numbers stripped), so that one fault cannot hide
         # the log of another
         key = (what, re.sub(r'[-+.\de]+', '#', why))
@@ -167,12 +220,25 @@ class ControllerNode(Node):
             self._reject_log[key] = now
             self.get_logger().warning(f'rejected {what}: {why}')
 
+    def _mark_received(self, topic: str, stamp: float) -> None:
+        with self._inputs:
+            self._received[topic] = max(self._received[topic], stamp)
+            self._inputs.notify_all()
+
     # ------------------------------------------------------------------ callbacks
     def _on_plan(self, msg: Float64MultiArray) -> None:
         self._clock_now()
         try:
-            pm = plan_from_msg(msg)
-            self.controller.set_plan(pm.policy)   # one reference swap
+            pm = plan_from_msg(msg)          # decoded and checked off the control thread
+            if self.cfg.sync.lockstep:
+                with self._lock:
+                    self._pending_plans.append(pm)
+                with self._inputs:
+                    self._newest_seq = max(self._newest_seq, pm.seq)
+                    self._inputs.notify_all()
+                return
+            with self._lock:
+                self.controller.set_plan(pm.policy)   # one reference swap
         except PolicyError as e:
             self.rejected_plans += 1
             self.get_logger().error(f'rejected plan: {e}; '
@@ -187,6 +253,7 @@ class ControllerNode(Node):
         except cv.MessageError as e:
             self._reject_input('base pose', str(e))
             return
+        self._mark_received('pose', pose.t)
         if pose.frame_id not in self.cfg.accepted_frames:
             self._reject_input('base pose', f'frame {pose.frame_id!r} is not one of '
                                f'{list(self.cfg.accepted_frames)}')
@@ -198,7 +265,9 @@ class ControllerNode(Node):
             return
         if self._pose_gate.note:
             self.get_logger().warning(f'base pose: {self._pose_gate.note}')
-        if self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw, stamp=pose.t):
+        with self._lock:
+            ok = self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw, stamp=pose.t)
+        if ok:
             self._pose_frame = pose.frame_id
 
     def _on_joints(self, msg: JointState) -> None:
@@ -212,35 +281,165 @@ class ControllerNode(Node):
         why = self._js_gate.check(t, stamp)
         if why:
             self._reject_input('joint state', why)
+        else:
+            with self._lock:
+                self.controller.on_joints(t, q)
+            self._on_track_encoders(t, msg)
+        self._mark_received('joint_states', stamp)
+
+    def _on_track_encoders(self, t: float, msg: JointState) -> None:
+        """The belt speeds in a joint state (when it has them and they are used)."""
+        if not self.cfg.use_track_encoders:
             return
-        self.controller.on_joints(t, q)
-        if self.cfg.use_track_encoders:
-            try:
-                vt = cv.joint_velocities_from_msg(msg, list(self.cfg.track_joint_names))
-            except cv.MessageError as e:
-                self._reject_input('track encoders', str(e))
-                return
-            if vt is not None:
+        try:
+            vt = cv.joint_velocities_from_msg(msg, list(self.cfg.track_joint_names))
+        except cv.MessageError as e:
+            self._reject_input('track encoders', str(e))
+            return
+        if vt is not None:
+            with self._lock:
                 self.controller.on_wheels(t, vt[0], vt[1])
 
-    def timing_stats(self) -> dict:
-        """Wall-clock control period statistics over the last ~10 s [ms]."""
-        if len(self._periods) < 2:
-            return {}
-        p = 1e3 * np.asarray(self._periods)
-        nominal = 1e3 / self.cfg.control_rate_hz
-        return {'period_p50_ms': float(np.percentile(p, 50)),
-                'period_p99_ms': float(np.percentile(p, 99)),
-                'period_max_ms': float(p.max()),
-                'missed_deadlines': int(np.sum(p > 2.0 * nominal)), 'samples': int(p.size)}
+    # ------------------------------------------------------------------ control loop
+    def _loop(self) -> None:
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        cfg = self.cfg
+        rt = make_realtime(cfg.realtime_priority, tuple(cfg.cpu_affinity), cfg.lock_memory)
+        if not rt.ok:
+            self.get_logger().warning(f'control loop: {rt.message}')
+        else:
+            self.get_logger().info(f'control loop on SCHED_FIFO priority {rt.priority}'
+                                   + (f', CPUs {list(rt.cpus)}' if rt.cpus else ''))
+        period = 1.0 / cfg.control_rate_hz
+        while not self._stop.is_set():
+            tick = self._ticks.wait(self._stop)
+            if tick is None:
+                return
+            if cfg.sync.lockstep and not self._lockstep_inputs(tick.t):
+                self.stats.lockstep_timeouts += 1
+            try:
+                self._tick(tick, period)
+            except Exception as exc:  # noqa: BLE001 - a shut-down context ends the loop
+                if not self.context.ok():
+                    return
+                self.get_logger().error(f'control tick failed: {exc!r}',
+                                        throttle_duration_sec=1.0)
 
-    def _publish_diagnostics(self, cmd) -> None:
-        st = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}', hardware_id='slq_mpc')
-        st.level = DiagnosticStatus.OK if cmd.ok else DiagnosticStatus.WARN
-        st.message = 'ok' if cmd.ok else f'zero commands: {cmd.reason}'
+    def _tick(self, tick: Tick, period: float) -> None:
+        w0 = time.monotonic()
+        st = self.stats
+        st.ticks += 1
+        st.skipped += tick.skipped
+        st.lateness.add(tick.lateness_s)
+        t = tick.t
+        with self._lock:
+            if self.cfg.sync.lockstep:
+                self._activate_plans(t)
+            cmd = self.controller.step(t, period)
+            plan = self.controller.plan
+        if cmd.ok and plan is not None:
+            st.plan_age.add(t - plan.t_start)
+        self._publish_commands(cmd)
+        self.last_command = cmd
+        published = self._publish_estimate(t) if self._estimate_due(t) else ''
+        if self.cfg.sync.lockstep:
+            self.answer_pub.publish(ls.header(t, published))
+        st.duration.add(time.monotonic() - w0)
+        self._log_state(t, cmd)
+
+    def _publish_commands(self, cmd) -> None:
+        self._track_msg.data[0] = float(cmd.wheels[self._track_perm[0]])
+        self._track_msg.data[1] = float(cmd.wheels[self._track_perm[1]])
+        for k in range(len(self.joint_names)):
+            self._arm_msg.data[k] = float(cmd.joints[k])
+        self.track_pub.publish(self._track_msg)
+        self.arm_pub.publish(self._arm_msg)
+
+    # ------------------------------------------------------------------ lockstep
+    def _estimate_due(self, t: float) -> bool:
+        """At ``estimate_rate_hz``; in lockstep at every replanning instant of the planner."""
+        cfg = self.cfg
+        if cfg.sync.lockstep:
+            p = cfg.sync.replan_period_s
+            return abs(ls.latest_instant(t, p) - t) < ls.STAMP_EPS_S
+        if cfg.estimate_rate_hz <= 0.0:
+            return False
+        return self.stats.ticks % max(1, round(cfg.control_rate_hz / cfg.estimate_rate_hz)) == 0
+
+    def _lockstep_inputs(self, t: float) -> bool:
+        """Wait until the step's manifest, the sensors it names and the planner's answer for
+        the newest instant a plan may come from (and that plan) are in; False after
+        ``timeout_s`` (logged)."""
+        s = self.cfg.sync
+        missing = self._wait_step(t, s.timeout_s)
+        if not missing and self._planner_answers.seen:
+            need = ls.latest_instant(t - s.plan_latency_s, s.replan_period_s)
+            if not self._planner_answers.wait_for(need, s.timeout_s, self._stop):
+                missing = f"the planner's answer for {need:.3f} s"
+            else:
+                seq = ls.parse_manifest(self._planner_answers.text_at(need)).get('plan')
+                if seq is not None and not self._wait_plan(seq, time.monotonic()
+                                                           + s.timeout_s):
+                    missing = f'plan {seq}'
+        if missing and not self._stop.is_set():
+            self.get_logger().error(f'lockstep: no {missing} for t = {t:.3f} s within '
+                                    f'{s.timeout_s} s; ticking without (the run is no longer '
+                                    'deterministic)', throttle_duration_sec=5.0)
+        return not missing
+
+    def _wait_step(self, t: float, timeout_s: float) -> str:
+        """Until the step's manifest and the sensor messages it names are in; '' or what
+        is missing."""
+        if not self._step_answers.wait_for(t, timeout_s, self._stop):
+            return 'step manifest'
+        want = ls.parse_manifest(self._step_answers.text_at(t))
+        end = time.monotonic() + timeout_s
+        with self._inputs:
+            while True:
+                late = [n for n, ns in want.items()
+                        if self._received.get(n, ns * 1e-9) < ns * 1e-9 - ls.STAMP_EPS_S]
+                if not late:
+                    return ''
+                if time.monotonic() > end or self._stop.is_set():
+                    return ', '.join(late)
+                self._inputs.wait(0.1)
+
+    def _wait_plan(self, seq: int, end: float) -> bool:
+        """Until the plan ``seq`` (named by the planner's answer) has arrived."""
+        with self._inputs:
+            while self._newest_seq < seq:
+                if time.monotonic() > end or self._stop.is_set():
+                    return False
+                self._inputs.wait(0.1)
+        return True
+
+    def _activate_plans(self, t: float) -> None:
+        """Lockstep: the newest plan that started at least ``plan_latency_s`` ago becomes the
+        controller's (call under the lock)."""
+        due = [pm for pm in self._pending_plans
+               if pm.policy.t_start + self.cfg.sync.plan_latency_s <= t + ls.STAMP_EPS_S]
+        if not due:
+            return
+        self._pending_plans = [pm for pm in self._pending_plans if pm not in due]
+        pm = max(due, key=lambda p: p.policy.t_start)
+        try:
+            self.controller.set_plan(pm.policy)
+            self.plan_seq = pm.seq
+        except PolicyError as e:
+            self.rejected_plans += 1
+            self.get_logger().error(f'rejected plan: {e}')
+
+    # ------------------------------------------------------------------ outputs
+    def _publish_diagnostics(self) -> None:
+        cmd = self.last_command
+        st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id='slq_mpc')
+        ok = cmd is not None and cmd.ok
+        st.level = DiagnosticStatus.OK if ok else DiagnosticStatus.WARN
+        st.message = 'ok' if ok else f'zero commands: {cmd.reason if cmd else "not started"}'
         c = self.controller
-        values = dict(self.timing_stats(), plan_seq=self.plan_seq,
-                      rejected_inputs=c.rejected_inputs, limit_scale=cmd.scale,
+        values = dict(self.stats.values(), plan_seq=self.plan_seq,
+                      rejected_inputs=c.rejected_inputs,
+                      limit_scale=cmd.scale if cmd else 0.0,
                       rejected_plans=self.rejected_plans, clock_resets=c.clock_resets,
                       dead_reckoning_encoder_steps=c.encoder_steps,
                       dead_reckoning_command_steps=c.command_steps)
@@ -250,50 +449,45 @@ class ControllerNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(msg)
 
-    def _publish_estimate(self, t: float) -> None:
-        est, s = self.controller.estimator, self.controller.settings
-        if est.pose is None or not t - est.t_meas <= s.state_timeout_s:
-            return      # no (fresh) estimate: the planner sees the dropout
-        x, y, yaw = (float(a) for a in est.pose)
-        v = est.rate            # estimated world velocity [m/s, m/s, rad/s] (slip included)
+    def _publish_estimate(self, t: float) -> str:
+        """Publish the estimate at ``t``; ``'base_estimate@<ns>'``, or '' without a fresh
+        one (the planner then sees the dropout)."""
+        with self._lock:
+            est, s = self.controller.estimator, self.controller.settings
+            if est.pose is None or not t - est.t_meas <= s.state_timeout_s:
+                return ''
+            x, y, yaw = (float(a) for a in est.pose)
+            v = list(est.rate)      # estimated world velocity (slip included)
+            var = est.var
         c, sn = math.cos(yaw), math.sin(yaw)
         msg = cv.odometry_to_msg(cv.BasePose(t, self._pose_frame, x, y, yaw),
                                  twist=(c * v[0] + sn * v[1], -sn * v[0] + c * v[1], v[2]))
-        msg.pose.covariance = cv.planar_pose_covariance(*est.var)
+        msg.pose.covariance = cv.planar_pose_covariance(*var)
         self.estimate_pub.publish(msg)
-
-    def _on_timer(self) -> None:
-        w = time.perf_counter()
-        if self._t_wall_last is not None:
-            self._periods.append(w - self._t_wall_last)
-        self._t_wall_last = w
-        self._ticks += 1
-        t = self._clock_now()
-        rate = self.cfg.control_rate_hz
-        cmd = self.controller.step(t, 1.0 / rate)
-        if self._ticks % max(1, int(rate)) == 0:
-            self._publish_diagnostics(cmd)
-        est_rate = self.cfg.estimate_rate_hz
-        if est_rate > 0.0 and self._ticks % max(1, round(rate / est_rate)) == 0:
-            self._publish_estimate(t)
-        self.last_command = cmd
-        self._track_msg.data[0] = float(cmd.wheels[self._track_perm[0]])
-        self._track_msg.data[1] = float(cmd.wheels[self._track_perm[1]])
-        for k in range(len(self.joint_names)):
-            self._arm_msg.data[k] = float(cmd.joints[k])
-        self.track_pub.publish(self._track_msg)
-        self.arm_pub.publish(self._arm_msg)
-        self._log_state(t, cmd)
+        return f'base_estimate@{round(t * 1e9)}'
 
     def _log_state(self, t: float, cmd) -> None:
+        was = getattr(self, '_was_ok', None)
         if not cmd.ok:
-            throttle = self.cfg.log_throttle_s
-            if self._was_ok is not False or t - self._last_log >= throttle or t < self._last_log:
+            last = getattr(self, '_last_log', -math.inf)
+            if was is not False or t - last >= self.cfg.log_throttle_s or t < last:
                 self.get_logger().warning(f'zero commands: {cmd.reason}')
                 self._last_log = t
-        elif self._was_ok is False:
+        elif was is False:
             self.get_logger().info('commands resumed')
         self._was_ok = cmd.ok
+
+    def destroy_node(self) -> None:
+        """Stop the control loop, then destroy the node."""
+        self._stop.set()
+        self._ticks.close()
+        self._step_answers.notify()
+        self._planner_answers.notify()
+        with self._inputs:
+            self._inputs.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        super().destroy_node()
 
 
 def main(argv: list[str] | None = None) -> int:

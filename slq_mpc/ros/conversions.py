@@ -197,10 +197,12 @@ def joint_state_stamp(msg: JointState) -> float:
 
 @dataclass(frozen=True)
 class Goal:
-    """A planar goal: frame id and waypoints (M, 3) of [x, y, yaw] [m, m, rad]."""
+    """A planar goal: frame id, waypoints (M, 3) of [x, y, yaw] [m, m, rad] and the header
+    stamp [s] (when it was sent, on the sender's clock)."""
 
     frame_id: str
     waypoints: np.ndarray
+    t: float = 0.0
 
 
 def goal_pose_to_msg(t: float, frame_id: str, x: float, y: float, yaw: float) -> PoseStamped:
@@ -214,7 +216,8 @@ def goal_pose_to_msg(t: float, frame_id: str, x: float, y: float, yaw: float) ->
 
 def goal_pose_from_msg(msg: PoseStamped) -> Goal:
     """PoseStamped -> one-waypoint :class:`Goal`; :class:`MessageError` on non-finite values."""
-    return Goal(frame_id=msg.header.frame_id, waypoints=_pose_xyyaw(msg.pose, 'goal_pose')[None])
+    return Goal(frame_id=msg.header.frame_id, waypoints=_pose_xyyaw(msg.pose, 'goal_pose')[None],
+                t=_goal_stamp(msg.header, 'goal_pose'))
 
 
 def _pose(x: float, y: float, yaw: float) -> Pose:
@@ -264,7 +267,14 @@ def goal_path_from_msg(msg: Path) -> Goal:
                                f'path in {frame!r}')
     wps = np.array([_pose_xyyaw(ps.pose, f'goal_path pose {i}')
                     for i, ps in enumerate(msg.poses)])
-    return Goal(frame_id=frame, waypoints=wps)
+    return Goal(frame_id=frame, waypoints=wps, t=_goal_stamp(msg.header, 'goal_path'))
+
+
+def _goal_stamp(header, what: str) -> float:
+    try:
+        return time_to_sec(header.stamp)
+    except MessageError as exc:
+        raise MessageError(f'{what} {exc}') from None
 
 
 def planned_path_to_msg(policy: Policy, frame_id: str, max_poses: int = 200) -> Path:

@@ -69,7 +69,8 @@ def declare_settings(node, cls: type, defaults: dict | None = None) -> Any:
             p = node.declare_parameter(spec.name, value, descriptor(spec))
         except (InvalidParameterValueException, InvalidParameterTypeException):
             raise ConfigError(_override_reason(node, spec)) from None
-        flat[spec.name] = _plain(p.value)
+        # an empty list in a params file has no type in ROS: it reads as not set
+        flat[spec.name] = _plain(p.value) if p.value is not None else value
     return from_flat(cls, flat, base=_base(cls, defaults))
 
 
@@ -108,7 +109,11 @@ def settings_validator(cls: type, current: Callable[[], dict]
 
 def current_values(node, cls: type) -> dict:
     """``{name: value}`` of every parameter of ``cls`` as declared on ``node`` now."""
-    return {s.name: _plain(node.get_parameter(s.name).value) for s in specs(cls)}
+    out = {}
+    for s in specs(cls):
+        v = node.get_parameter(s.name).value
+        out[s.name] = _plain(v) if v is not None else _ros_value(s.default)
+    return out
 
 
 def help_text(prog: str, summary: str, cls: type, defaults: dict | None = None) -> str:

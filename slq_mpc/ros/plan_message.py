@@ -42,8 +42,21 @@ def _f64_array(a: np.ndarray) -> array.array:
     return out
 
 
-def plan_to_msg(policy: Policy, seq: int = 0) -> Float64MultiArray:
-    """Encode a :class:`Policy` as one labelled ``Float64MultiArray`` (layout in module doc)."""
+def window(policy: Policy, window_s: float) -> Policy:
+    """The nodes of ``policy`` that cover its first ``window_s`` seconds (one node past the
+    window's end, so the plan is defined up to it); the whole policy for 0 or a longer
+    window."""
+    if window_s <= 0.0 or policy.t_end <= policy.t_start + window_s:
+        return policy
+    k = int(np.searchsorted(policy.times, policy.t_start + window_s, side='left')) + 1
+    return Policy(policy.times[:k], policy.x_nom[:k], policy.u_nom[:k], policy.u_ff[:k],
+                  policy.K[:k])
+
+
+def plan_to_msg(policy: Policy, seq: int = 0, window_s: float = 0.0) -> Float64MultiArray:
+    """Encode a :class:`Policy` (its first ``window_s`` seconds, 0: all) as one labelled
+    ``Float64MultiArray`` (layout in the module doc)."""
+    policy = window(policy, window_s)
     n, nx, nu = len(policy.times), policy.nx, policy.nu
     t0 = float(policy.times[0])
     blocks = (

@@ -39,7 +39,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 
 from slq_mpc.config import config_path
 from slq_mpc.models.if1 import If1Params
@@ -48,7 +48,10 @@ from slq_mpc.mpc.planning import GoalError, Planner, PlannerSettings, robot_defa
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.node_main import EXECUTORS, node_main
 from slq_mpc.ros.params import current_values, declare_settings, settings_validator
+from slq_mpc.ros import lockstep as ls
+from slq_mpc.ros.control_loop import TickClock
 from slq_mpc.ros.plan_message import plan_to_msg
+from slq_mpc.ros.polled_topic import PolledTopic, input_node
 from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS, SENSOR_QOS
 from slq_mpc.settings import from_flat, section, setting, validate
 
@@ -62,8 +65,14 @@ GIL_SWITCH_INTERVAL_S = 5e-4   #: sys.setswitchinterval of the planner process [
 class PlannerNodeSettings:
     """Parameters of the planner node: its own, the planner's and the input gates'."""
 
-    replan_rate_hz: float = setting(100.0, 'upper bound of the replanning rate', 'Hz', 0.1,
-                                    1000.0)
+    replan_rate_hz: float = setting(100.0, 'upper bound of the replanning rate (real time)',
+                                    'Hz', 0.1, 1000.0)
+    plan_window_s: float = setting(2.0, 'the published plan covers its first this many '
+                                   "seconds (the controller's plan_timeout_s and some "
+                                   'margin; the planner keeps the whole horizon for its warm '
+                                   'start); 0: the whole horizon (e.g. to record plans for '
+                                   '`slq-mpc regress`, which warm-starts from them)', 's',
+                                   0.0, 1000.0)
     accepted_frames: tuple = setting(('world', 'odom', 'map'), 'frames accepted for goals '
                                      'and poses', read_only=True)
     plan_frame: str = setting('world', 'frame id of the planned path', read_only=True)
@@ -73,6 +82,7 @@ class PlannerNodeSettings:
                             '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
     planner: PlannerSettings = section(PlannerSettings, prefix='')
     gates: GateSettings = section(GateSettings, 'input gates of the pose and joint streams')
+    sync: ls.SyncSettings = section(ls.SyncSettings, 'real time or lockstep')
 
     def __post_init__(self):
         validate(self)
@@ -95,7 +105,7 @@ class PlannerNode(Node):
 
         self._lock = threading.Lock()
         self._pose = None            # (t, BasePose)
-        self._q = None               # (t, (6,))
+        self._q = None               # (t received, (n,) positions, stamp)
         self._goal = None            # (t, Goal) not yet handed to the planner
         self._settings_dirty = False
         self._wake = threading.Event()
@@ -118,8 +128,16 @@ class PlannerNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Odometry, 'base_estimate', self._on_pose,
                                  SENSOR_QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_joints,
-                                 SENSOR_QOS)
+        # joint states arrive at the control rate: read on demand, one sample per solve
+        self._inputs = input_node(self)
+        self._joint_states = PolledTopic(self._inputs, JointState, 'joint_states',
+                                         depth=64 if cfg.sync.lockstep else 1,
+                                         reliable=cfg.sync.lockstep)
+        self._controller_answers = ls.Answers()
+        if cfg.sync.lockstep:
+            self.answer_pub = self.create_publisher(Header, ls.PLANNER_TOPIC, ls.LOCKSTEP_QOS)
+            self.create_subscription(Header, ls.CONTROLLER_TOPIC,
+                                     self._controller_answers.on_message, ls.LOCKSTEP_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, GOAL_QOS)
         self.create_subscription(Path, 'goal_path', self._on_goal_path, GOAL_QOS)
         self._diag_timer = self.create_timer(1.0 / cfg.diagnostics_rate_hz,
@@ -208,7 +226,12 @@ class PlannerNode(Node):
             self.get_logger().warning(f'base pose: {note}')
         self._wake.set()
 
-    def _on_joints(self, msg: JointState) -> None:
+    def _poll_joints(self, at: float | None = None) -> None:
+        """Take the newest joint state (or, in lockstep, the one stamped ``at``) and gate it
+        (worker thread)."""
+        msg = self._joint_states.newest() if at is None else self._joint_states.at(at)
+        if msg is None:
+            return
         try:
             q = cv.joint_positions_from_msg(msg, self.joint_names)
             stamp = cv.joint_state_stamp(msg)
@@ -216,14 +239,14 @@ class PlannerNode(Node):
             self._reject_input('joint state', str(e))
             return
         with self._lock:
+            if self._q is not None and stamp == self._q[2]:
+                return                          # the same sample as last time
             t = self._clock_now()
             why = self._js_gate.check(t, stamp)
             if not why:
-                self._q = (t, q)
+                self._q = (t, q, stamp)
         if why:
             self._reject_input('joint state', why)
-            return
-        self._wake.set()
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
         try:
@@ -254,17 +277,23 @@ class PlannerNode(Node):
             self.get_logger().error(f'rejected {what}: {why}; the previous goal stays')
             return
         with self._lock:
-            self._goal = (self._clock_now(), goal)
+            # lockstep: a goal counts from its stamp (the first replanning instant at or after
+            # it), so that when it arrived does not change the run
+            self._goal = (goal.t if self.cfg.sync.lockstep else self._clock_now(), goal)
         self.get_logger().info(f'new {what} in {goal.frame_id!r}: '
                                f'{np.array2string(goal.waypoints, precision=3)}')
         self._wake.set()
 
     # ------------------------------------------------------------------ worker
-    def _sync_inputs(self) -> None:
-        """Hand the latest inputs to the planner (worker thread, under the lock)."""
+    def _sync_inputs(self, at: float | None = None) -> None:
+        """Hand the latest inputs to the planner (worker thread)."""
+        self._poll_joints(at)
         with self._lock:
             pose, q, goal = self._pose, self._q, self._goal
-            self._goal = None
+            if goal is not None and (at is None or goal[0] <= at + ls.STAMP_EPS_S):
+                self._goal = None
+            else:
+                goal = None
             dirty, self._settings_dirty = self._settings_dirty, False
             reset, self._time_reset = self._time_reset, False
         if reset:
@@ -279,50 +308,117 @@ class PlannerNode(Node):
                                                       q[1]]))
         if goal is not None:
             try:
-                self.planner.set_goal_path(goal[0], goal[1].waypoints)
+                self.planner.set_goal_path(goal[0] if at is None else at, goal[1].waypoints)
             except GoalError as e:
                 self.rejected_goals += 1
                 self.get_logger().error(f'{e}; the previous goal stays')
 
     def _run(self) -> None:
+        try:
+            if self.cfg.sync.lockstep:
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        except Exception:  # noqa: BLE001 - shut down (SIGINT) while publishing: stop
+            if self.context.ok():
+                raise
+
+    def _solve(self, t_solve: float | None = None):
+        """One replan from the latest inputs: the result, or None (reason logged)."""
+        try:
+            self._sync_inputs(t_solve)
+            if self.planner.waypoints is None or self.planner.state is None:
+                return None
+            with self._lock:
+                t = self._clock_now() if t_solve is None else t_solve
+                reset, self._time_reset = self._time_reset, False
+            if reset:
+                self.planner.reset_time()
+            res = self.planner.replan(t)
+        except Exception as e:  # noqa: BLE001 - keep the worker alive, report it
+            self.rejected_solves += 1
+            self.get_logger().error(f'replanning failed: {type(e).__name__}: {e}',
+                                    throttle_duration_sec=1.0)
+            return None
+        if res is None:
+            self.get_logger().warning(f'not replanning: {self.planner.skip_reason}',
+                                      throttle_duration_sec=1.0)
+        return res
+
+    def _run_realtime(self) -> None:
+        """Solve back to back, at most ``replan_rate_hz`` (wall clock)."""
         last_start = -1e9
         while not self._stop.is_set():
-            period = 1.0 / self.cfg.replan_rate_hz
-            wait = last_start + period - time.monotonic()
+            wait = last_start + 1.0 / self.cfg.replan_rate_hz - time.monotonic()
             if wait > 0:
                 self._stop.wait(wait)
                 continue
-            try:
-                self._sync_inputs()
-                if self.planner.waypoints is None or self.planner.state is None:
-                    self._wake.wait(0.1)
-                    self._wake.clear()
-                    continue
-                last_start = time.monotonic()
-                with self._lock:
-                    t_solve = self._clock_now()
-                    reset, self._time_reset = self._time_reset, False
-                if reset:
-                    self.planner.reset_time()
-                res = self.planner.replan(t_solve)
-            except Exception as e:  # noqa: BLE001 - keep the worker alive, report it
-                self.rejected_solves += 1
-                self.get_logger().error(f'replanning failed: {type(e).__name__}: {e}',
-                                        throttle_duration_sec=1.0)
-                self._stop.wait(0.1)
-                continue
+            last_start = time.monotonic()
+            res = self._solve()
             if res is None:
-                self.get_logger().warning(f'not replanning: {self.planner.skip_reason}',
-                                          throttle_duration_sec=1.0)
-                self._wake.wait(0.1)
+                self._wake.wait(0.1 if self.planner.waypoints is None else 0.01)
                 self._wake.clear()
                 continue
-            try:
-                self._publish_result(res)
-            except Exception:  # noqa: BLE001 - shut down (SIGINT) while publishing: stop
-                if not self.context.ok():
-                    break
-                raise
+            self._publish_result(res)
+
+    def _run_lockstep(self) -> None:
+        """Replan at every multiple of ``sync.replan_period_s`` of sim time, from the
+        estimate and joint state of that instant; answer each instant (slq_mpc.ros.lockstep).
+        Instants are taken in order once the clock has reached them, also when the clock
+        has run past several of them."""
+        s = self.cfg.sync
+        ticks = TickClock(self, s.replan_period_s)
+        t_next = None
+        try:
+            while not self._stop.is_set():
+                tick = ticks.wait(self._stop)
+                if tick is None:
+                    return
+                if t_next is None:
+                    t_next = ls.latest_instant(tick.t, s.replan_period_s)
+                    if t_next < tick.t - ls.STAMP_EPS_S:
+                        t_next += s.replan_period_s
+                while t_next <= tick.t + ls.STAMP_EPS_S and not self._stop.is_set():
+                    self._lockstep_instant(t_next)
+                    t_next = round((t_next + s.replan_period_s) * 1e9) * 1e-9
+        finally:
+            ticks.close()
+
+    def _lockstep_instant(self, t: float) -> None:
+        """Replan at instant ``t`` (lockstep) and answer it."""
+        if not self._wait_lockstep_state(t):
+            self.get_logger().error(
+                f'lockstep: no estimate and joint state stamped {t:.3f} s within '
+                f'{self.cfg.sync.timeout_s} s; planning from what there is (the run is no '
+                'longer deterministic)', throttle_duration_sec=5.0)
+        res = self._solve(t)
+        text = ''
+        if res is not None:
+            self._publish_result(res)
+            text = f'plan@{self.seq}' if self.planner.plan is res.policy else ''
+        self.answer_pub.publish(ls.header(t, text))
+
+    def _wait_lockstep_state(self, t: float) -> bool:
+        """Until the controller has answered instant ``t`` and the estimate it names and the
+        joint state stamped ``t`` are in (lockstep)."""
+        timeout = self.cfg.sync.timeout_s
+        if not self._controller_answers.wait_for(t, timeout, self._stop):
+            return False
+        want = ls.parse_manifest(self._controller_answers.text_at(t))
+        end = time.monotonic() + timeout
+        while not self._stop.is_set():
+            with self._lock:
+                pose = self._pose
+            have_pose = 'base_estimate' not in want or (
+                pose is not None
+                and abs(pose[1].t - want['base_estimate'] * 1e-9) < ls.STAMP_EPS_S)
+            if have_pose and self._joint_states.at(t) is not None:
+                return True
+            if time.monotonic() > end:
+                return False
+            self._wake.wait(0.002)
+            self._wake.clear()
+        return False
 
     def _publish_result(self, res) -> None:
         """Publish an accepted plan and its path; update the counters and statistics."""
@@ -332,7 +428,7 @@ class PlannerNode(Node):
         accepted = self.planner.plan is res.policy
         if accepted:
             self.seq += 1
-            self.plan_pub.publish(plan_to_msg(res.policy, self.seq))
+            self.plan_pub.publish(plan_to_msg(res.policy, self.seq, self.cfg.plan_window_s))
             self.path_pub.publish(cv.planned_path_to_msg(
                 res.policy, self.cfg.plan_frame, self.cfg.planned_path_max_poses))
         else:
@@ -384,8 +480,10 @@ class PlannerNode(Node):
         """Stop the worker thread, then destroy the node."""
         self._stop.set()
         self._wake.set()
+        self._controller_answers.notify()
         if self._worker.is_alive():
             self._worker.join(timeout=5.0)
+        self._inputs.destroy_node()
         super().destroy_node()
 
 

@@ -19,7 +19,9 @@ Publishers (reliable, depth 10):
   /diagnostics (diagnostic_msgs/DiagnosticArray): once per wall second: sim_time_s,
       real_time_factor (last second), track_commands, command_gaps (track commands
       arriving more than 2 control periods of sim time after the previous one: missed
-      controller deadlines as the robot sees them), max_command_gap_s
+      controller deadlines as the robot sees them), max_command_gap_s, control_steps and
+      fresh_steps (control steps during which a new track command arrived)
+  lockstep/step (std_msgs/Header), with ``sync.mode: lockstep``: see slq_mpc.ros.lockstep
 
 Subscriptions (best effort, depth 1; stale after command_timeout_s):
   track_controller/commands (std_msgs/Float64MultiArray): [v_left, v_right] [m/s]
@@ -27,7 +29,6 @@ Subscriptions (best effort, depth 1; stale after command_timeout_s):
 """
 from __future__ import annotations
 
-import math
 import sys
 import threading
 import time
@@ -35,25 +36,20 @@ from dataclasses import dataclass
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped
-from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 
 from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
-from slq_mpc.ros import conversions as cv
+from slq_mpc.mpc.scheduling import make_realtime
+from slq_mpc.ros import lockstep as ls
 from slq_mpc.ros.node_main import EXECUTORS, node_main
 from slq_mpc.ros.params import declare_settings
+from slq_mpc.ros.sim_sensors import SensorPublishers
 from slq_mpc.settings import section, setting, validate
 from slq_mpc.sim.config import SimConfig
 from slq_mpc.sim.errors import SimConfigError
 from slq_mpc.sim.simulation import Simulation
-
-WORLD_FRAME = 'world'
-BASE_FRAME = 'base_link'
 
 
 @dataclass(frozen=True)
@@ -63,24 +59,15 @@ class SimulatorNodeSettings:
     executor: str = setting('events', 'executor: events (EventsExecutor: less CPU per '
                             'command message) or single (SingleThreadedExecutor)',
                             choices=EXECUTORS, read_only=True)
+    realtime_priority: int = setting(0, 'SCHED_FIFO priority of the stepping thread (0: '
+                                     'normal scheduling; above 0 its DDS threads, at normal '
+                                     'priority, can fall behind it and drop samples to slow '
+                                     'readers)', '', 0, 99, read_only=True)
     sim: SimConfig = section(SimConfig, prefix='')
+    sync: ls.SyncSettings = section(ls.SyncSettings, 'real time or lockstep')
 
     def __post_init__(self):
         validate(self, SimConfigError)
-
-
-def _set_stamp(stamp, t_ns: int) -> None:
-    stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
-
-
-def _fill_odom(msg: Odometry, pose, twist) -> None:
-    """Pose (3,) [m, m, rad] world frame and BodyTwist (base_link frame) into ``msg``."""
-    p = msg.pose.pose
-    p.position.x, p.position.y = float(pose[0]), float(pose[1])
-    p.orientation.z, p.orientation.w = math.sin(pose[2] / 2.0), math.cos(pose[2] / 2.0)
-    tw = msg.twist.twist
-    tw.linear.x, tw.linear.y, tw.angular.z = float(twist.v_x), float(twist.v_y), \
-        float(twist.omega)
 
 
 class SimulatorNode(Node):
@@ -88,49 +75,44 @@ class SimulatorNode(Node):
 
     def __init__(self, params: If1Params | None = None, **node_kwargs):
         super().__init__('simulator', **node_kwargs)
-        self.cfg: SimConfig = declare_settings(self, SimulatorNodeSettings).sim
+        node_cfg = declare_settings(self, SimulatorNodeSettings)
+        self.cfg: SimConfig = node_cfg.sim
+        self.sync: ls.SyncSettings = node_cfg.sync
+        self._priority = node_cfg.realtime_priority
         self.model = params or If1Params.from_config()
         self.sim = Simulation(self.model, self.cfg)
         self._lock = threading.Lock()
         self._running = threading.Event()
         self.failed = False
-
-        rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        cmd_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self.pub_clock = self.create_publisher(Clock, '/clock', rel)
-        self.pub_odom = self.create_publisher(Odometry, 'pose', rel)
-        self.pub_joints = self.create_publisher(JointState, 'joint_states', rel)
-        self.pub_gt_odom = self.create_publisher(Odometry, 'ground_truth/odom', rel)
-        self.pub_gt_ee = self.create_publisher(PointStamped, 'ground_truth/ee_point', rel)
+        self.sensors = SensorPublishers(self, self.sim,
+                                        list(self.model.arm.names) + list(TRACK_JOINTS))
+        reliable = self.sync.lockstep     # lockstep counts every command
+        cmd_qos = QoSProfile(depth=100 if reliable else 1, reliability=(
+            ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT))
         self.create_subscription(Float64MultiArray, 'track_controller/commands',
                                  self._on_track_cmd, cmd_qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.cmd_stats = {'track_commands': 0, 'command_gaps': 0, 'max_command_gap_s': 0.0}
-        self._last_cmd_t: float | None = None
-        self._diag_prev = (time.monotonic(), 0.0)
-        self.create_timer(1.0, self._publish_diagnostics)
         self.create_subscription(Float64MultiArray, 'arm_controller/commands',
                                  self._on_arm_cmd, cmd_qos)
-
-        # preallocated messages
-        self._clock_msg = Clock()
-        self._odom = Odometry()
-        self._gt_odom = Odometry()
-        for m in (self._odom, self._gt_odom):
-            m.header.frame_id, m.child_frame_id = WORLD_FRAME, BASE_FRAME
-        n = self.cfg.noise if self.cfg.noise_enabled else None
-        sxy = (n.white_xy_std_m ** 2 + n.bias_clip_m ** 2) if n else 1e-9
-        syaw = (n.white_yaw_std_rad ** 2 + n.bias_yaw_clip_rad ** 2) if n else 1e-9
-        self._odom.pose.covariance = cv.planar_pose_covariance(sxy, sxy, syaw)
-        self._joints = JointState()
-        self._joints.name = list(self.model.arm.names) + list(TRACK_JOINTS)
-        self._ee = PointStamped()
-        self._ee.header.frame_id = WORLD_FRAME
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.cmd_stats = {'track_commands': 0, 'arm_commands': 0, 'command_gaps': 0,
+                          'max_command_gap_s': 0.0, 'control_steps': 0, 'fresh_steps': 0,
+                          'lockstep_timeouts': 0}
+        self._last_cmd_t: float | None = None
+        self._counted_at_step = 0
+        self._diag_prev = (time.monotonic(), 0.0)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.controller_answers = ls.Answers()
+        if self.sync.lockstep:
+            self.pub_step = self.create_publisher(Header, ls.STEP_TOPIC, ls.LOCKSTEP_QOS)
+            self.create_subscription(Header, ls.CONTROLLER_TOPIC,
+                                     self.controller_answers.on_message, ls.LOCKSTEP_QOS)
+        self._n_control = self.cfg.decimation('command_rate_hz')
         self._thread = threading.Thread(target=self._run, name='sim_step', daemon=True)
         self.get_logger().info(
             f'IF1 simulator: {self.cfg.physics_rate_hz:g} Hz physics, real_time_factor '
             f'{self.cfg.real_time_factor:g}, seed {self.cfg.seed}, noise '
-            f'{"on" if self.cfg.noise_enabled else "off"}, slip chi {self.cfg.slip.chi:g}')
+            f'{"on" if self.cfg.noise_enabled else "off"}, slip chi {self.cfg.slip.chi:g}, '
+            f'sync {self.sync.mode}')
 
     # --- commands (executor thread)
     def _on_track_cmd(self, msg: Float64MultiArray) -> None:
@@ -156,6 +138,7 @@ class SimulatorNode(Node):
             st['command_gaps'] += gap > 2.0 / self.cfg.command_rate_hz + 1e-9
             st['max_command_gap_s'] = max(st['max_command_gap_s'], gap)
         self._last_cmd_t = t
+        self.controller_answers.notify()
 
     def _publish_diagnostics(self) -> None:
         now = time.monotonic()
@@ -183,6 +166,8 @@ class SimulatorNode(Node):
             return
         try:
             self.sim.world.set_arm_command(msg.data)   # atomic swap, as the track command
+            self.cmd_stats['arm_commands'] += 1
+            self.controller_answers.notify()
         except SimConfigError as exc:
             self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
 
@@ -199,56 +184,87 @@ class SimulatorNode(Node):
             self._thread.join(timeout=5.0)
 
     def _run(self) -> None:
+        rt = make_realtime(self._priority)
+        if not rt.ok:
+            self.get_logger().warning(f'stepping thread: {rt.message}')
         try:
-            self._loop()
+            if self.sync.lockstep:
+                self._loop_lockstep()
+            else:
+                self._loop_realtime()
         except Exception as exc:  # noqa: BLE001 - report, then stop the whole node
+            if not rclpy.ok(context=self.context):
+                return
             self.failed = True
             self.get_logger().fatal(f'simulation step failed: {exc!r}')
             rclpy.try_shutdown(context=self.context)
 
-    def _loop(self) -> None:
+    def _alive(self) -> bool:
+        return self._running.is_set() and rclpy.ok(context=self.context)
+
+    def _step(self) -> list[str]:
+        """One physics step and its sensor messages; the sensor topics published."""
+        with self._lock:
+            ev = self.sim.step()
+            out = self.sensors.publish(ev)
+            if self.sim.world.step_count % self._n_control == 0:
+                self._count_step()
+            return out
+
+    def _count_step(self) -> None:
+        """A control step ended: was there a new track command during it?"""
+        st = self.cmd_stats
+        st['control_steps'] += 1
+        st['fresh_steps'] += st['track_commands'] > self._counted_at_step
+        self._counted_at_step = st['track_commands']
+
+    def _loop_realtime(self) -> None:
         rtf, max_catch_up = self.cfg.real_time_factor, self.cfg.max_catch_up_s
-        sim, world = self.sim, self.sim.world
+        world = self.sim.world
         wall0, t0 = time.monotonic(), world.t
-        while self._running.is_set() and rclpy.ok(context=self.context):
-            with self._lock:
-                ev = sim.step()
-                t_ns = round(world.t * 1e9)
-                _set_stamp(self._clock_msg.clock, t_ns)
-                try:
-                    if ev.clock:
-                        self.pub_clock.publish(self._clock_msg)
-                    if ev.joint_states or ev.ground_truth:
-                        q, qd = world.joint_states()
-                    if ev.joint_states:
-                        _set_stamp(self._joints.header.stamp, t_ns)
-                        travel, belt = world.track_states()
-                        self._joints.position = q.tolist() + travel.tolist()
-                        self._joints.velocity = qd.tolist() + belt.tolist()
-                        self.pub_joints.publish(self._joints)
-                    if ev.odom:
-                        _set_stamp(self._odom.header.stamp, t_ns)
-                        _fill_odom(self._odom, sim.last_estimate, world.twist)
-                        self.pub_odom.publish(self._odom)
-                    if ev.ground_truth:
-                        _set_stamp(self._gt_odom.header.stamp, t_ns)
-                        _fill_odom(self._gt_odom, world.pose, world.twist)
-                        self.pub_gt_odom.publish(self._gt_odom)
-                        ee = world.ee_position()
-                        _set_stamp(self._ee.header.stamp, t_ns)
-                        self._ee.point.x, self._ee.point.y, self._ee.point.z = (
-                            float(ee[0]), float(ee[1]), float(ee[2]))
-                        self.pub_gt_ee.publish(self._ee)
-                except Exception:  # noqa: BLE001 - context shut down under us
-                    if not rclpy.ok(context=self.context):
-                        break
-                    raise
+        while self._alive():
+            self._step()
             if rtf > 0.0:
                 lag = (world.t - t0) / rtf - (time.monotonic() - wall0)
                 if lag > 0.0:
                     time.sleep(lag)
                 elif lag < -max_catch_up:   # behind: slow sim time down, no burst
                     wall0, t0 = time.monotonic(), world.t
+
+    def _loop_lockstep(self) -> None:
+        """Each control step: physics, sensors, the step's manifest and /clock, then wait
+        for the controller's answer and both of its commands (slq_mpc.ros.lockstep)."""
+        world, n = self.sim.world, self._n_control
+        while self._alive():
+            published = []
+            for _ in range(n):
+                published += self._step()
+            t = world.t
+            st = self.cmd_stats
+            tracks, arms = st['track_commands'], st['arm_commands']
+            self.pub_step.publish(ls.header(t, ls.manifest(published)))
+            self.sensors.publish_clock()
+            if not self._wait_for_commands(t, tracks, arms):
+                st['lockstep_timeouts'] += 1
+                self.get_logger().error(
+                    f'lockstep: no controller answer for t = {t:.3f} s within '
+                    f'{self.sync.timeout_s} s; stepping on (the run is no longer '
+                    'deterministic)', throttle_duration_sec=5.0)
+
+    def _wait_for_commands(self, t: float, tracks: int, arms: int) -> bool:
+        st = self.cmd_stats
+        answers = self.controller_answers
+        end = time.monotonic() + self.sync.timeout_s
+        while self._alive():
+            done = (answers.stamp >= t - ls.STAMP_EPS_S and st['track_commands'] > tracks
+                    and st['arm_commands'] > arms)
+            if done:
+                return True
+            left = end - time.monotonic()
+            if left <= 0.0:
+                return False
+            answers.wait_any(min(left, 0.05))     # woken by an answer or a command
+        return False
 
     def destroy_node(self) -> None:
         self.stop()

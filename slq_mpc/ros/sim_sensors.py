@@ -1,0 +1,99 @@
+"""The simulator node's sensor publishers: one preallocated message per topic, filled from
+the simulation after a step (sim-time stamps). Topic names relative, /clock global."""
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import PointStamped
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from slq_mpc.ros import conversions as cv
+from slq_mpc.sim.simulation import Simulation, StepEvents
+
+WORLD_FRAME = 'world'
+BASE_FRAME = 'base_link'
+
+
+def set_stamp(stamp, t_ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
+
+
+def fill_odom(msg: Odometry, pose, twist) -> None:
+    """Pose (3,) [m, m, rad] world frame and BodyTwist (base_link frame) into ``msg``."""
+    p = msg.pose.pose
+    p.position.x, p.position.y = float(pose[0]), float(pose[1])
+    p.orientation.z, p.orientation.w = math.sin(pose[2] / 2.0), math.cos(pose[2] / 2.0)
+    tw = msg.twist.twist
+    tw.linear.x, tw.linear.y, tw.angular.z = float(twist.v_x), float(twist.v_y), \
+        float(twist.omega)
+
+
+class SensorPublishers:
+    """Publishers of /clock, ``pose``, ``joint_states``, ``ground_truth/odom`` and
+    ``ground_truth/ee_point`` on ``node``, for the robot of ``sim``."""
+
+    def __init__(self, node, sim: Simulation, joint_names: list[str]):
+        self.sim = sim
+        # reliable with room for 0.2 s at 250 Hz: a reader that lags briefly loses nothing
+        rel = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.clock = node.create_publisher(Clock, '/clock', rel)
+        self.pose = node.create_publisher(Odometry, 'pose', rel)
+        self.joints = node.create_publisher(JointState, 'joint_states', rel)
+        self.gt_odom = node.create_publisher(Odometry, 'ground_truth/odom', rel)
+        self.gt_ee = node.create_publisher(PointStamped, 'ground_truth/ee_point', rel)
+        self._clock_msg = Clock()
+        self._odom, self._gt_odom = Odometry(), Odometry()
+        for m in (self._odom, self._gt_odom):
+            m.header.frame_id, m.child_frame_id = WORLD_FRAME, BASE_FRAME
+        cfg = sim.config
+        n = cfg.noise if cfg.noise_enabled else None
+        sxy = (n.white_xy_std_m ** 2 + n.bias_clip_m ** 2) if n else 1e-9
+        syaw = (n.white_yaw_std_rad ** 2 + n.bias_yaw_clip_rad ** 2) if n else 1e-9
+        self._odom.pose.covariance = cv.planar_pose_covariance(sxy, sxy, syaw)
+        self._joints = JointState()
+        self._joints.name = list(joint_names)
+        self._ee = PointStamped()
+        self._ee.header.frame_id = WORLD_FRAME
+
+    def publish(self, ev: StepEvents, clock: bool = True) -> list[str]:
+        """Publish what ``ev`` says is due (and /clock unless ``clock`` is False); returns
+        the sensor messages published as ``'<topic>@<stamp ns>'`` ('joint_states', 'pose')."""
+        world, t_ns = self.sim.world, round(self.sim.world.t * 1e9)
+        out = []
+        if ev.joint_states or ev.ground_truth:
+            q, qd = world.joint_states()
+        if ev.joint_states:
+            set_stamp(self._joints.header.stamp, t_ns)
+            travel, belt = world.track_states()
+            self._joints.position = q.tolist() + travel.tolist()
+            self._joints.velocity = qd.tolist() + belt.tolist()
+            self.joints.publish(self._joints)
+            out.append(f'joint_states@{t_ns}')
+        if ev.odom:
+            set_stamp(self._odom.header.stamp, t_ns)
+            fill_odom(self._odom, self.sim.last_estimate, world.twist)
+            self.pose.publish(self._odom)
+            out.append(f'pose@{t_ns}')
+        if ev.ground_truth:
+            self._publish_truth(t_ns)
+        if clock and ev.clock:
+            self.publish_clock()
+        return out
+
+    def publish_clock(self) -> None:
+        set_stamp(self._clock_msg.clock, round(self.sim.world.t * 1e9))
+        self.clock.publish(self._clock_msg)
+
+    def _publish_truth(self, t_ns: int) -> None:
+        world = self.sim.world
+        set_stamp(self._gt_odom.header.stamp, t_ns)
+        fill_odom(self._gt_odom, world.pose, world.twist)
+        self.gt_odom.publish(self._gt_odom)
+        ee = world.ee_position()
+        set_stamp(self._ee.header.stamp, t_ns)
+        pt = self._ee.point
+        pt.x, pt.y, pt.z = float(ee[0]), float(ee[1]), float(ee[2])
+        self.gt_ee.publish(self._ee)
