@@ -355,49 +355,7 @@ def test_core_does_not_import_rclpy():
             assert not any(n.split('.')[0] == 'rclpy' for n in names), f
 
 
-def test_lagrangian_hessian_model_reaches_the_ipopt_optimum():
-    """hessian_model: lagrangian (the LQ model with lam' d2f/dz2 + nu' d2g1/dz2) converges on
-    the non-holonomic base to IPOPT's cost, like the Gauss-Newton model, and takes its
-    exact-Hessian steps with the smallest state shift that keeps the sweep finite."""
-    prob = unicycle_problem()
-    ref = solve_nlp(prob, [0, 0, 0], 0.0, 5.0, n=400)
-    gn = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
-    lh = SlqSolver(prob, SlqSettings(hessian_model='lagrangian')).solve([0, 0, 0], 0.0, 5.0)
-    assert lh.converged, lh.reason
-    assert lh.ise_g1 < 1e-6
-    assert lh.cost == pytest.approx(ref.cost, rel=1e-2)
-    assert lh.cost == pytest.approx(gn.cost, rel=1e-3)
-    shifts = [st.hessian_shift for st in lh.iterations]
-    assert any(np.isfinite(m) for m in shifts), shifts          # Newton steps were taken
-    assert all(np.isnan(st.hessian_shift) for st in gn.iterations)
-
-
-@pytest.mark.parametrize('fault', ['raise', 'nan'])
-def test_lagrangian_curvature_fault_falls_back_to_gauss_newton(fault, monkeypatch):
-    """NaN/Inf in the second-order terms (reported by the generated code, or NaN values that
-    reach the projection) make each iteration take the Gauss-Newton step: the solve ends
-    where the Gauss-Newton solve ends, with no exact-Hessian step taken."""
-    from slq_mpc.core.codegen import CurvatureModel
-
-    def bad(self, traj, p, lam, nu):
-        if fault == 'raise':
-            raise NumericalError('NaN/Inf in the Lagrangian curvature at node 3')
-        nz = self.prob.nx + self.prob.nu
-        return np.full((len(traj.t), nz, nz), np.nan)
-
-    monkeypatch.setattr(CurvatureModel, 'hessian', bad)
-    prob = unicycle_problem()
-    gn = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
-    lh = SlqSolver(prob, SlqSettings(hessian_model='lagrangian')).solve([0, 0, 0], 0.0, 5.0)
-    assert lh.converged, lh.reason
-    assert all(np.isnan(st.hessian_shift) for st in lh.iterations)
-    assert lh.cost == pytest.approx(gn.cost, rel=1e-9)
-    assert lh.n_iterations == gn.n_iterations
-
-
-def test_settings_reject_unknown_hessian_model_and_backward_method():
-    with pytest.raises(ProblemDefinitionError, match='hessian_model'):
-        SlqSettings(hessian_model='newton')
+def test_settings_reject_unknown_backward_method():
     with pytest.raises(ProblemDefinitionError, match='backward_method'):
         SlqSettings(backward_method='rk4')
 
@@ -463,61 +421,10 @@ def test_small_cost_change_is_not_convergence_while_the_model_predicts_a_decreas
     assert again.converged and again.n_iterations == 0, again.reason
 
 
-def test_lagrangian_curvature_matches_casadi_hessian_of_the_lagrangian():
-    """slq_lh (generated C) against CasADi's own Hessian of lam' f + nu' g1 at random points,
-    on a problem whose dynamics and constraint are both nonlinear."""
-    from slq_mpc.core.codegen import CompiledProblem, CurvatureModel, Trajectory
-    x, u, t, p = _syms(3, 2, 1)
-    f = ca.vertcat(u[0] * ca.cos(x[2]), u[0] * ca.sin(x[2]) * x[1], u[1] * p[0])
-    g1 = ca.vertcat(x[0] * u[1] - ca.sin(x[1]) * u[0] * t)
-    prob = OcpProblem.from_expressions('lh_check', x, u, t, p, f, ca.sumsqr(u) + ca.sumsqr(x),
-                                       ca.sumsqr(x), g1=g1, p_default=[0.7])
-    cm = CurvatureModel(CompiledProblem(prob))
-    rng = np.random.default_rng(3)
-    n = 7
-    traj = Trajectory(np.linspace(0, 1, n), rng.standard_normal((n, 3)),
-                      rng.standard_normal((n, 2)))
-    lam, nu = rng.standard_normal((n, 3)), rng.standard_normal((n, 1))
-    H = cm.hessian(traj, [0.7], lam, nu)
-    ls, ns = ca.SX.sym('l', 3), ca.SX.sym('n', 1)
-    z = ca.vertcat(x, u)
-    ref = ca.Function('ref', [x, u, t, ls, ns],
-                      [ca.hessian(ca.dot(ls, ca.substitute(f, p, ca.DM([0.7])))
-                                  + ca.dot(ns, g1), z)[0]])
-    for k in range(n):
-        Hk = np.array(ref(traj.x[k], traj.u[k], traj.t[k], lam[k], nu[k]))
-        np.testing.assert_allclose(H[k], Hk, rtol=1e-12, atol=1e-12)
-    assert np.abs(H[:, :3, :3]).max() > 0.1    # the dynamics term is there, not only g1's
-
-
-def test_costate_matches_an_independent_integration():
-    """CurvatureModel.costate: -dlam/dt = At' lam + qt, lam(T) = g_T on the LQ problem (At = A,
-    qt = Q x_bar): against scipy's solve_ivp of the same linear ODE."""
-    from slq_mpc.core.codegen import CurvatureModel, block
-    prob, (A, B, Q, R, Qf) = lq_problem('lq_costate')
-    solver = SlqSolver(prob, TIGHT)
-    cm = CurvatureModel(solver.compiled)
-    traj = solver.compiled.rollout(np.array([0.0, 4.0]), np.zeros((2, 1)), np.zeros((2, 1, 2)),
-                                   np.zeros(0), 0.0, np.array([1.0, 0.0]), 4.0, 1e-10, 1e-10,
-                                   0.01, 1e-9)
-    lq = solver.compiled.lq(traj, np.zeros(0))
-    coef, rc, _ = solver.compiled.project(lq, 0.0, 1e-10)
-    gT = Qf @ traj.x[-1]
-    lam = cm.costate(traj.t, coef, gT)
-    np.testing.assert_allclose(block(coef, solver.compiled.coef_blocks, 'At')[0], A)
-
-    def xbar(tt):
-        return np.array([np.interp(tt, traj.t, traj.x[:, i]) for i in range(2)])
-    ref = solve_ivp(lambda tt, y: -(A.T @ y + Q @ xbar(tt)), (4.0, 0.0), gT, rtol=1e-10,
-                    atol=1e-12, dense_output=True)
-    err = np.abs(lam - ref.sol(traj.t).T).max()
-    assert err < 1e-4 * np.abs(lam).max(), err   # implicit trapezoid on 0.01-s nodes: O(h^2)
-
-
-def test_capped_sweep_stops_an_escaping_riccati_equation():
-    """With Q indefinite enough the LQ problem has a conjugate point: the capped sweep stops
-    (instead of taking tiny steps until NaN), a shift of Q restores a finite sweep."""
-    from slq_mpc.core.codegen import E_DENSE, E_NONFINITE
+def test_riccati_sweep_through_a_conjugate_point_reports_nonfinite():
+    """With Q indefinite enough the LQ problem has a conjugate point: the sweep takes tiny
+    steps until S overflows and reports NaN/Inf at a node."""
+    from slq_mpc.core.codegen import E_NONFINITE
     prob, (A, B, Q, R, Qf) = lq_problem('lq_escape')
     solver = SlqSolver(prob, TIGHT)
     cp = solver.compiled
@@ -530,19 +437,15 @@ def test_capped_sweep_stops_an_escaping_riccati_equation():
     coef, rc, _ = cp.project(lq, 0.0, 1e-10)
     args = (traj.t, coef, np.zeros((2, 2)), np.zeros(2), 1e-6, 1e-6, 0.1)
     *_, rc_free, k_free, _ = cp.riccati(*args)
-    assert rc_free == E_NONFINITE          # uncapped: tiny steps until S overflows
-    *_, rc, k, _ = cp.riccati(*args, max_interval_steps=32)
-    assert rc == E_DENSE and k == k_free   # capped: stopped in the same interval
-    *_, rc_shift, _, _ = cp.riccati(*args, max_interval_steps=32, q_shift=40.0)
-    assert rc_shift == 0
+    assert rc_free == E_NONFINITE and 0 <= k_free < len(traj.t) - 1
 
 
 class _FailFirst(SlqSolver):
     """Its line search rejects every step of the unregularised model (R as given)."""
 
-    def _lq_step(self, ev, p, rho, newton=None, r_shift=0.0):
+    def _lq_step(self, ev, p, rho, r_shift=0.0):
         self._shifted = r_shift > 0
-        return super()._lq_step(ev, p, rho, newton, r_shift)
+        return super()._lq_step(ev, p, rho, r_shift)
 
     def _line_search(self, *args):
         return super()._line_search(*args) if self._shifted else None
@@ -567,31 +470,22 @@ def test_failed_line_search_retries_with_a_regularised_input_hessian():
 def test_final_policy_is_consistent_with_the_returned_nominal():
     """A solve that ends on an accepted step returns the alpha = 0 policy of one more LQ
     step around that nominal: u_ff + K x_nom = u_nom meets g1 = 0 at its nodes, and its
-    closed loop reproduces the nominal's cost. The policy that produced the nominal (the
-    option off) was designed around the previous nominal and misses g1 by the step's
-    second-order terms."""
+    closed loop reproduces the nominal."""
     prob = unicycle_problem()
-    out = {}
-    for flag in (True, False):
-        s = SlqSettings(project_rollout=True, max_iterations=2, final_lq_policy=flag)
-        res = SlqSolver(prob, s).solve([0, 0, 0], 0.0, 5.0)
-        assert res.status is Status.MAX_ITERATIONS
-        pol = res.policy
-        xs, us = pol.x_nom, pol.u_ff + np.einsum('kij,kj->ki', pol.K, pol.x_nom)
-        np.testing.assert_allclose(us, pol.u_nom, atol=1e-12)
-        g = us[:, 1] * np.cos(xs[:, 2]) - us[:, 0] * np.sin(xs[:, 2]) - 0.1 * us[:, 2]
-        closed = SlqSolver(prob, SlqSettings(max_iterations=1)).compiled.rollout(
-            pol.times, pol.u_ff, pol.K, prob.p_default, 0.0, np.zeros(3), 5.0, 1e-10, 1e-10,
-            0.01, 1e-9)
-        out[flag] = np.max(np.abs(g)), closed.x[-1], res
-    g_new, xf_new, res = out[True]
-    g_old, xf_old, _ = out[False]
-    assert g_new < 1e-10 < 1e-4 < g_old
+    s = SlqSettings(project_rollout=True, max_iterations=2)
+    res = SlqSolver(prob, s).solve([0, 0, 0], 0.0, 5.0)
+    assert res.status is Status.MAX_ITERATIONS
+    pol = res.policy
+    xs, us = pol.x_nom, pol.u_ff + np.einsum('kij,kj->ki', pol.K, pol.x_nom)
+    np.testing.assert_allclose(us, pol.u_nom, atol=1e-12)
+    g = us[:, 1] * np.cos(xs[:, 2]) - us[:, 0] * np.sin(xs[:, 2]) - 0.1 * us[:, 2]
+    closed = SlqSolver(prob, SlqSettings(max_iterations=1)).compiled.rollout(
+        pol.times, pol.u_ff, pol.K, prob.p_default, 0.0, np.zeros(3), 5.0, 1e-10, 1e-10,
+        0.01, 1e-9)
+    assert np.max(np.abs(g)) < 1e-10
     assert res.lq_iterations == 3             # two iterations and the final LQ step
     # the consistent policy's closed loop ends where the returned nominal ends
-    assert np.abs(xf_new - res.policy.x_nom[-1]).max() < 1e-3
-    assert np.abs(xf_new - res.policy.x_nom[-1]).max() < \
-        0.1 * np.abs(xf_old - out[False][2].policy.x_nom[-1]).max()
+    assert np.abs(closed.x[-1] - res.policy.x_nom[-1]).max() < 1e-3
 
 
 def test_iteration_limit_reached_at_the_optimum_counts_as_converged():

@@ -34,25 +34,12 @@ def test_models_table1_task_converges_within_paper_iterations(name):
     assert res.n_iterations <= task.paper.iterations
 
 
-class _KeepLast(SlqSolver):
-    """Remembers the nominal of its last LQ step."""
-
-    def _lq_step(self, ev, p, rho, newton=None, r_shift=0.0):
-        self.last = ev
-        return super()._lq_step(ev, p, rho, newton, r_shift)
-
-
 @pytest.mark.slow
-def test_models_table1_if2b_reaches_a_second_order_local_minimum():
+def test_models_table1_if2b_descends_to_a_local_minimum():
     """IF2-B with the projected forward pass: every iterate rolls (ISE(g1) is round-off), the
-    cost falls at every iteration, no convergence is claimed on a backtracked step (until
-    session 7 it stopped at 23 iterations that way, at 43.195), and where Gauss-Newton
-    converges the exact-Hessian Riccati sweep needs no shift: no conjugate point, a local
-    minimum."""
-    task = TASKS['IF2-B']
-    settings = SlqSettings.from_config(section=task.solver_section)
-    solver = _KeepLast(task.problem, settings)
-    res = solver.solve(task.x0, 0.0, task.horizon_s, p=task.p)
+    cost falls at every iteration, and no convergence is claimed on a backtracked step (a
+    rule that stops on a small cost change stops at 23 iterations, at 43.195)."""
+    task, res = _solve('IF2-B')
     assert res.ise_g1 < 1e-20
     assert all(it.ise_g1 < 1e-20 for it in res.iterations)
     costs = [it.cost for it in res.iterations]
@@ -60,6 +47,3 @@ def test_models_table1_if2b_reaches_a_second_order_local_minimum():
     assert res.converged, res.reason
     assert 'predicted' in res.reason or res.iterations[-1].alpha == 1.0, res.reason
     assert res.cost < 42.0, res.reason          # 41.901 after 166 iterations
-    solver.settings = settings.replace(hessian_model='lagrangian')
-    step, _ = solver._lq_step(solver.last, task.p, settings.penalty_initial)
-    assert step[5] == 0.0                        # exact-Hessian step without a shift

@@ -10,7 +10,6 @@ BENCHES = {
     'peers': 'slq_mpc.bench.peers',
     'replan': 'slq_mpc.bench.replan',
     'estimator': 'slq_mpc.bench.estimator',
-    'curvature': 'slq_mpc.bench.curvature',
 }
 
 

@@ -5,9 +5,7 @@ cost/constraint evaluation); they are compiled together with ``kernels.c``
 (adaptive Dormand-Prince rollout, constraint projection, Riccati sweep) into
 one shared library, cached under ``$SLQ_MPC_CACHE`` (default
 ``~/.cache/slq_mpc``) by a hash of the sources, and called through ctypes:
-one call per pass, never one Python call per node. The exact-Hessian terms of
-``hessian_model: lagrangian`` go into a second library with ``curvature.c``,
-built only when a solver first asks for them.
+one call per pass, never one Python call per node.
 """
 from __future__ import annotations
 
@@ -27,7 +25,6 @@ from slq_mpc.core.errors import NumericalError, SlqError
 from slq_mpc.core.problem import OcpProblem
 
 KERNELS = Path(__file__).with_name('kernels.c')
-CURVATURE = Path(__file__).with_name('curvature.c')
 CFLAGS = ['-O3', '-march=native', '-ffp-contract=fast', '-fPIC', '-shared', '-fno-math-errno']
 
 BACKWARD_METHODS = {'dp5': 0, 'bs3': 1}  #: Dormand-Prince 5(4) or Bogacki-Shampine 3(2)
@@ -145,21 +142,6 @@ def problem_functions(prob: OcpProblem) -> list[ca.Function]:
     ]
 
 
-def lagrangian_curvature_function(prob: OcpProblem) -> ca.Function:
-    """slq_lh(x, u, t, p, lam, nu) = d2(lam' f + nu' g1)/dz2, z = (x, u), dense row-major:
-    the second-order terms of the dynamics and the state-input constraints that the
-    Gauss-Newton LQ model leaves out (the cost Hessian is already exact in slq_lq)."""
-    s = prob.sym
-    x, u, t, p = s['x'], s['u'], s['t'], s['p']
-    lam = ca.SX.sym('lam', prob.nx)
-    nu = ca.SX.sym('nu', max(prob.n1, 1))
-    expr = ca.dot(lam, s['f'])
-    if prob.n1 > 0:
-        expr = expr + ca.dot(nu, s['g1'])
-    H, _ = ca.hessian(expr, ca.vertcat(x, u))
-    return ca.Function('slq_lh', [x, u, t, p, lam, nu], [ca.densify(_rowmajor(H))])
-
-
 def _compile(prob: OcpProblem, tag: str, funcs: list, kernels: Path) -> Path:
     """Generate ``funcs``, compile them with ``kernels`` and return the cached library."""
     cc = os.environ.get('CC') or shutil.which('gcc') or shutil.which('cc')
@@ -192,11 +174,6 @@ def _compile(prob: OcpProblem, tag: str, funcs: list, kernels: Path) -> Path:
 def compile_problem(prob: OcpProblem) -> Path:
     """Return the path of the compiled shared library for ``prob`` (compiling if needed)."""
     return _compile(prob, 'problem', problem_functions(prob), KERNELS)
-
-
-def compile_curvature(prob: OcpProblem) -> Path:
-    """The library of :class:`CurvatureModel` for ``prob`` (compiled on first use)."""
-    return _compile(prob, 'curvature', [lagrangian_curvature_function(prob)], CURVATURE)
 
 
 def _ptr(a: np.ndarray):
@@ -239,7 +216,7 @@ class CompiledProblem:
         L.slq_project.restype = _i
         L.slq_project.argtypes = [_i] * 6 + [_dp, _d, _d, _dp, _dp]
         L.slq_riccati.restype = _i
-        L.slq_riccati.argtypes = [_i, _i, _i, _dp, _dp, _dp, _dp, _d, _d, _d, _i, _i, _d,
+        L.slq_riccati.argtypes = [_i, _i, _i, _dp, _dp, _dp, _dp, _d, _d, _d, _i,
                                   _dp, _dp, _dp, _dp, _dp]
         self._tbuf = np.empty(self.max_nodes)
         self._xbuf = np.empty((self.max_nodes, nx))
@@ -310,11 +287,8 @@ class CompiledProblem:
                                    _ptr(self._info))
         return coef, rc, int(self._info[0])
 
-    def riccati(self, t, coef, Qf, qf, rtol, atol, hmax, method: str = 'dp5',
-                max_interval_steps: int = 0, q_shift: float = 0.0):
-        """Backward sweep of the coefficients ``coef`` with Qt + ``q_shift`` I; with
-        ``max_interval_steps`` > 0 it stops (rc E_DENSE) once one node interval needs more
-        steps than that.
+    def riccati(self, t, coef, Qf, qf, rtol, atol, hmax, method: str = 'dp5'):
+        """Backward sweep of the coefficients ``coef``.
 
         Returns (S (N,nx,nx), L (N,nu,nx), l (N,nu), le (N,nu), rc, failing node, steps).
         """
@@ -328,8 +302,7 @@ class CompiledProblem:
         qf = np.ascontiguousarray(qf, float)
         rc = self._lib.slq_riccati(nx, nu, n, _ptr(np.ascontiguousarray(t)), _ptr(coef), _ptr(Qf),
                                    _ptr(qf), rtol, atol, hmax, BACKWARD_METHODS[method],
-                                   int(max_interval_steps), float(q_shift), _ptr(S), _ptr(L),
-                                   _ptr(lff), _ptr(le), _ptr(self._info))
+                                   _ptr(S), _ptr(L), _ptr(lff), _ptr(le), _ptr(self._info))
         return S, L, lff, le, rc, int(self._info[0]), int(self._info[1])
 
     def terminal(self, xf, p) -> tuple[float, np.ndarray, np.ndarray]:
@@ -343,52 +316,3 @@ class CompiledProblem:
         out = self._phibuf
         self._lib.slq_terminal(_ptr(xf), _ptr(p), _ptr(out))
         return float(out[0]), out[1:1 + nx].copy(), out[1 + nx:].reshape(nx, nx).copy()
-
-
-class CurvatureModel:
-    """ctypes front end of the curvature library: the costate and the second-order terms
-    d2(lam' f + nu' g1)/dz2 of the exact-Hessian LQ model (``hessian_model: lagrangian``)."""
-
-    def __init__(self, compiled: CompiledProblem):
-        prob = compiled.prob
-        self.prob, self.compiled = prob, compiled
-        self._lib = ctypes.CDLL(str(compile_curvature(prob)))
-        self._lib.slq_costate.restype = _i
-        self._lib.slq_costate.argtypes = [_i, _i, _dp, _dp, _i, _i, _i, _dp, _dp, _dp]
-        self._lib.slq_lh_all.restype = _i
-        self._lib.slq_lh_all.argtypes = [_i] * 5 + [_dp] * 8
-        self._info = np.zeros(4)
-        at, qv = compiled.coef_blocks['At'][0], compiled.coef_blocks['qv'][0]
-        self._offsets = (at.start, qv.start)
-
-    def costate(self, t: np.ndarray, coef: np.ndarray, g_T: np.ndarray) -> np.ndarray:
-        """(N, nx) costate of the projected problem at the nominal: -dlam/dt = At' lam + qt,
-        lam(t_f) = dPhi/dx, implicit trapezoid backwards over the nodes ``t`` [s]."""
-        n, nx = len(t), self.prob.nx
-        lam = np.empty((n, nx))
-        t = np.ascontiguousarray(t, float)
-        coef = np.ascontiguousarray(coef)
-        g_T = np.ascontiguousarray(g_T, float)
-        rc = self._lib.slq_costate(nx, n, _ptr(t), _ptr(coef), coef.shape[1], *self._offsets,
-                                   _ptr(g_T), _ptr(lam), _ptr(self._info))
-        if rc < 0:
-            k = int(self._info[0])
-            raise NumericalError(f'costate: singular or non-finite step at node {k} '
-                                 f'(t = {t[k]:.6g} s)')
-        return lam
-
-    def hessian(self, traj: Trajectory, p, lam: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        """(N, nx+nu, nx+nu): d2(lam' f + nu' g1)/dz2, z = (x, u), at every node."""
-        pr = self.prob
-        n, nz = len(traj.t), pr.nx + pr.nu
-        out = np.empty((n, nz, nz))
-        nu = np.ascontiguousarray(nu if pr.n1 > 0 else np.zeros((n, 1)), float)
-        lam = np.ascontiguousarray(lam, float)
-        rc = self._lib.slq_lh_all(pr.nx, pr.nu, pr.n1, pr.np_, n, _ptr(traj.t), _ptr(traj.x),
-                                  _ptr(traj.u), _ptr(np.ascontiguousarray(p, float)),
-                                  _ptr(lam), _ptr(nu), _ptr(out), _ptr(self._info))
-        if rc < 0:
-            k = int(self._info[0])
-            raise NumericalError(f'NaN/Inf in the Lagrangian curvature at node {k} '
-                                 f'(t = {traj.t[k]:.6g} s)')
-        return out

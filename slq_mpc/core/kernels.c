@@ -706,17 +706,7 @@ typedef struct {
     const double *c0, *c1; double ta, tb, tf_ref; /* interval [ta, tb], coefficients at ends */
     double *cw;  /* interpolated coefficients */
     double *G, *WG, *v1, *v2, *M;
-    int isteps, max_isteps;  /* accepted steps in the current interval, and their cap */
-    double qshift;           /* Qt + qshift I (the Lagrangian model's inertia correction) */
 } ric_ctx;
-
-/* Step callback of a capped sweep: a sweep that needs more than max_isteps steps in one
- * node interval is escaping (a conjugate point of an indefinite model). */
-static int ric_cb(void *vc, double t, const double *y) {
-    ric_ctx *c = (ric_ctx *)vc;
-    (void)t; (void)y;
-    return ++c->isteps > c->max_isteps ? SLQ_E_DENSE : 0;
-}
 
 /* out[n] = (1 - w) a + w b */
 static inline void lerp(int n, double w, const double *a, const double *b, double *out) {
@@ -750,8 +740,6 @@ static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
     mtm(nx, nx, nx, At, S, M, 0);   /* S symmetric: S At = (At^T S)^T */
     for (int i = 0; i < nx; ++i)
         for (int j = 0; j < nx; ++j) dS[i * nx + j] = Qt[i * nx + j] + M[i * nx + j] + M[j * nx + i];
-    if (c->qshift != 0.0)
-        for (int i = 0; i < nx; ++i) dS[i * nx + i] += c->qshift;
     mtm(nu, nx, nx, G, WG, dS, -1);
     /* ds = qt + At^T s - G^T W (r + Bt s) */
     memcpy(v1, rv, sizeof(double) * nu);
@@ -778,8 +766,7 @@ static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
  */
 int slq_riccati(int nx_, int nu_, int n, const double *t, const double *coef, const double *Qf,
                 const double *qf, double rtol, double atol, double hmax, int method,
-                int max_interval_steps, double qshift, double *Sout, double *Lk, double *lk,
-                double *lek, double *info) {
+                double *Sout, double *Lk, double *lk, double *lek, double *info) {
     const int nx = NX_(nx_), nu = NU_(nu_);
     int cs = slq_coef_size(nx, nu);
     int ny = nx * nx + 2 * nx;
@@ -790,8 +777,6 @@ int slq_riccati(int nx_, int nu_, int n, const double *t, const double *coef, co
     c.cw = ws + 9 * ny;
     c.G = c.cw + cs; c.WG = c.G + nu * nx; c.v1 = c.WG + nu * nx; c.v2 = c.v1 + nu;
     c.M = c.v2 + nu;
-    c.max_isteps = max_interval_steps;
-    c.qshift = qshift;
     memcpy(y, Qf, sizeof(double) * nx * nx);
     memcpy(y + nx * nx, qf, sizeof(double) * nx);
     memset(y + nx * nx + nx, 0, sizeof(double) * nx);
@@ -802,10 +787,8 @@ int slq_riccati(int nx_, int nu_, int n, const double *t, const double *coef, co
             c.c0 = coef + (size_t)k * cs; c.c1 = coef + (size_t)(k + 1) * cs;
             c.ta = t[k]; c.tb = t[k + 1];
             double hk = fmin(h, t[k + 1] - t[k]);
-            c.isteps = 0;
             rc = (method == 1 ? bs3 : dp5)(ric_rhs, &c, ny, -t[k + 1], -t[k], y, &hk, rtol,
-                                           atol, hmax, 1e-9 * (t[n - 1] - t[0]),
-                                           max_interval_steps > 0 ? ric_cb : 0, &tfail,
+                                           atol, hmax, 1e-9 * (t[n - 1] - t[0]), 0, &tfail,
                                            &steps, ws);
             if (hk > 0) h = hk;
             if (rc) { info[0] = k; break; }

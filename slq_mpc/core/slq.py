@@ -16,13 +16,10 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from slq_mpc.core.codegen import (BACKWARD_METHODS, E_RANK, E_RNOTPD, CompiledProblem,
-                                  CurvatureModel, Trajectory, block, set_block)
+                                  Trajectory, block, set_block)
 from slq_mpc.core.errors import NumericalError, ProblemDefinitionError
 from slq_mpc.core.policy import Policy
 from slq_mpc.core.problem import OcpProblem
-
-
-HESSIAN_MODELS = ('gauss_newton', 'lagrangian')
 
 
 class Status(enum.Enum):
@@ -66,29 +63,13 @@ class SlqSettings:
     rank_tol: float = 1e-10             #: relative pivot tolerance of D R^-1 D^T
     project_rollout: bool = False       #: forward pass projects u onto g1 = 0 at every
     #: evaluation (second-order correction; kernels.c project_input)
-    hessian_model: str = 'gauss_newton'  #: 'gauss_newton' (cost Hessian only) or
-    #: 'lagrangian': + d2(lam' f + nu' g1)/dz2 with first-order multipliers, the state block
-    #: shifted by mu I until the Riccati sweep has no conjugate point (docs/algorithm.md)
-    hessian_shift_initial: float = 1e-2  #: first nonzero mu (units of the cost Hessian)
-    hessian_shift_growth: float = 8.0    #: mu <- growth * mu while the sweep escapes
-    hessian_shift_decrease: float = 3.0  #: next solve step starts from mu_last / decrease
-    hessian_shift_max: float = 10.0      #: above this mu the step is Gauss-Newton
-    hessian_sweep_interval_steps: int = 32  #: a Lagrangian sweep needing more steps than
-    #: this in one node interval is escaping (treated like an infinite one)
     retry_input_shift: float = 1.0      #: no acceptable step: retry with R + mu I, mu =
     #: this, x retry_input_shift_growth, ... up to retry_input_shift_max (DDP regularisation;
     #: units of the cost Hessian; 0: no retry)
     retry_input_shift_growth: float = 10.0
     retry_input_shift_max: float = 100.0
-    final_lq_policy: bool = True        #: a solve that reaches the iteration limit returns
-    #: the policy of one more LQ step around the last nominal (alpha = 0): nodes, gains and
-    #: u_ff consistent with the returned nominal (and converged if that step predicts no
-    #: decrease). False: the policy that produced it, on the previous nominal's grid
 
     def __post_init__(self):
-        if self.hessian_model not in HESSIAN_MODELS:
-            raise ProblemDefinitionError(f'hessian_model must be one of {HESSIAN_MODELS}, '
-                                         f'not {self.hessian_model!r}')
         if self.backward_method not in BACKWARD_METHODS:
             raise ProblemDefinitionError(f'backward_method must be one of '
                                          f'{sorted(BACKWARD_METHODS)}, not '
@@ -138,7 +119,6 @@ class IterationStats:
     nodes: int             #: nodes of the forward pass (LQ grid)
     riccati_steps: int     #: accepted steps of the backward sweep
     wall_s: float          #: wall time of this iteration
-    hessian_shift: float = float('nan')  #: mu of a Lagrangian-Hessian step (NaN: Gauss-Newton)
     input_shift: float = 0.0  #: mu of R + mu I of a retried step (0: none was needed)
 
 
@@ -155,7 +135,7 @@ class SolveResult:
     ise_g2: float = float('nan')
     wall_time_s: float = 0.0
     #: LQ approximations + Riccati sweeps done, including the one that found convergence
-    #: or gave the final policy (SlqSettings.final_lq_policy)
+    #: or gave the final policy
     #: (``iterations`` holds only the accepted steps); a converged warm start has >= 1
     lq_iterations: int = 0
 
@@ -207,9 +187,6 @@ class SlqSolver:
         self.problem = problem
         self.settings = settings or SlqSettings()
         self.compiled = CompiledProblem(problem, self.settings.max_nodes)
-        self._curvature: CurvatureModel | None = None   # built on first Lagrangian step
-        self._shift_last = 0.0
-        self._curvature_missing = False   # the last exact-Hessian step had NaN/Inf terms
         self._sweep_fail = -1
         self._lq_at = None   # (traj, rho, lq, coef, g_T, H_T) of the last LQ approximation
 
@@ -239,16 +216,13 @@ class SlqSolver:
                 f'{np.array2string(sv, precision=3)}; the state-input constraints are dependent '
                 'there (e.g. a kinematic singularity of the constrained point)')
 
-    def _lq_step(self, ev: _Eval, p, rho: float, newton: bool | None = None,
-                 r_shift: float = 0.0):
+    def _lq_step(self, ev: _Eval, p, rho: float, r_shift: float = 0.0):
         """LQ approximation, projection and Riccati sweep around ev.traj.
 
-        Returns ((L, l_ff, l_e, sweep steps, predicted decrease, mu), '') or (None, reason).
-        mu is the state shift of a Lagrangian-Hessian step, NaN for Gauss-Newton.
-        ``newton`` (default: hessian_model is 'lagrangian') tries the exact-Hessian model;
-        ``r_shift`` > 0 regularises the input Hessian, R + r_shift I (Gauss-Newton).
+        Returns ((L, l_ff, l_e, sweep steps, predicted decrease), '') or (None, reason).
+        ``r_shift`` > 0 regularises the input Hessian, R + r_shift I.
         """
-        s, cp, traj = self.settings, self.compiled, ev.traj
+        cp, traj = self.compiled, ev.traj
         if self._lq_at is not None and self._lq_at[0] is traj and self._lq_at[1] == rho:
             lq, coef, g, H = self._lq_at[2:]     # a second model around the same nominal
         else:
@@ -262,21 +236,14 @@ class SlqSolver:
             lq = lq.copy()
             R = block(lq, cp.lq_blocks, 'R')
             set_block(lq, cp.lq_blocks, 'R', R + r_shift * np.eye(self.problem.nu))
-            newton = False
             coef, why = self._project(lq, traj, rho)
             if coef is None:
                 return None, why
-        if newton is None:
-            newton = s.hessian_model == 'lagrangian'
-        if newton:
-            step = self._newton_step(lq, coef, traj, p, rho, g, H)
-            if step is not None:
-                return step, ''
         out = self._sweep(traj.t, coef, H, g)
         if out is None:
             raise NumericalError(f'NaN/Inf in the backward (Riccati) pass at node '
                                  f'{self._sweep_fail} (t = {traj.t[self._sweep_fail]:.4f} s)')
-        return self._step(lq, traj, out, float('nan')), ''
+        return self._step(lq, traj, out), ''
 
     def _project(self, lq, traj: Trajectory, rho: float):
         """(Riccati coefficients, '') or (None, reason) if D or R lost rank; NaN raises."""
@@ -288,90 +255,30 @@ class SlqSolver:
                                  f'(t = {traj.t[k]:.4f} s)')
         return coef, ''
 
-    def _sweep(self, t, coef, H, g, max_interval_steps: int = 0, q_shift: float = 0.0):
+    def _sweep(self, t, coef, H, g):
         """Riccati sweep; (L, l_ff, l_e, steps) or None if it escaped (node in _sweep_fail)."""
         s = self.settings
         _, L, l_ff, l_e, rc, k, steps = self.compiled.riccati(
-            t, coef, H, g, s.rtol_backward, s.atol_backward, s.max_step_s, s.backward_method,
-            max_interval_steps, q_shift)
+            t, coef, H, g, s.rtol_backward, s.atol_backward, s.max_step_s, s.backward_method)
         if rc < 0:
             self._sweep_fail = k
             return None
         return L, l_ff, l_e, steps
 
-    def _step(self, lq, traj: Trajectory, sweep, mu: float):
-        """(L, l_ff, l_e, steps, predicted, mu), with the LQ-model cost decrease of the step
+    def _step(self, lq, traj: Trajectory, sweep):
+        """(L, l_ff, l_e, steps, predicted), with the LQ-model cost decrease of the step
         alpha = 1: 1/2 int l' R l dt (docs/algorithm.md)."""
         L, l_ff, l_e, steps = sweep
         R = block(lq, self.compiled.lq_blocks, 'R')
         lRl = np.einsum('ki,kij,kj->k', l_ff, R, l_ff)
         predicted = 0.5 * float(np.sum(0.5 * (lRl[1:] + lRl[:-1]) * np.diff(traj.t)))
-        return L, l_ff, l_e, steps, predicted, mu
-
-    def _newton_step(self, lq, coef, traj: Trajectory, p, rho, g_T, H_T):
-        """Step of the exact-Hessian LQ model, or None (then Gauss-Newton).
-
-        [Q P; P' R] += d2(lam' f + nu' g1)/dz2 with the first-order multipliers of the
-        nominal; the state block is shifted by mu I, mu = 0 first, then from mu_last /
-        decrease (or hessian_shift_initial) up by growth, until the sweep has no conjugate
-        point (stays finite), as IPOPT corrects the inertia of its KKT matrix. Beyond
-        hessian_shift_max the model is too far from convex to be trusted: Gauss-Newton.
-        """
-        s, cp, nx = self.settings, self.compiled, self.problem.nx
-        if self._curvature is None:
-            self._curvature = CurvatureModel(cp)
-        lb = cp.lq_blocks
-        try:
-            lam = self._curvature.costate(traj.t, coef, g_T)
-            Hz = self._curvature.hessian(traj, p, lam, self._multipliers(lq, lam))
-        except NumericalError:
-            Hz = None
-        if Hz is None or not np.all(np.isfinite(Hz)):
-            self._curvature_missing = True      # no second-order information here
-            return None
-        self._curvature_missing = False
-        Hz = 0.5 * (Hz + Hz.transpose(0, 2, 1))
-        lqn = lq.copy()
-        for name, rows, cols in (('Q', slice(None, nx), slice(None, nx)),
-                                 ('P', slice(None, nx), slice(nx, None)),
-                                 ('R', slice(nx, None), slice(nx, None))):
-            set_block(lqn, lb, name, block(lq, lb, name) + Hz[:, rows, cols])
-        coefn, rc, _ = cp.project(lqn, rho, s.rank_tol)
-        if rc < 0:          # R + nu' d2g1/du2 not positive definite: no Newton step
-            return None
-        for mu in self._shifts():
-            out = self._sweep(traj.t, coefn, H_T, g_T, s.hessian_sweep_interval_steps, mu)
-            if out is not None:
-                self._shift_last = mu
-                return self._step(lqn, traj, out, mu)
-        self._shift_last = s.hessian_shift_max
-        return None
+        return L, l_ff, l_e, steps, predicted
 
     def _input_shifts(self):
         """Input-Hessian shifts of the retries after a failed line search."""
         s = self.settings
         return _geometric(s.retry_input_shift, s.retry_input_shift_growth,
                           s.retry_input_shift_max)
-
-    def _shifts(self):
-        """Candidate state shifts mu of one Lagrangian-Hessian step (see _newton_step)."""
-        s = self.settings
-        last = self._shift_last
-        first = max(s.hessian_shift_initial, last / s.hessian_shift_decrease) if last > 0 \
-            else s.hessian_shift_initial
-        yield 0.0
-        yield from _geometric(first, s.hessian_shift_growth, s.hessian_shift_max)
-
-    def _multipliers(self, lq, costate: np.ndarray) -> np.ndarray:
-        """(N, n1) first-order (least-squares) multipliers of g1 at the nodes, from the
-        costate: nu = -(D R^-1 D')^-1 D R^-1 (r + B' lam)."""
-        if self.problem.n1 == 0:
-            return np.zeros((len(costate), 0))
-        B, r, R, D = (block(lq, self.compiled.lq_blocks, name) for name in ('B', 'r', 'R', 'D'))
-        RiDt = np.linalg.solve(R, D.transpose(0, 2, 1))                  # (n, nu, n1)
-        M = D @ RiDt                                                      # (n, n1, n1)
-        grad = r + np.einsum('kij,ki->kj', B, costate)                    # r + B' lam
-        return -np.linalg.solve(M, np.einsum('kij,ki->kj', RiDt, grad)[..., None])[..., 0]
 
     @staticmethod
     def _controller(traj: Trajectory, L, l_ff, l_e, alpha, alpha_e):
@@ -417,11 +324,7 @@ class SlqSolver:
             pol = Policy.zero(t0, tf, x0, pr.nu)
         stats: list[IterationStats] = []
         rho = s.penalty_initial
-        self._shift_last = 0.0
-        self._curvature_missing = False
         self._lq_at = None
-        newton = s.hessian_model == 'lagrangian'
-        small_change = False
         filt: list[tuple[float, float]] = []  # line-search filter, reset when rho changes
         try:
             cur = self._evaluate(self._rollout(pol.times, pol.u_ff, pol.K, p, t0, x0, tf), p)
@@ -439,45 +342,15 @@ class SlqSolver:
                 if step is None:
                     status, reason = Status.RANK_DEFICIENT, why
                     break
-                L, l_ff, l_e, ric_steps, predicted, mu = step
+                L, l_ff, l_e, ric_steps, predicted = step
                 tol = self._cost_tol(cur.cost)
-                converged = predicted <= tol and self._feasible(cur)
-                if newton and converged:
-                    # The exact-Hessian model's decrease is not a first-order measure by
-                    # itself: confirm with the Gauss-Newton model, and take its step if it
-                    # still predicts a decrease. Stationary with a shifted (or unusable)
-                    # exact model is a saddle or a non-convex plateau, not a minimum: go on.
-                    first_order = True        # a Gauss-Newton step already (mu = NaN)
-                    if np.isfinite(mu):
-                        gn, _ = self._lq_step(cur, p, rho, newton=False)
-                        first_order = gn[4] <= tol
-                        if not first_order:
-                            step = gn
-                    L, l_ff, l_e, ric_steps, predicted, mu = step
-                    # without the curvature (NaN/Inf) the second-order test cannot be made
-                    converged = first_order and (mu == 0.0 or self._curvature_missing)
-                elif newton and small_change and mu == 0.0:
-                    converged = True   # the last full step changed J by little, and the
-                    # exact-Hessian sweep needs no shift here (no conjugate point)
-                if converged:
+                if predicted <= tol and self._feasible(cur):
                     # The LQ model predicts no further decrease: converged at the current
                     # nominal; keep the feedback gains of this last LQ step.
                     best_pol = self._policy_at(cur, L)
-                    status, reason = Status.CONVERGED, (
-                        'relative cost change below cost_tol, no conjugate point'
-                        if small_change and predicted > tol else
-                        'predicted cost decrease below cost_tol')
-                    if newton and self._curvature_missing:
-                        reason += (' (second-order condition not checked: NaN/Inf in the '
-                                   'Lagrangian curvature)')
+                    status, reason = Status.CONVERGED, 'predicted cost decrease below cost_tol'
                     break
                 acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf, filt)
-                if acc is None and np.isfinite(mu):
-                    # No acceptable step along the exact-Hessian direction: Gauss-Newton's.
-                    self._shift_last = s.hessian_shift_max
-                    step, why = self._lq_step(cur, p, rho, newton=False)
-                    L, l_ff, l_e, ric_steps, predicted, mu = step
-                    acc = self._line_search(cur, L, l_ff, l_e, p, rho, t0, x0, tf, filt)
                 r_shift = 0.0
                 for r_shift in self._input_shifts() if acc is None else ():
                     # No acceptable step: a regularised model, R + mu I, with smaller gains
@@ -487,21 +360,14 @@ class SlqSolver:
                         break
                     acc = self._line_search(cur, *shifted[:3], p, rho, t0, x0, tf, filt)
                     if acc is not None:
-                        L, l_ff, l_e, ric_steps, _, mu = shifted
+                        L, l_ff, l_e, ric_steps, _ = shifted
                         break
             except NumericalError as exc:
                 status, reason = Status.NUMERICAL_ERROR, f'iteration {it}: {exc}'
                 break
             if acc is None:
                 best_pol = self._policy_at(cur, L)
-                if self._feasible(cur) and predicted <= tol:
-                    # Only reached with the exact-Hessian model (a Gauss-Newton step with so
-                    # small a prediction converges above): first order holds, second not.
-                    status, reason = (Status.LINE_SEARCH_FAILED,
-                                      f'iteration {it}: first-order stationary and no '
-                                      'acceptable step, but the exact-Hessian model needs a '
-                                      'shift here (a saddle or a non-convex plateau)')
-                elif self._feasible(cur):
+                if self._feasible(cur):
                     status, reason = (Status.LINE_SEARCH_FAILED,
                                       f'iteration {it}: no acceptable step although the LQ '
                                       f'model predicts a decrease of {predicted:.3g} '
@@ -517,35 +383,31 @@ class SlqSolver:
             stats.append(IterationStats(it, new.cost, new.merit(rho, s.merit_g1_weight),
                                         new.ise1, new.ise2, new.viol, alpha, alpha_e, rho,
                                         len(cur.traj.t), ric_steps, time.perf_counter() - it0,
-                                        mu, r_shift))
-            dJ = abs(new.cost - cur.cost)
+                                        r_shift))
             cur = new
             # Convergence is decided by the next LQ step's predicted decrease: a step that
             # changes J by little, backtracked or full, can be far from a stationary point
-            # (IF2-B, docs/algorithm.md). Only the exact-Hessian model also accepts a small
-            # change after a full step, where its sweep needs no shift (above).
-            small_change = (newton and dJ <= self._cost_tol(new.cost)
-                            and alpha == 1.0 and alpha_e == 1.0 and self._feasible(new))
+            # (IF2-B, docs/algorithm.md).
             if new.ise2 > s.ise_tol and rho < s.penalty_max:
                 rho = min(rho * s.penalty_growth, s.penalty_max)
                 filt.clear()
-        if status == Status.MAX_ITERATIONS and stats and s.final_lq_policy:
+        if status == Status.MAX_ITERATIONS and stats:
             best_pol, predicted = self._final_policy(cur, p, rho, best_pol)
             n_lq += 1
-            if predicted <= self._cost_tol(cur.cost) and self._feasible(cur) and not newton:
+            if predicted <= self._cost_tol(cur.cost) and self._feasible(cur):
                 status, reason = Status.CONVERGED, ('predicted cost decrease below cost_tol '
                                                     'after the last iteration')
         return SolveResult(best_pol, status, reason, stats, cur.cost, cur.ise1, cur.ise2,
                            time.perf_counter() - wall0, n_lq)
 
     def _final_policy(self, cur: _Eval, p, rho: float, fallback: Policy):
-        """(policy, predicted decrease) of an LQ (Gauss-Newton) step around the final
-        nominal, with alpha = alpha_e = 0: u_ff + K x_bar = u_bar at its nodes, K from the
-        LQ model there. The policy that produced that nominal was designed around the
-        previous one: its u_ff + K x meets g1 = 0 only up to second-order terms in the last
-        step (~1e-4 on IF2-A). (``fallback``, inf) if the LQ step fails."""
+        """(policy, predicted decrease) of an LQ step around the final nominal, with
+        alpha = alpha_e = 0: u_ff + K x_bar = u_bar at its nodes, K from the LQ model there.
+        The policy that produced that nominal was designed around the previous one: its
+        u_ff + K x meets g1 = 0 only up to second-order terms in the last step (~1e-4 on
+        IF2-A). (``fallback``, inf) if the LQ step fails."""
         try:
-            step, _ = self._lq_step(cur, p, rho, newton=False)
+            step, _ = self._lq_step(cur, p, rho)
         except NumericalError:
             return fallback, float('inf')
         if step is None:
