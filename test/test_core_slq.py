@@ -1,6 +1,7 @@
 """Constrained SLQ against independent references (Riccati/CARE, fine-grid NLP, KKT)."""
 import ast
 import pathlib
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -11,10 +12,15 @@ import scipy.sparse.linalg as spla
 from scipy.integrate import solve_ivp
 
 from slq_mpc.bench.transcription import solve_nlp
+from slq_mpc.core.codegen import set_block
+from slq_mpc.core.compiled import E_NONFINITE
 from slq_mpc.core.errors import NumericalError, PolicyError, ProblemDefinitionError
+from slq_mpc.core.line_search import LineSearchResult
 from slq_mpc.core.policy import Policy
 from slq_mpc.core.problem import OcpProblem
 from slq_mpc.core.slq import SlqSettings, SlqSolver, Status
+from slq_mpc.errors import ConfigError
+from slq_mpc.settings import specs
 
 TIGHT = SlqSettings(rtol_forward=1e-9, atol_forward=1e-9, rtol_backward=1e-10,
                     atol_backward=1e-10)
@@ -356,8 +362,31 @@ def test_core_does_not_import_rclpy():
 
 
 def test_settings_reject_unknown_backward_method():
-    with pytest.raises(ProblemDefinitionError, match='backward_method'):
+    with pytest.raises(ConfigError, match='backward_method'):
         SlqSettings(backward_method='rk4')
+
+
+def test_settings_are_documented_and_checked_with_the_key_and_the_file_section():
+    """Every solver setting has a description and a range; unknown names and bad values
+    from a file raise ConfigError naming the setting and where it came from."""
+    for spec in specs(SlqSettings):
+        assert spec.doc and (spec.range_text() or spec.kind == 'bool'), spec.name
+    with pytest.raises(ConfigError, match=r"'cost_toll' \(did you mean 'cost_tol'\?\) in "
+                                          r"solver.yaml, section 'x'"):
+        SlqSettings.from_dict({'cost_toll': 1e-3}, "solver.yaml, section 'x'")
+    with pytest.raises(ConfigError, match=r"alpha_min=2.0 is not in \(0, 1\]"):
+        SlqSettings.from_dict({'alpha_min': 2.0})
+    with pytest.raises(ConfigError, match='max_iterations.*an integer'):
+        SlqSettings.from_dict({'max_iterations': 2.5})
+    with pytest.raises(ConfigError, match="no section 'nowhere'"):
+        SlqSettings.from_config(section='nowhere')
+    with pytest.raises(ConfigError, match='min_step_s'):
+        SlqSettings(min_step_s=1.0, max_step_s=0.1)
+    hold = SlqSettings.from_config(section='if1_hold')
+    assert hold.project_rollout and hold.max_iterations == 30
+    assert hold.replace(max_iterations=5).max_iterations == 5
+    with pytest.raises(ConfigError, match='unknown parameter'):
+        hold.replace(hessian_model='lagrangian')
 
 
 def test_interp_rows_matches_numpy_interp_per_column():
@@ -397,18 +426,19 @@ class _TinyStep(SlqSolver):
 
     alpha = 0.5
 
-    def _line_search(self, cur, L, l_ff, l_e, p, rho, t0, x0, tf, filt):
-        from dataclasses import replace
-        uff = self._controller(cur.traj, L, l_ff, l_e, 0.0, 0.0)
-        cand = self._evaluate(self._rollout(cur.traj.t, uff, L, p, t0, x0, tf), p)
-        return replace(cand, cost=cur.cost - 1e-9), self.alpha, 1.0, uff
+    def _line_search(self, run, step):
+        uff = step.feedforward(run.cur.traj, 0.0, 0.0)
+        cand = self._evaluate(self._rollout(run.cur.traj.t, uff, step.L, run.p, run.t0, run.x0,
+                                            run.tf), run.p)
+        return LineSearchResult(step, replace(cand, cost=run.cur.cost - 1e-9), self.alpha, 1.0,
+                                uff)
 
 
 @pytest.mark.parametrize('alpha', [0.5, 1.0])
 def test_small_cost_change_is_not_convergence_while_the_model_predicts_a_decrease(alpha):
     """A step that changes J by little, backtracked or full, is not convergence while the
     LQ model still predicts a decrease (IF2-B stopped 3 % above a local minimum after a
-    backtracked one; a full step across a valley does the same, session 9). The predicted
+    backtracked one; a full step across a valley does the same). The predicted
     decrease decides: from a converged solve's policy the solver stops at once."""
     prob = unicycle_problem()
     solver = _TinyStep(prob, SlqSettings(max_iterations=4))
@@ -424,7 +454,6 @@ def test_small_cost_change_is_not_convergence_while_the_model_predicts_a_decreas
 def test_riccati_sweep_through_a_conjugate_point_reports_nonfinite():
     """With Q indefinite enough the LQ problem has a conjugate point: the sweep takes tiny
     steps until S overflows and reports NaN/Inf at a node."""
-    from slq_mpc.core.codegen import E_NONFINITE
     prob, (A, B, Q, R, Qf) = lq_problem('lq_escape')
     solver = SlqSolver(prob, TIGHT)
     cp = solver.compiled
@@ -432,23 +461,18 @@ def test_riccati_sweep_through_a_conjugate_point_reports_nonfinite():
     traj = cp.rollout(t, np.zeros((101, 1)), np.zeros((101, 1, 2)), np.zeros(0), 0.0,
                       np.array([1.0, 0.0]), 10.0, 1e-8, 1e-8, 0.1, 1e-9)
     lq = cp.lq(traj, np.zeros(0))
-    from slq_mpc.core.codegen import set_block
     set_block(lq, cp.lq_blocks, 'Q', np.tile(np.diag([-20.0, -20.0]), (len(traj.t), 1, 1)))
-    coef, rc, _ = cp.project(lq, 0.0, 1e-10)
-    args = (traj.t, coef, np.zeros((2, 2)), np.zeros(2), 1e-6, 1e-6, 0.1)
-    *_, rc_free, k_free, _ = cp.riccati(*args)
-    assert rc_free == E_NONFINITE and 0 <= k_free < len(traj.t) - 1
+    proj = cp.project(lq, 0.0, 1e-10)
+    assert proj.ok and proj.node == -1
+    sweep = cp.riccati(traj.t, proj.coef, np.zeros((2, 2)), np.zeros(2), 1e-6, 1e-6, 0.1)
+    assert sweep.code == E_NONFINITE and not sweep.ok and 0 <= sweep.node < len(traj.t) - 1
 
 
 class _FailFirst(SlqSolver):
     """Its line search rejects every step of the unregularised model (R as given)."""
 
-    def _lq_step(self, ev, p, rho, r_shift=0.0):
-        self._shifted = r_shift > 0
-        return super()._lq_step(ev, p, rho, r_shift)
-
-    def _line_search(self, *args):
-        return super()._line_search(*args) if self._shifted else None
+    def _line_search(self, run, step):
+        return super()._line_search(run, step) if step.input_shift > 0 else None
 
 
 def test_failed_line_search_retries_with_a_regularised_input_hessian():
@@ -459,7 +483,7 @@ def test_failed_line_search_retries_with_a_regularised_input_hessian():
     res = _FailFirst(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
     assert res.converged, res.reason
     assert res.iterations and all(it.input_shift == 1.0 for it in res.iterations)
-    assert list(SlqSolver(prob, SlqSettings())._input_shifts()) == [1.0, 10.0, 100.0]
+    assert list(SlqSettings().retry_input_shifts()) == [1.0, 10.0, 100.0]
     off = _FailFirst(prob, SlqSettings(retry_input_shift=0.0)).solve([0, 0, 0], 0.0, 5.0)
     assert off.status is Status.LINE_SEARCH_FAILED and not off.iterations
     plain = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
