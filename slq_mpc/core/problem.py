@@ -96,47 +96,8 @@ class OcpProblem:
         ``L`` and ``Phi`` scalars, ``g1`` (n1,1) in (x,u,t,p), ``g2`` (n2,1) in (x,t,p).
         The soft-limit penalty is added to ``L`` here.
         """
-        for nm, s in (('x', x), ('u', u), ('p', p)):
-            if not (isinstance(s, ca.SX) and s.is_symbolic() and s.shape[1] == 1):
-                raise ProblemDefinitionError(f'{nm} must be a column of SX symbols, '
-                                             f'got shape {getattr(s, "shape", None)}')
-        if not (isinstance(t, ca.SX) and t.shape == (1, 1)):
-            raise ProblemDefinitionError('t must be a scalar SX symbol')
+        f, g1, g2 = _checked_functions(x, u, t, p, f, L, Phi, g1, g2)
         nx, nu, npar = x.shape[0], u.shape[0], p.shape[0]
-        f = ca.SX(f)
-        if f.shape != (nx, 1):
-            raise ProblemDefinitionError(f'dynamics f has shape {f.shape}, expected ({nx}, 1)')
-        if ca.SX(L).shape != (1, 1):
-            raise ProblemDefinitionError(f'running cost L must be scalar, got {ca.SX(L).shape}')
-        if ca.SX(Phi).shape != (1, 1):
-            raise ProblemDefinitionError(
-                f'terminal cost Phi must be scalar, got {ca.SX(Phi).shape}')
-        g1 = ca.SX(0, 1) if g1 is None else ca.SX(g1)
-        g2 = ca.SX(0, 1) if g2 is None else ca.SX(g2)
-        if g1.shape[1] != 1:
-            raise ProblemDefinitionError(f'g1 must be a column, got {g1.shape}')
-        if g2.shape[1] != 1:
-            raise ProblemDefinitionError(f'g2 must be a column, got {g2.shape}')
-        if g1.shape[0] > nu:
-            raise ProblemDefinitionError(
-                f'g1 has {g1.shape[0]} rows but only {nu} inputs: D(t) cannot have full row rank')
-        if ca.depends_on(g2, u):
-            raise ProblemDefinitionError('g2 depends on u; state-input constraints belong in g1')
-        if ca.depends_on(Phi, u) or ca.depends_on(Phi, t):
-            raise ProblemDefinitionError('terminal cost Phi may depend on x and p only')
-        if ca.depends_on(f, t):
-            raise ProblemDefinitionError('dynamics must be time-invariant f(x, u, p)')
-
-        def _bounds(b, n, what):
-            if b is None:
-                return np.full(n, -np.inf), np.full(n, np.inf)
-            lb, ub = (np.asarray(v, float).reshape(-1) for v in b)
-            if lb.shape != (n,) or ub.shape != (n,):
-                raise ProblemDefinitionError(f'{what} bounds must have length {n}')
-            if np.any(lb > ub) or np.any(np.isnan(lb)) or np.any(np.isnan(ub)):
-                raise ProblemDefinitionError(f'{what} bounds are inconsistent (lb > ub or NaN)')
-            return lb, ub
-
         x_lb, x_ub = _bounds(x_bounds, nx, 'state')
         u_lb, u_ub = _bounds(u_bounds, nu, 'input')
         pen = soft_box_penalty(x, x_lb, x_ub, limit_weight) + \
@@ -172,6 +133,54 @@ class OcpProblem:
         if not np.all(np.isfinite(p)):
             raise ProblemDefinitionError('parameter vector contains NaN/Inf')
         return p
+
+
+def _checked_functions(x: ca.SX, u: ca.SX, t: ca.SX, p: ca.SX, f, L, Phi, g1, g2
+                       ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(f, g1, g2) as SX columns (an absent constraint has no rows) after checking the
+    symbols and every dimension and dependency; ProblemDefinitionError naming the bad one."""
+    for nm, s in (('x', x), ('u', u), ('p', p)):
+        if not (isinstance(s, ca.SX) and s.is_symbolic() and s.shape[1] == 1):
+            raise ProblemDefinitionError(f'{nm} must be a column of SX symbols, '
+                                         f'got shape {getattr(s, "shape", None)}')
+    if not (isinstance(t, ca.SX) and t.shape == (1, 1)):
+        raise ProblemDefinitionError('t must be a scalar SX symbol')
+    nx, nu = x.shape[0], u.shape[0]
+    f = ca.SX(f)
+    if f.shape != (nx, 1):
+        raise ProblemDefinitionError(f'dynamics f has shape {f.shape}, expected ({nx}, 1)')
+    if ca.SX(L).shape != (1, 1):
+        raise ProblemDefinitionError(f'running cost L must be scalar, got {ca.SX(L).shape}')
+    if ca.SX(Phi).shape != (1, 1):
+        raise ProblemDefinitionError(f'terminal cost Phi must be scalar, got {ca.SX(Phi).shape}')
+    g1 = ca.SX(0, 1) if g1 is None else ca.SX(g1)
+    g2 = ca.SX(0, 1) if g2 is None else ca.SX(g2)
+    if g1.shape[1] != 1:
+        raise ProblemDefinitionError(f'g1 must be a column, got {g1.shape}')
+    if g2.shape[1] != 1:
+        raise ProblemDefinitionError(f'g2 must be a column, got {g2.shape}')
+    if g1.shape[0] > nu:
+        raise ProblemDefinitionError(
+            f'g1 has {g1.shape[0]} rows but only {nu} inputs: D(t) cannot have full row rank')
+    if ca.depends_on(g2, u):
+        raise ProblemDefinitionError('g2 depends on u; state-input constraints belong in g1')
+    if ca.depends_on(Phi, u) or ca.depends_on(Phi, t):
+        raise ProblemDefinitionError('terminal cost Phi may depend on x and p only')
+    if ca.depends_on(f, t):
+        raise ProblemDefinitionError('dynamics must be time-invariant f(x, u, p)')
+    return f, g1, g2
+
+
+def _bounds(b, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """(lb, ub) of length ``n`` from ``b`` = (lb, ub) or None (no limits)."""
+    if b is None:
+        return np.full(n, -np.inf), np.full(n, np.inf)
+    lb, ub = (np.asarray(v, float).reshape(-1) for v in b)
+    if lb.shape != (n,) or ub.shape != (n,):
+        raise ProblemDefinitionError(f'{what} bounds must have length {n}')
+    if np.any(lb > ub) or np.any(np.isnan(lb)) or np.any(np.isnan(ub)):
+        raise ProblemDefinitionError(f'{what} bounds are inconsistent (lb > ub or NaN)')
+    return lb, ub
 
 
 def diagonal_weights(weights: dict | None, R_default, Qf_default, nx: int,
