@@ -1,6 +1,7 @@
 """Constrained SLQ against independent references (Riccati/CARE, fine-grid NLP, KKT)."""
 import ast
 import pathlib
+import re
 from dataclasses import replace
 
 import casadi as ca
@@ -12,7 +13,7 @@ import scipy.sparse.linalg as spla
 from scipy.integrate import solve_ivp
 
 from slq_mpc.bench.transcription import solve_nlp
-from slq_mpc.core.codegen import set_block
+from slq_mpc.core.codegen import KERNEL_SOURCES, KERNELS, set_block
 from slq_mpc.core.compiled import E_NONFINITE
 from slq_mpc.core.errors import NumericalError, PolicyError, ProblemDefinitionError
 from slq_mpc.core.line_search import LineSearchResult
@@ -387,6 +388,15 @@ def test_settings_are_documented_and_checked_with_the_key_and_the_file_section()
     assert hold.replace(max_iterations=5).max_iterations == 5
     with pytest.raises(ConfigError, match='unknown parameter'):
         hold.replace(hessian_model='lagrangian')
+
+
+def test_every_kernel_source_enters_the_library_cache_key():
+    """kernels.c includes the other kernel files (one translation unit); each of them is a
+    source of the cache key, so editing any one rebuilds the libraries."""
+    included = re.findall(r'#include "([^"]+)"', KERNELS.read_text())
+    names = {f.name for f in KERNEL_SOURCES}
+    assert names == {KERNELS.name, *included}
+    assert names == {f.name for f in KERNELS.parent.glob('*.c')}
 
 
 def test_interp_rows_matches_numpy_interp_per_column():

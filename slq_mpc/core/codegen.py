@@ -22,10 +22,11 @@ import numpy as np
 from slq_mpc.core.errors import SlqError
 from slq_mpc.core.problem import OcpProblem
 
-#: the kernels' translation unit (it includes the other kernel sources)
+#: the kernels' translation unit; it includes the other kernel sources
 KERNELS = Path(__file__).with_name('kernels.c')
-#: every kernel source: all of them enter the cache key of a library
-KERNEL_SOURCES = (KERNELS,)
+#: every kernel source (all of them enter the cache key of a library)
+KERNEL_SOURCES = (KERNELS,) + tuple(KERNELS.with_name(f'kernels_{part}.c') for part in (
+    'linalg', 'integrators', 'rollout', 'projection', 'riccati'))
 CFLAGS = ['-O3', '-march=native', '-ffp-contract=fast', '-fPIC', '-shared', '-fno-math-errno']
 
 
