@@ -1,5 +1,7 @@
-# Constrained SLQ settings (slq_mpc.core.slq.SlqSettings), one section per use.
-# Times in s; tolerances are the adaptive integrators' relative / absolute error bounds.
+# Constrained SLQ settings (SlqSettings, slq_mpc/core/solver_settings.py), one section per
+# use; unset names keep their defaults. Every name, unit and allowed range: the settings table
+# of docs/algorithm.md. Times in s; tolerances are the adaptive integrators' relative /
+# absolute error bounds.
 
 # Offline planning (Table I tasks, tests): tight tolerances.
 default:
@@ -21,7 +23,7 @@ default:
 # constraints (exact: they are linear in u), so every iterate rolls without skidding;
 # without it IF2-B drifts off the constraints and stalls (40 iterations, not converged).
 table1_if2:
-  max_iterations: 200       # IF2-B needs 161 to a local minimum (docs/algorithm.md)
+  max_iterations: 200       # IF2-B needs 166 to a local minimum (docs/algorithm.md)
   cost_tol: 1.0e-4
   ise_tol: 1.0e-6
   merit_g1_weight: 1.0e+4

@@ -13,6 +13,7 @@ import scipy.sparse.linalg as spla
 from scipy.integrate import solve_ivp
 
 from slq_mpc.bench.transcription import solve_nlp
+from slq_mpc.config import load_yaml
 from slq_mpc.core.codegen import KERNEL_SOURCES, KERNELS, set_block
 from slq_mpc.core.compiled import E_NONFINITE
 from slq_mpc.core.errors import NumericalError, PolicyError, ProblemDefinitionError
@@ -21,7 +22,7 @@ from slq_mpc.core.policy import Policy
 from slq_mpc.core.problem import OcpProblem
 from slq_mpc.core.slq import SlqSettings, SlqSolver, Status
 from slq_mpc.errors import ConfigError
-from slq_mpc.settings import specs
+from slq_mpc.settings import markdown_table, specs
 
 TIGHT = SlqSettings(rtol_forward=1e-9, atol_forward=1e-9, rtol_backward=1e-10,
                     atol_backward=1e-10)
@@ -383,11 +384,19 @@ def test_settings_are_documented_and_checked_with_the_key_and_the_file_section()
         SlqSettings.from_config(section='nowhere')
     with pytest.raises(ConfigError, match='min_step_s'):
         SlqSettings(min_step_s=1.0, max_step_s=0.1)
+    for section in load_yaml('solver'):      # every section of config/solver.yaml is valid
+        SlqSettings.from_config(section=section)
     hold = SlqSettings.from_config(section='if1_hold')
     assert hold.project_rollout and hold.max_iterations == 30
     assert hold.replace(max_iterations=5).max_iterations == 5
     with pytest.raises(ConfigError, match='unknown parameter'):
         hold.replace(hessian_model='lagrangian')
+
+
+def test_settings_table_in_the_algorithm_doc_is_generated_from_the_fields():
+    doc = (pathlib.Path(__file__).resolve().parents[1] / 'docs' / 'algorithm.md').read_text()
+    table = doc.split('<!-- settings table: SlqSettings -->\n')[1].split('\n<!-- end')[0]
+    assert table == markdown_table(SlqSettings)
 
 
 def test_every_kernel_source_enters_the_library_cache_key():
