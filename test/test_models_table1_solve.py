@@ -26,8 +26,8 @@ def test_models_table1_task_below_paper_ise_bound(name):
 @pytest.mark.parametrize('name', [
     'IF2-A', 'IF1-inf',
     pytest.param('IF2-B', marks=pytest.mark.xfail(
-        strict=True, reason='known gap: IF2-B does not converge in 40 Gauss-Newton iterations, '
-        'the paper takes 17 (issue 3, docs/algorithm.md)'))])
+        strict=True, reason='known gap: IF2-B needs 166 Gauss-Newton iterations to a local '
+        'minimum, the paper 17 (docs/algorithm.md, "IF2-B")'))])
 def test_models_table1_task_converges_within_paper_iterations(name):
     task, res = _solve(name)
     assert res.converged, res.reason

@@ -15,7 +15,7 @@ from slq_mpc.core.codegen import coef_layout, compile_problem, lq_layout
 from slq_mpc.core.errors import NumericalError, ProblemDefinitionError
 from slq_mpc.core.problem import OcpProblem
 
-#: Riccati integrators of kernels.c: Dormand-Prince 5(4) or Bogacki-Shampine 3(2)
+#: Riccati integrators of kernels.c (METHOD_*): Dormand-Prince 5(4) or Bogacki-Shampine 3(2)
 BACKWARD_METHODS = {'dp5': 0, 'bs3': 1}
 #: return codes of the kernels (kernels.c SLQ_E_*)
 E_NONFINITE, E_MAXNODES, E_RANK, E_RNOTPD, E_STEP, E_DENSE = -1, -2, -3, -4, -5, -6
@@ -107,8 +107,9 @@ class CompiledProblem:
         self._info = np.zeros(8)
         self._phibuf = np.empty(1 + nx + nx * nx)
 
-    def rollout(self, times, uff, K, p, t0, x0, tf, rtol, atol, hmax, hmin,
-                project: bool = False, max_nodes: int | None = None,
+    def rollout(self, times: np.ndarray, uff: np.ndarray, K: np.ndarray, p: np.ndarray,
+                t0: float, x0: np.ndarray, tf: float, rtol: float, atol: float, hmax: float,
+                hmin: float, project: bool = False, max_nodes: int | None = None,
                 max_interval_nodes: int = 0) -> Trajectory:
         """Closed-loop adaptive rollout under u = u_ff(t) + K(t) x (policy nodes ``times``
         (M,), ``uff`` (M, nu), ``K`` (M, nu, nx)) from ``x0`` at ``t0`` to ``tf`` [s]; with
@@ -140,7 +141,7 @@ class CompiledProblem:
         return Trajectory(self._tbuf[:n].copy(), self._xbuf[:n].copy(), self._ubuf[:n].copy(),
                           float(i[1]), float(i[2]), float(i[3]), float(i[4]))
 
-    def lq(self, traj: Trajectory, p) -> np.ndarray:
+    def lq(self, traj: Trajectory, p: np.ndarray) -> np.ndarray:
         """LQ blocks at every node, (N, lq_size) (layout ``lq_blocks``)."""
         n = len(traj.t)
         out = np.empty((n, self.lq_size))
@@ -153,7 +154,7 @@ class CompiledProblem:
                                  f'(t = {traj.t[k]:.6g} s)')
         return out
 
-    def evaluate(self, traj: Trajectory, p) -> np.ndarray:
+    def evaluate(self, traj: Trajectory, p: np.ndarray) -> np.ndarray:
         """Per node [L, |g1|^2, |g2|^2, |limit violation|^2], (N, 4)."""
         n = len(traj.t)
         out = np.empty((n, 4))
@@ -171,7 +172,8 @@ class CompiledProblem:
                                    _ptr(self._info))
         return Projection(coef, int(rc), int(self._info[0]) if rc < 0 else -1)
 
-    def riccati(self, t, coef, Qf, qf, rtol, atol, hmax, method: str = 'dp5') -> RiccatiSweep:
+    def riccati(self, t: np.ndarray, coef: np.ndarray, Qf: np.ndarray, qf: np.ndarray,
+                rtol: float, atol: float, hmax: float, method: str = 'dp5') -> RiccatiSweep:
         """Backward sweep of the coefficients ``coef`` over the nodes ``t`` (N,) [s] from
         S(tf) = ``Qf`` (nx, nx), s(tf) = ``qf`` (nx,), with ``method`` (BACKWARD_METHODS)."""
         nx, nu = self.prob.nx, self.prob.nu
@@ -188,7 +190,7 @@ class CompiledProblem:
         return RiccatiSweep(S, L, lff, le, int(rc), int(self._info[0]) if rc < 0 else -1,
                             int(self._info[1]))
 
-    def terminal(self, xf, p) -> tuple[float, np.ndarray, np.ndarray]:
+    def terminal(self, xf: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """Phi, its gradient (nx,) and Hessian (nx, nx) at the final state ``xf``."""
         nx = self.prob.nx
         xf = np.ascontiguousarray(xf, float).reshape(-1)

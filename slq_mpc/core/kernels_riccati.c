@@ -59,10 +59,33 @@ static void ric_rhs(void *vc, double tau, const double *y, double *dy) {
         for (int j = 0; j < nx; ++j) dse[j] -= G[p * nx + j] * (v2[p] + et[p]);
 }
 
+/* The controller at a node with coefficients co and sweep state y = [S, s, se]:
+ *   L = -W G - Ct,  l = -W (r + Bt s),  le = -W Bt se - et,  G = Pt + Bt S. */
+static inline __attribute__((always_inline)) void controller(
+        const int nx, const int nu, const double *co, const double *y, ric_ctx *c, double *L,
+        double *l, double *le) {
+    const double *Pt = co + CO_PT, *Bt = co + CO_BT, *Ct = co + CO_CT, *W = co + CO_W;
+    const double *rv = co + CO_R, *et = co + CO_ET;
+    const double *S = y, *s = y + nx * nx, *se = s + nx;
+    double *G = c->G, *v1 = c->v1;
+    memcpy(G, Pt, sizeof(double) * nu * nx);
+    mm(nu, nx, nx, Bt, S, G, 1);
+    mm(nu, nu, nx, W, G, L, 0);
+    for (int i = 0; i < nu * nx; ++i) L[i] = -L[i] - Ct[i];
+    memcpy(v1, rv, sizeof(double) * nu);
+    mv(nu, nx, Bt, s, v1, 1);
+    mv(nu, nu, W, v1, l, 0);
+    mv(nu, nx, Bt, se, v1, 0);
+    mv(nu, nu, W, v1, le, 0);
+    for (int i = 0; i < nu; ++i) {
+        l[i] = -l[i];
+        le[i] = -le[i] - et[i];
+    }
+}
+
 /*
  * Integrate the Riccati-like equations backward from tf (S = Qf, s = qf, se = 0) over the
- * nodes t[0..n-1], adaptively within each interval, and compute the controller at each node:
- *   L = -W G - Ct,  l = -W (r + Bt s),  le = -W Bt se - et,  G = Pt + Bt S.
+ * nodes t[0..n-1], adaptively within each interval, and compute the controller at each node.
  * Outputs S (n*nx*nx), Lk (n*nu*nx), lk (n*nu), lek (n*nu). info[0] = failing node,
  * info[1] = total steps.
  */
@@ -89,9 +112,9 @@ int slq_riccati(int nx_, int nu_, int n, const double *t, const double *coef, co
             c.c0 = coef + (size_t)k * cs; c.c1 = coef + (size_t)(k + 1) * cs;
             c.ta = t[k]; c.tb = t[k + 1];
             double hk = fmin(h, t[k + 1] - t[k]);
-            rc = (method == 1 ? bs3 : dp5)(ric_rhs, &c, ny, -t[k + 1], -t[k], y, &hk, rtol,
-                                           atol, hmax, 1e-9 * (t[n - 1] - t[0]), 0, &tfail,
-                                           &steps, ws);
+            rc = (method == METHOD_BS3 ? bs3 : dp5)(ric_rhs, &c, ny, -t[k + 1], -t[k], y, &hk,
+                                                    rtol, atol, hmax, 1e-9 * (t[n - 1] - t[0]),
+                                                    0, &tfail, &steps, ws);
             if (hk > 0) h = hk;
             if (rc) { info[0] = k; break; }
             /* symmetrize S */
@@ -102,25 +125,9 @@ int slq_riccati(int nx_, int nu_, int n, const double *t, const double *coef, co
                 }
         }
         memcpy(Sout + (size_t)k * nx * nx, y, sizeof(double) * nx * nx);
-        /* controller at node k */
-        const double *co = coef + (size_t)k * cs;
-        const double *Pt = co + CO_PT, *Bt = co + CO_BT, *Ct = co + CO_CT, *W = co + CO_W;
-        const double *rv = co + CO_R, *et = co + CO_ET;
-        const double *S = y, *s = y + nx * nx, *se = s + nx;
-        double *G = c.G, *L = Lk + (size_t)k * nu * nx, *v1 = c.v1;
-        memcpy(G, Pt, sizeof(double) * nu * nx);
-        mm(nu, nx, nx, Bt, S, G, 1);
-        mm(nu, nu, nx, W, G, L, 0);
-        for (int i = 0; i < nu * nx; ++i) L[i] = -L[i] - Ct[i];
-        memcpy(v1, rv, sizeof(double) * nu);
-        mv(nu, nx, Bt, s, v1, 1);
-        mv(nu, nu, W, v1, lk + (size_t)k * nu, 0);
-        mv(nu, nx, Bt, se, v1, 0);
-        mv(nu, nu, W, v1, lek + (size_t)k * nu, 0);
-        for (int i = 0; i < nu; ++i) {
-            lk[(size_t)k * nu + i] = -lk[(size_t)k * nu + i];
-            lek[(size_t)k * nu + i] = -lek[(size_t)k * nu + i] - et[i];
-        }
+        double *L = Lk + (size_t)k * nu * nx;
+        controller(nx, nu, coef + (size_t)k * cs, y, &c, L, lk + (size_t)k * nu,
+                   lek + (size_t)k * nu);
         if (!allfinite(nu * nx, L)) { rc = SLQ_E_NONFINITE; info[0] = k; break; }
     }
     info[1] = steps;

@@ -71,7 +71,7 @@ class SlqSolver:
         self.settings = settings or SlqSettings()
         self.compiled = CompiledProblem(problem, self.settings.max_nodes)
 
-    def solve(self, x0, t0: float, horizon_s: float, p=None,
+    def solve(self, x0: np.ndarray, t0: float, horizon_s: float, p: np.ndarray | None = None,
               init_policy: Policy | None = None) -> SolveResult:
         """Solve from state ``x0`` (nx,) at time ``t0`` [s] over ``[t0, t0 + horizon_s]``.
 
@@ -233,12 +233,14 @@ class SlqSolver:
     # ------------------------------------------------------------------ passes
     def _rollout(self, pol_t, uff, K, p, t0, x0, tf, max_nodes=None,
                  max_interval_nodes=0) -> Trajectory:
+        """Closed-loop rollout of the policy (pol_t, uff, K) with the forward-pass settings."""
         s = self.settings
         return self.compiled.rollout(pol_t, uff, K, p, t0, x0, tf, s.rtol_forward,
                                      s.atol_forward, s.max_step_s, s.min_step_s,
                                      s.project_rollout, max_nodes, max_interval_nodes)
 
     def _evaluate(self, traj: Trajectory, p) -> Iterate:
+        """``traj`` with its cost J = running + terminal; NumericalError if J is NaN/Inf."""
         phi, _, _ = self.compiled.terminal(traj.x[-1], p)
         cost = traj.running_cost + phi
         if not np.isfinite(cost):
