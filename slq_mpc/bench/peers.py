@@ -36,8 +36,6 @@ from slq_mpc.models.tasks import (SCALING_HORIZONS_S, Task, if1_hold_task, peer_
 
 #: timed solves of the Crocoddyl peer at most (its Python callbacks make it slow)
 CROCODDYL_MAX_RUNS = 3
-#: :func:`slq_mpc.models.tasks.if1_hold_task` under the name bench curvature imports
-if1_hold_problem = if1_hold_task
 
 
 def peer_configs(modes: tuple[str, ...]) -> list[PeerConfig]:
