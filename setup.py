@@ -18,7 +18,7 @@ setup(
     python_requires='>=3.10',
     install_requires=[
         'numpy', 'scipy', 'casadi>=3.6', 'pyyaml', 'matplotlib',
-        'pybullet', 'mcap', 'mcap-ros2-support',
+        'pybullet', 'mcap', 'mcap-ros2-support', 'urdfdom-py',
     ],
     extras_require={
         # On a real ROS 2 Jazzy install, rclpy and the messages come from /opt/ros.

@@ -17,7 +17,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from slq_mpc.models.if1 import If1Params
+from slq_mpc.models.if1_params import If1Params
 
 AXIS_XYZ = {0: '1 0 0', 1: '0 1 0', 2: '0 0 1'}
 # per-link (mass [kg], cylinder radius [m]) for the arm; masses sum to the 440 kg [C] arm

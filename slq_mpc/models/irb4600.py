@@ -22,8 +22,11 @@ import numpy as np
 
 from slq_mpc.config import load_yaml
 from slq_mpc.core.errors import ProblemDefinitionError
+from slq_mpc.models.spatial import rot_np, rot_sx, rpy_np
 
 N_JOINTS = 6
+__all__ = ['ArmParams', 'fk_np', 'fk_np_batch', 'fk_sx', 'rot_np', 'rot_sx', 'rpy_np',
+           'wrist_singularity_distance']
 _AXES = {'x': 0, 'y': 1, 'z': 2}
 
 
@@ -77,21 +80,6 @@ class ArmParams:
 
 
 # ----------------------------------------------------------------------------- numpy
-def rot_np(axis: int, angle: float) -> np.ndarray:
-    """Elementary rotation (3, 3) about x/y/z (axis 0/1/2) by ``angle`` [rad]."""
-    c, s = np.cos(angle), np.sin(angle)
-    if axis == 0:
-        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-    if axis == 1:
-        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def rpy_np(rpy: np.ndarray) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    return rot_np(2, rpy[2]) @ rot_np(1, rpy[1]) @ rot_np(0, rpy[0])
-
-
 def fk_np(arm: ArmParams, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
     """Forward kinematics in numpy.
 
@@ -101,7 +89,7 @@ def fk_np(arm: ArmParams, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
     """
     q = np.asarray(q, float).reshape(-1)
     if q.shape != (N_JOINTS,):
-        raise ValueError(f'q must have 6 entries, got {q.shape}')
+        raise ProblemDefinitionError(f'q must have 6 entries, got {q.shape}')
     p = np.zeros(3)
     R = np.eye(3)
     frames = []
@@ -134,16 +122,6 @@ def fk_np_batch(arm: ArmParams, q: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- CasADi
-def rot_sx(axis: int, angle) -> ca.SX:
-    """Elementary rotation (3, 3) SX about x/y/z (axis 0/1/2)."""
-    c, s = ca.cos(angle), ca.sin(angle)
-    if axis == 0:
-        return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
-    if axis == 1:
-        return ca.vertcat(ca.horzcat(c, 0, s), ca.horzcat(0, 1, 0), ca.horzcat(-s, 0, c))
-    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
-
-
 def fk_sx(arm: ArmParams, q: ca.SX) -> tuple[ca.SX, ca.SX]:
     """Forward kinematics as CasADi SX: q (6, 1) -> (p_flange (3, 1), R_tool0 (3, 3)).
 

@@ -1,0 +1,50 @@
+"""Rotations shared by the kinematic models (ROS-free): elementary, URDF roll-pitch-yaw and
+axis-angle rotations in numpy and as CasADi SX.
+
+Every matrix is 3x3 and maps child-frame coordinates into the parent frame.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+
+def rot_np(axis: int, angle: float) -> np.ndarray:
+    """Elementary rotation (3, 3) about x/y/z (axis 0/1/2) by ``angle`` [rad]."""
+    c, s = np.cos(angle), np.sin(angle)
+    if axis == 0:
+        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    if axis == 1:
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rpy_np(rpy: np.ndarray) -> np.ndarray:
+    """URDF fixed-axis roll-pitch-yaw (3,) [rad]: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    return rot_np(2, rpy[2]) @ rot_np(1, rpy[1]) @ rot_np(0, rpy[0])
+
+
+def rot_sx(axis: int, angle) -> ca.SX:
+    """Elementary rotation (3, 3) SX about x/y/z (axis 0/1/2)."""
+    c, s = ca.cos(angle), ca.sin(angle)
+    if axis == 0:
+        return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
+    if axis == 1:
+        return ca.vertcat(ca.horzcat(c, 0, s), ca.horzcat(0, 1, 0), ca.horzcat(-s, 0, c))
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def _skew(k: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+
+
+def axis_angle_np(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation (3, 3) by ``angle`` [rad] about the unit vector ``axis`` (3,) (Rodrigues)."""
+    K = _skew(axis)
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def axis_angle_sx(axis: np.ndarray, angle) -> ca.SX:
+    """SX twin of :func:`axis_angle_np` (``axis`` numeric, ``angle`` symbolic)."""
+    K = _skew(axis)
+    return ca.DM.eye(3) + ca.sin(angle) * ca.DM(K) + (1 - ca.cos(angle)) * ca.DM(K @ K)
