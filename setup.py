@@ -14,6 +14,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/config/robots',
+         glob('config/robots/*.yaml') + glob('config/robots/*.urdf')),
+        ('share/' + PACKAGE + '/config/robots/licenses', glob('config/robots/licenses/*')),
     ],
     python_requires='>=3.10',
     install_requires=[
@@ -24,7 +27,11 @@ setup(
         # On a real ROS 2 Jazzy install, rclpy and the messages come from /opt/ros.
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces',
                 'ros-jazzy-ament-index-python'],
-        'test': ['pytest', 'pytest-timeout', 'flake8', 'colcon-common-extensions', 'catkin_pkg'],
+        # robot descriptions not shipped here (TIAGo: config/robots/tiago.yaml)
+        'robots': ['example-robot-data'],
+        # pin (Pinocchio): the independent forward-kinematics oracle of the model tests
+        'test': ['pytest', 'pytest-timeout', 'flake8', 'colcon-common-extensions', 'catkin_pkg',
+                 'pin', 'example-robot-data'],
         # optional third peer of ``slq-mpc bench peers`` (skipped cleanly when missing)
         'peers': ['crocoddyl'],
     },
