@@ -283,6 +283,8 @@ def spec_from_yaml(path: Path) -> RobotSpec:
     base, base_fields = parse_base(rest['base'], where)
     joints = parse_joints(rest['joints'], where)
     urdf_path = resolve_uri(top.urdf, path.parent, f'urdf in {where}')
+    if not urdf_path.is_file():
+        raise ConfigError(f'urdf {top.urdf!r}: no file {urdf_path} in {where}')
     return RobotSpec(name=top.name or path.stem, description=top.description,
                      urdf_text=urdf.read_urdf(urdf_path), urdf_path=urdf_path,
                      base_link=top.base_link, ee_link=top.ee_link, base=base,

@@ -16,6 +16,8 @@ from slq_mpc.models.base import BASE_KINDS, DifferentialBase, OmniBase
 from slq_mpc.settings import from_flat, section, setting, validate
 
 JOINT_KEYS = ('lower', 'upper', 'velocity')
+#: sections read apart from :class:`RobotFile`
+SECTIONS = ('base', 'joints', 'home')
 
 
 @dataclass(frozen=True)
@@ -193,7 +195,12 @@ def parse_robot_file(data: dict, where: str) -> tuple[RobotFile, dict]:
     """Top-level fields (checked) and the separately read sections ``base``, ``joints``,
     ``home``."""
     data = dict(data)
-    rest = {k: data.pop(k, None) for k in ('base', 'joints', 'home')}
+    known = [f.name for f in fields(RobotFile)] + list(SECTIONS)
+    bad = sorted(str(k) for k in data if k not in known)
+    if bad:
+        raise ConfigError(f'unknown field{"s" if len(bad) > 1 else ""} {", ".join(bad)} '
+                          f'(known: {", ".join(known)}) in {where}')
+    rest = {k: data.pop(k, None) for k in SECTIONS}
     top = from_flat(RobotFile, data, where=where)
     for name in ('urdf', 'base_link', 'ee_link'):
         if not getattr(top, name):
