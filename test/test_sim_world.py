@@ -1,5 +1,6 @@
-"""PyBullet IF1 world (slq_mpc.sim.world), ROS-free: closed-form base motion with slip,
-agreement with the planner's IF1 model, command timeouts, arm servo, seeds, config."""
+"""PyBullet world (slq_mpc.sim.world), ROS-free: closed-form base motion with slip,
+agreement with the planner's model (IF1, TIAGo, omni_panda), command timeouts, arm servo,
+seeds, config, unreadable meshes."""
 import math
 
 import numpy as np
@@ -10,15 +11,18 @@ from dataclasses import replace
 
 from slq_mpc.errors import ConfigError
 from slq_mpc.models.if1 import If1Params, ee_position
+from slq_mpc.models.resources import robots_dir
+from slq_mpc.models.robot import load_robot
 from slq_mpc.settings import from_flat, to_flat
 from slq_mpc.sim.config import ArmServoParams, SimConfig, TrackParams
 from slq_mpc.sim.errors import SimConfigError
 from slq_mpc.sim.noise import PoseNoiseParams
 from slq_mpc.sim.simulation import Simulation
 from slq_mpc.sim.slip import SlipParams
-from slq_mpc.sim.world import If1World
+from slq_mpc.sim.world import If1World, RobotWorld
 
 X0 = (0.3, -0.2, 0.4, 0.1, 0.3, -0.3, 0.2, 0.8, -0.1)
+ROBOTS_DIR = robots_dir()
 
 
 @pytest.fixture(scope='module')
@@ -255,3 +259,123 @@ def test_sim_world_config_round_trip_and_validation():
         SimConfig(initial_state=(0.0, 0.0))
     with pytest.raises(SimConfigError, match='chi'):
         from_flat(SimConfig, {'slip': {'chi': 0.5}})
+
+
+# ----------------------------------------------------------------------------- URDF robots
+URDF_ROBOTS = ('tiago', 'omni_panda')
+
+
+@pytest.fixture(scope='module', params=URDF_ROBOTS)
+def urdf_robot(request):
+    return load_robot(request.param)
+
+
+def _base_command(robot, k):
+    """Segment k of a test drive: belt speeds (differential) or body twist (omni)."""
+    if robot.base.kind == 'differential':
+        return [(0.2, 0.2), (0.05, 0.3), (0.3, -0.1)][k]
+    return [(0.2, 0.1, 0.0), (0.1, -0.15, 0.3), (-0.1, 0.2, -0.2)][k]
+
+
+def test_sim_world_urdf_robot_matches_its_planner_model(urdf_robot):
+    """Slip, noise and lags off: base pose and end effector (the configured link, PyBullet's
+    kinematics) equal the robot model integrated with the same commands (scipy ODE)."""
+    robot = urdf_robot
+    x0 = robot.home_state((0.3, -0.2), 0.4)
+    qd = np.linspace(-0.04, 0.05, robot.n_arm)
+    with RobotWorld(robot, _exact_cfg(initial_state=tuple(x0)), np.random.default_rng(0)) as w:
+        assert w.arm_joints and len(w.arm_joints) == robot.n_arm
+        np.testing.assert_allclose(w.state_vector(), x0, atol=1e-12)
+        ends = []
+        for k, dur in enumerate((0.5, 1.0, 1.0)):
+            for _ in range(int(round(dur / w.dt))):
+                w.set_base_command(_base_command(robot, k))
+                w.set_arm_command(qd)
+                w.step()
+            ends.append((w.t, w.state_vector(), w.ee_position()))
+    x, t = x0.copy(), 0.0
+    for k, (te, xs, ee) in enumerate(ends):
+        cmd = _base_command(robot, k)
+
+        def xdot(_t, z, cmd=cmd):
+            return np.concatenate([robot.base.base_velocity(z[2], *cmd), qd])
+        x = solve_ivp(xdot, (t, te), x, rtol=1e-11, atol=1e-12).y[:, -1]
+        t = te
+        np.testing.assert_allclose(xs[:3], x[:3], atol=1e-8)
+        np.testing.assert_allclose(xs[3:], x[3:], atol=5e-5)     # position-motor tracking
+        np.testing.assert_allclose(ee, robot.ee_position(x), atol=1e-4)
+
+
+def test_sim_world_omni_slip_closed_form():
+    """Constant body twist with longitudinal slip s and lateral skid k: the base moves on
+    the circle of the slipped twist ((1-s) v_x, (1-s) v_y - k (1-s)^2 v_x w, (1-s) w)."""
+    robot = load_robot('omni_panda')
+    s, k = 0.04, 0.2
+    cmd, T = (0.2, 0.1, 0.3), 2.0
+    x0 = robot.home_state((0.5, 0.2), -0.3)
+    cfg = _exact_cfg(initial_state=tuple(x0), slip=_slip(longitudinal=s, lateral_skid_s=k))
+    with RobotWorld(robot, cfg, np.random.default_rng(0)) as w:
+        for _ in range(int(round(T / w.dt))):
+            w.set_base_command(cmd)
+            w.step()
+        pose, truth = w.pose.copy(), w.truth()
+        travel, speed = w.drive_states()
+    vx, vy, om = (1 - s) * cmd[0], (1 - s) * cmd[1], (1 - s) * cmd[2]
+    vy -= k * vx * om
+    np.testing.assert_allclose(truth.belt, (vx, vy, om), atol=1e-12)
+    np.testing.assert_allclose(speed, cmd, atol=1e-12)      # the drives, not the ground
+    np.testing.assert_allclose(travel, np.array(cmd) * T, atol=1e-9)
+    th0 = x0[2]
+    R0 = np.array([[math.cos(th0), -math.sin(th0)], [math.sin(th0), math.cos(th0)]])
+    centre = x0[:2] + R0 @ np.array([-vy, vx]) / om
+    a = om * T
+    Ra = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    np.testing.assert_allclose(pose[:2], centre + Ra @ (x0[:2] - centre), atol=1e-9)
+    assert pose[2] == pytest.approx(th0 + a, abs=1e-12)
+    assert math.isnan(truth.x_icr)
+
+
+def test_sim_world_unreadable_meshes_fall_back_to_no_visual(tmp_path):
+    """TIAGo's COLLADA meshes (and any missing mesh) are left out; its STL meshes load."""
+    tiago = load_robot('tiago')
+    with RobotWorld(tiago, _exact_cfg(initial_state=(0.0, 0.0, 0.0)),
+                    np.random.default_rng(0)) as w:
+        assert w.removed_meshes and all(u.endswith('.dae') for u in w.removed_meshes)
+        assert len(w._pb.getVisualShapeData(w.robot_id, physicsClientId=w._cid)) > 0
+        np.testing.assert_allclose(w.state_vector()[3:], tiago.q_home, atol=1e-12)
+    text = (ROBOTS_DIR / 'omni_panda.urdf').read_text().replace(
+        '<sphere radius="0.07"/>', '<mesh filename="package://nowhere/m.stl"/>', 1).replace(
+        '<sphere radius="0.07"/>', '<mesh filename="arm.dae"/>', 1)
+    (tmp_path / 'omni.urdf').write_text(text)
+    (tmp_path / 'omni.yaml').write_text((ROBOTS_DIR / 'omni_panda.yaml').read_text().replace(
+        'urdf: omni_panda.urdf', 'urdf: omni.urdf'))
+    robot = load_robot(tmp_path / 'omni.yaml')
+    with RobotWorld(robot, _exact_cfg(initial_state=(0.0, 0.0, 0.0)),
+                    np.random.default_rng(0)) as w:
+        assert w.removed_meshes == ['package://nowhere/m.stl', 'arm.dae']
+        w.set_arm_command(np.full(robot.n_arm, 0.1))
+        w.step(10)
+
+
+def test_sim_world_checks_the_robot_before_it_starts(urdf_robot):
+    with pytest.raises(SimConfigError, match=f'initial_state has 9 values.*{urdf_robot.nx}'):
+        RobotWorld(urdf_robot, SimConfig.ideal(), np.random.default_rng(0))
+    with RobotWorld(urdf_robot, _exact_cfg(initial_state=(0.0, 0.0, 0.0)),
+                    np.random.default_rng(0)) as w:
+        with pytest.raises(SimConfigError, match=f'{urdf_robot.n_arm} finite'):
+            w.set_arm_command([0.0] * 6)
+        with pytest.raises(SimConfigError, match='base command'):
+            w.set_base_command([0.0] * 4)
+        assert w.tipping_margin() > 0.0
+
+
+def test_sim_world_simulation_runs_a_urdf_robot():
+    """Simulation with a MobileManipulator: pose estimates at the odometry rate (20 Hz);
+    one command drives for command_timeout_s (0.5 s), less the lag and 3 % slip."""
+    robot = load_robot('omni_panda')
+    cfg = SimConfig(initial_state=(0.0, 0.0, 0.0), seed=3)
+    with Simulation(robot, cfg) as sim:
+        sim.world.set_base_command((0.1, 0.0, 0.0))
+        est = sim.run(1.0)
+        assert len(est) == 20
+        assert 0.1 * 0.5 * 0.97 * 0.8 < sim.world.pose[0] < 0.1 * 0.5

@@ -5,6 +5,8 @@ Every matrix is 3x3 and maps child-frame coordinates into the parent frame.
 """
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -48,3 +50,23 @@ def axis_angle_sx(axis: np.ndarray, angle) -> ca.SX:
     """SX twin of :func:`axis_angle_np` (``axis`` numeric, ``angle`` symbolic)."""
     K = _skew(axis)
     return ca.DM.eye(3) + ca.sin(angle) * ca.DM(K) + (1 - ca.cos(angle)) * ca.DM(K @ K)
+
+
+def quaternion_np(R: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the rotation matrix R (3, 3)."""
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2,
+                      R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2,
+                      R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2,
+                      R[1, 0] - R[0, 1])
+    return x, y, z, w
+
+
+def quat_mul(a, b) -> tuple[float, float, float, float]:
+    """Hamilton product a * b of (x, y, z, w) quaternions."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)

@@ -9,12 +9,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slq_mpc.models.if1 import NX
 from slq_mpc.settings import section, setting, validate
 from slq_mpc.sim.errors import SimConfigError
 from slq_mpc.sim.noise import PoseNoiseParams
 from slq_mpc.sim.slip import SlipParams
 
+#: entries of the base pose at the start of the state
+BASE_POSE = 3
 RATES = ('clock_rate_hz', 'odom_rate_hz', 'joint_state_rate_hz', 'ground_truth_rate_hz')
 
 
@@ -96,8 +97,9 @@ class SimConfig:
     def __post_init__(self):
         validate(self, SimConfigError)
         x0 = np.asarray(self.initial_state, float)
-        if x0.shape != (NX,):
-            raise SimConfigError(f'initial_state must have {NX} values, got {x0.size}')
+        if x0.size < BASE_POSE:
+            raise SimConfigError(f'initial_state needs the base pose ({BASE_POSE} values) and '
+                                 f'optionally every arm joint, got {x0.size} values')
         for name in RATES:
             self.decimation(name)
 

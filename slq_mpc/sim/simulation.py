@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 
 from slq_mpc.models.if1 import If1Params
+from slq_mpc.models.robot import MobileManipulator
 from slq_mpc.sim.config import SimConfig
 from slq_mpc.sim.noise import FiducialPoseNoise, PoseNoiseParams
-from slq_mpc.sim.world import If1World
+from slq_mpc.sim.world import If1World, RobotWorld
 
 
 @dataclass(frozen=True)
@@ -28,16 +29,18 @@ class StepEvents:
 class Simulation:
     """World + sensors on fixed step decimations; one seed drives every random draw.
 
-    The seed's Generator spawns two independent child streams (slip, pose noise), so turning
-    one component on or off does not change the other's sequence.
+    params: the robot (a MobileManipulator, e.g. ``load_robot('tiago')``, or the IF1's
+    If1Params). The seed's Generator spawns two independent child streams (slip, pose
+    noise), so turning one component on or off does not change the other's sequence.
     """
 
-    def __init__(self, params: If1Params, config: SimConfig,
+    def __init__(self, params: If1Params | MobileManipulator, config: SimConfig,
                  urdf_path: str | Path | None = None):
         self.config = config
         rng = np.random.default_rng(config.seed)
         rng_slip, rng_noise = rng.spawn(2)
-        self.world = If1World(params, config, rng_slip, urdf_path)
+        world = RobotWorld if isinstance(params, MobileManipulator) else If1World
+        self.world = world(params, config, rng_slip, urdf_path)
         noise = config.noise if config.noise_enabled else PoseNoiseParams.off()
         self.noise = FiducialPoseNoise(noise, rng_noise)
         self.n_odom = config.decimation('odom_rate_hz')
