@@ -198,3 +198,35 @@ def test_models_robot_problem_sizes_follow_the_robot(name, n1_base):
     # at the hold point with zero input the end-effector rows of g1 vanish
     g1 = np.asarray(hold.g1(x0, np.zeros(robot.nu), 0.0, p)).ravel()
     np.testing.assert_allclose(g1, 0.0, atol=1e-14)
+
+
+def test_models_robot_synthetic_arms_for_scaling_measurements():
+    """slq_mpc.models.profile's robots of any joint count: sizes, and the stretched arm's
+    reach at the zero posture (0.5 m mount + n links of 0.3 m + 0.3 m tool, straight up)."""
+    from slq_mpc.models.profile import synthetic_robot
+    for n, kind in ((3, 'omnidirectional'), (9, 'differential')):
+        robot = synthetic_robot(n, kind)
+        assert (robot.nx, robot.n_arm, robot.base.kind) == (3 + n, n, kind)
+        np.testing.assert_allclose(robot.ee_position(np.zeros(robot.nx)),
+                                   [0.3, 0.0, 0.5 + 0.3 * (n - 1)], atol=1e-12)
+
+
+def test_models_robot_docs_worked_example_loads_and_checks(tmp_path, capsys):
+    """The YAML of docs/robots.md's worked example, as printed there, is a valid robot, and
+    check_robot prints its chain (exit 0) or one error line (exit 2)."""
+    from pathlib import Path
+
+    from slq_mpc.models.check_robot import main
+    doc = (Path(__file__).resolve().parents[1] / 'docs' / 'robots.md').read_text()
+    block = doc.split('## Worked example')[1].split('```yaml\n')[1].split('```')[0]
+    (tmp_path / 'mobile_ur5.yaml').write_text(block)
+    robot = load_robot(tmp_path / 'mobile_ur5.yaml')
+    assert (robot.name, robot.nx, robot.base.kind) == ('mobile_ur5', 9, 'omnidirectional')
+    assert robot.q_upper[0] == 3.14 and robot.q_home[1] == -1.2
+    assert robot.ee_position(robot.home_state())[2] > robot.base_height_m
+    assert main([str(tmp_path / 'mobile_ur5.yaml')]) == 0
+    assert 'shoulder_pan_joint' in capsys.readouterr().out
+    (tmp_path / 'bad.yaml').write_text(block.replace('tool0', 'tool9'))
+    assert main([str(tmp_path / 'bad.yaml')]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and "'tool9'" in err and 'bad.yaml' in err
