@@ -2,12 +2,15 @@
 is one ConfigError naming the element and the file; the omnidirectional base; the problem
 and parameter vector sizes follow the robot."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from slq_mpc.errors import ConfigError
 from slq_mpc.models.base import OmniBase
+from slq_mpc.models.check_robot import main
+from slq_mpc.models.profile import synthetic_robot
 from slq_mpc.models.robot import load_robot
 from slq_mpc.models.urdf import extract_chain, parse_urdf
 
@@ -203,7 +206,6 @@ def test_models_robot_problem_sizes_follow_the_robot(name, n1_base):
 def test_models_robot_synthetic_arms_for_scaling_measurements():
     """slq_mpc.models.profile's robots of any joint count: sizes, and the stretched arm's
     reach at the zero posture (0.5 m mount + n links of 0.3 m + 0.3 m tool, straight up)."""
-    from slq_mpc.models.profile import synthetic_robot
     for n, kind in ((3, 'omnidirectional'), (9, 'differential')):
         robot = synthetic_robot(n, kind)
         assert (robot.nx, robot.n_arm, robot.base.kind) == (3 + n, n, kind)
@@ -214,9 +216,6 @@ def test_models_robot_synthetic_arms_for_scaling_measurements():
 def test_models_robot_docs_worked_example_loads_and_checks(tmp_path, capsys):
     """The YAML of docs/robots.md's worked example, as printed there, is a valid robot, and
     check_robot prints its chain (exit 0) or one error line (exit 2)."""
-    from pathlib import Path
-
-    from slq_mpc.models.check_robot import main
     doc = (Path(__file__).resolve().parents[1] / 'docs' / 'robots.md').read_text()
     block = doc.split('## Worked example')[1].split('```yaml\n')[1].split('```')[0]
     (tmp_path / 'mobile_ur5.yaml').write_text(block)
