@@ -1,11 +1,11 @@
 """Time per SLQ iteration of the URDF robots (ROS-free), for per-robot benchmarks.
 
-:func:`iteration_profile` solves a robot's end-effector hold repositioning (the IF1-hold
-task of ``bench scaling``/``bench replan`` for any robot: base from its home state at the
-origin to ``goal``, end effector held) and reports wall time per iteration and node
-counts; :func:`synthetic_robot` gives robots of any joint count (an omnidirectional or
-differential base carrying an n-joint arm of alternating z / y axes), so the growth of the
-time per iteration with the number of joints can be measured::
+:func:`iteration_profile` solves a robot's end-effector hold repositioning
+(:func:`slq_mpc.models.tasks.robot_hold_task`, the IF1-hold task of ``bench scaling`` /
+``bench replan`` for any robot) and reports wall time per iteration and node counts;
+:func:`synthetic_robot` gives robots of any joint count (an omnidirectional or differential
+base carrying an n-joint arm of alternating z / y axes), so the growth of the time per
+iteration with the number of joints can be measured::
 
     python -m slq_mpc.models.profile if1 tiago omni_panda --joints 2 4 6 8 12 16
 
@@ -27,6 +27,7 @@ from slq_mpc.errors import ConfigError
 from slq_mpc.models.base import DifferentialBase, OmniBase
 from slq_mpc.models.robot import MobileManipulator, build_robot, load_robot
 from slq_mpc.models.robot_config import DifferentialFields, OmniFields, PlannerDefaults, RobotSpec
+from slq_mpc.models.tasks import ROBOT_HOLD_GOAL, robot_hold_task
 
 
 def synthetic_urdf(n: int, link_m: float = 0.3) -> str:
@@ -62,27 +63,24 @@ def synthetic_robot(n: int, kind: str = 'omnidirectional') -> MobileManipulator:
     return build_robot(spec)
 
 
-def iteration_profile(robot: MobileManipulator, goal=(0.3, 0.1, 0.0), horizon_s: float = 15.0,
+def iteration_profile(robot: MobileManipulator, goal=ROBOT_HOLD_GOAL, horizon_s: float = 15.0,
                       section: str = 'default', repeats: int = 3) -> dict:
-    """Solve the hold repositioning ``repeats`` times (after one warm-up that compiles) and
-    return robot, nx, n1, iterations, nodes (last iteration), wall per iteration [ms]
-    (median over the repeats of the mean over iterations) and the cost."""
-    x0 = robot.home_state()
-    xg = x0.copy()
-    xg[:3] = goal
-    p = robot.parameters(xg, robot.ee_position(x0))
-    prob = robot.problem('hold', 'velocity')
+    """Solve :func:`slq_mpc.models.tasks.robot_hold_task` ``repeats`` times (after one
+    warm-up that compiles) and return robot, nx, n1, iterations, nodes (last iteration),
+    wall time per iteration [ms] (median over the repeats of the mean over iterations),
+    cost and status."""
+    task = robot_hold_task(robot, goal, horizon_s, section)
     presets = load_yaml('solver')
     if section not in presets:
         raise ConfigError(f'config/solver.yaml has no section {section!r}')
-    solver = SlqSolver(prob, SlqSettings.from_dict(presets[section]))
-    solver.solve(x0, 0.0, horizon_s, p=p)
+    solver = SlqSolver(task.problem, SlqSettings.from_dict(presets[section]))
+    solver.solve(task.x0, 0.0, horizon_s, p=task.p)
     per_it, res = [], None
     for _ in range(repeats):
-        res = solver.solve(x0, 0.0, horizon_s, p=p)
+        res = solver.solve(task.x0, 0.0, horizon_s, p=task.p)
         its = res.iterations
         per_it.append(1e3 * sum(i.wall_s for i in its) / max(1, len(its)))
-    return {'robot': robot.name, 'nx': robot.nx, 'n1': prob.n1,
+    return {'robot': robot.name, 'nx': robot.nx, 'n1': task.problem.n1,
             'iterations': len(res.iterations),
             'nodes': res.iterations[-1].nodes if res.iterations else 0,
             'ms_per_iteration': statistics.median(per_it), 'cost': res.cost,

@@ -13,6 +13,7 @@ import numpy as np
 from slq_mpc.core.problem import OcpProblem
 from slq_mpc.errors import ConfigError
 from slq_mpc.models import if1, if2
+from slq_mpc.models.robot import MobileManipulator
 
 
 @dataclass(frozen=True)
@@ -140,6 +141,29 @@ def if1_hold_case(
     """(problem, x0 (9,), p (np,)) of :func:`if1_hold_task`."""
     task = if1_hold_task(params=params)
     return task.problem, task.x0, task.p
+
+
+#: base goal (x, y, theta) of :func:`robot_hold_task` [m, m, rad]: small enough for the
+#: arms of TIAGo and the Panda to keep the end effector in place
+ROBOT_HOLD_GOAL = (0.3, 0.1, 0.0)
+
+
+def robot_hold_task(robot: MobileManipulator, goal=ROBOT_HOLD_GOAL, horizon_s: float = 15.0,
+                    section: str = 'default') -> Task:
+    """IF1-hold for any robot: the base drives from its home state at the origin to
+    ``goal`` (x, y, theta) while the end effector stays where it started (velocity form).
+
+    Task name ``<robot>-hold``; solver section ``section``; the peers' uniform grid has
+    the spacing of IF1-hold.
+    """
+    x0 = robot.home_state()
+    xg = x0.copy()
+    xg[:3] = goal
+    p = robot.parameters(xg, robot.ee_position(x0))
+    prob = robot.problem('hold', 'velocity')
+    return Task(f'{robot.name}-hold', prob, x0, horizon_s, p, robot=robot.name,
+                settings_section=section,
+                n_intervals=int(round(horizon_s / IF1_HOLD_SPACING_S)))
 
 
 def peer_tasks() -> list[Task]:
