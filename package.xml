@@ -25,6 +25,8 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>
+  <test_depend>pinocchio</test_depend>
+  <test_depend>example-robot-data</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -12,6 +12,7 @@ from slq_mpc.models.base import OmniBase
 from slq_mpc.models.check_robot import main
 from slq_mpc.models.profile import synthetic_robot
 from slq_mpc.models.robot import load_robot
+from slq_mpc.models.tasks import ROBOT_HOLD_GOAL, robot_hold_task
 from slq_mpc.models.urdf import extract_chain, parse_urdf
 
 URDF = """<robot name="r">
@@ -229,3 +230,19 @@ def test_models_robot_docs_worked_example_loads_and_checks(tmp_path, capsys):
     assert main([str(tmp_path / 'bad.yaml')]) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and "'tool9'" in err and 'bad.yaml' in err
+
+
+@pytest.mark.parametrize('name', ['if1', 'tiago', 'omni_panda'])
+def test_models_robot_hold_task_of_any_robot(name):
+    """robot_hold_task: home start at the origin, base goal ROBOT_HOLD_GOAL, hold point =
+    the start end-effector position, the IF1-hold grid for the peers."""
+    robot = load_robot(name)
+    task = robot_hold_task(robot)
+    lay = robot.p_layout
+    np.testing.assert_array_equal(task.x0, robot.home_state())
+    np.testing.assert_array_equal(task.p[lay.xr][:3], ROBOT_HOLD_GOAL)
+    np.testing.assert_array_equal(task.p[lay.xr][3:], robot.q_home)
+    np.testing.assert_array_equal(task.p[lay.ee], robot.ee_position(task.x0))
+    assert (task.name, task.solver_section, task.n_intervals) == (f'{name}-hold', 'default',
+                                                                  150)
+    assert task.problem.nx == robot.nx
