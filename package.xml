@@ -21,9 +21,12 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>urdfdom_py</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>
+  <test_depend>pinocchio</test_depend>
+  <test_depend>example-robot-data</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
