@@ -37,8 +37,7 @@ class SensorPublishers:
 
     def __init__(self, node, sim: Simulation, joint_names: list[str]):
         self.sim = sim
-        # reliable with room for 0.2 s at 250 Hz: a reader that lags briefly loses nothing
-        rel = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.clock = node.create_publisher(Clock, '/clock', rel)
         self.pose = node.create_publisher(Odometry, 'pose', rel)
         self.joints = node.create_publisher(JointState, 'joint_states', rel)
