@@ -13,6 +13,7 @@
   <depend>nav_msgs</depend>
   <depend>sensor_msgs</depend>
   <depend>diagnostic_msgs</depend>
+  <depend>visualization_msgs</depend>
   <depend>rosgraph_msgs</depend>
   <depend>builtin_interfaces</depend>
 
@@ -22,11 +23,15 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>urdfdom_py</exec_depend>
+  <!-- optional: the Foxglove live view (pip extra "viz") -->
+  <exec_depend>foxglove-sdk</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>pinocchio</test_depend>
   <test_depend>example-robot-data</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-protobuf</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -30,8 +30,12 @@ setup(
         # robot descriptions not shipped here (TIAGo: config/robots/tiago.yaml)
         'robots': ['example-robot-data'],
         # pin (Pinocchio): the independent forward-kinematics oracle of the model tests
+        # the Foxglove live view (``slq-mpc live-view``, ``slq-mpc demo --foxglove``)
+        'viz': ['foxglove-sdk>=0.30'],
+        # websockets + protobuf: the live view's tests read the Foxglove WebSocket protocol
         'test': ['pytest', 'pytest-timeout', 'flake8', 'colcon-common-extensions', 'catkin_pkg',
-                 'pin', 'example-robot-data'],
+                 'pin', 'example-robot-data', 'foxglove-sdk>=0.30', 'websockets>=13',
+                 'protobuf'],
         # optional third peer of ``slq-mpc bench peers`` (skipped cleanly when missing)
         'peers': ['crocoddyl'],
     },
