@@ -16,6 +16,8 @@ SUBCOMMANDS = {
     'controller': ('slq_mpc.ros.controller_node', 'inner-loop 250 Hz controller node'),
     'simulator': ('slq_mpc.ros.simulator_node', 'PyBullet IF1 simulator node'),
     'demo': ('slq_mpc.experiments.demo', 'closed-loop experiments A, B, C'),
+    'live-view': ('slq_mpc.experiments.live_view',
+                  'the running system in the Foxglove app (WebSocket on 127.0.0.1)'),
     'bench': ('slq_mpc.bench.cli', 'benchmarks: scaling, table1, peers, replan, estimator'),
     'record': ('slq_mpc.bags.record', 'record topics to a rosbag2 MCAP bag'),
     'replay': ('slq_mpc.bags.replay', 'replay a bag with its original timing'),

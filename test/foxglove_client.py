@@ -1,9 +1,15 @@
-"""A small client of the Foxglove WebSocket protocol (``foxglove.websocket.v1``) for the live
-view's tests: advertised channels, subscriptions, and the messages decoded from the wire
-(protobuf with the schema the server advertises, or JSON)."""
+"""A small client of the Foxglove WebSocket protocol for the live view's tests: advertised
+channels, subscriptions, and the messages decoded from the wire (protobuf with the schema
+the server advertises, or JSON).
+
+foxglove-sdk 0.30 servers speak the subprotocol ``foxglove.sdk.v1`` (the ``foxglove.websocket.v1``
+framing: JSON control messages, binary data frames ``0x01 | subscription u32 | log time u64 |
+payload``, time frames ``0x02 | u64``) and reject a handshake offering only
+``foxglove.websocket.v1``; the client offers both."""
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import struct
 import time
@@ -12,7 +18,7 @@ from dataclasses import dataclass
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from websockets.sync.client import connect
 
-SUBPROTOCOL = 'foxglove.websocket.v1'
+SUBPROTOCOLS = ('foxglove.sdk.v1', 'foxglove.websocket.v1')
 OP_MESSAGE_DATA, OP_TIME = 0x01, 0x02
 
 
@@ -39,8 +45,9 @@ class FoxgloveClient:
     """Connects to ``ws://127.0.0.1:port``; use as a context manager."""
 
     def __init__(self, port: int, timeout_s: float = 10.0):
-        self.ws = connect(f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL],
-                          open_timeout=timeout_s, max_size=None)
+        self._url, self._timeout_s = f'ws://127.0.0.1:{port}', timeout_s
+        self._stack = contextlib.ExitStack()
+        self.ws = None
         self.server_info = None
         self.channels: dict[int, dict] = {}
         self._decoders: dict[int, object] = {}
@@ -48,10 +55,13 @@ class FoxgloveClient:
         self.times: list[int] = []
 
     def __enter__(self) -> 'FoxgloveClient':
+        self.ws = self._stack.enter_context(connect(
+            self._url, subprotocols=list(SUBPROTOCOLS), open_timeout=self._timeout_s,
+            max_size=None))
         return self
 
     def __exit__(self, *exc) -> None:
-        self.ws.close()
+        self._stack.close()
 
     @property
     def subprotocol(self) -> str | None:

@@ -33,6 +33,7 @@ from slq_mpc.experiments.plots import TARGET_EE_MINMAX_MM, plot_ee_stats, plot_o
 from slq_mpc.experiments.scenarios import EXPERIMENTS, Experiment, experiment
 from slq_mpc.models.planar import wrap_angle
 from slq_mpc.mpc.planning import Planner
+from slq_mpc.ros.foxglove_bridge import FoxgloveMissing, require_foxglove
 
 RECORD_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan', 'planned_path',
                  '/diagnostics', 'track_controller/commands', 'arm_controller/commands',
@@ -62,11 +63,12 @@ def _recorder_command(bag: Path, topics, every) -> list[str]:
 
 def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
              topics=RECORD_TOPICS, every=RECORD_EVERY, max_duration_s: float | None = None,
-             ready_timeout_s: float = 120.0) -> dict:
+             ready_timeout_s: float = 120.0, foxglove_port: int | None = None) -> dict:
     """One closed-loop run with the node processes; returns its summary row.
 
     Ends when the base settled at the goal, after the experiment's timeout, or after
-    ``max_duration_s`` of simulated time from the goal when given.
+    ``max_duration_s`` of simulated time from the goal when given. With ``foxglove_port``,
+    ``slq-mpc live-view`` runs beside the nodes on that port (docs/visualisation.md).
     """
     if run_dir.exists():
         shutil.rmtree(run_dir)
@@ -75,8 +77,13 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
         for name, args in _node_commands(exp, rtf).items():
             kids.start(name, args)
         kids.start('recorder', _recorder_command(bag, topics, every))
+        if foxglove_port is not None:
+            kids.start('live_view', ['live-view', '--port', str(foxglove_port)], nice=10)
+            print(f'[{exp.name}/seed {exp.seed}] Foxglove live view: ws://127.0.0.1:'
+                  f'{foxglove_port}', flush=True)
         with SystemMonitor(domain_id) as mon:
-            _wait_ready(mon, kids, ready_timeout_s)
+            listeners = 2 if foxglove_port is None else 3    # planner, recorder, live view
+            _wait_ready(mon, kids, ready_timeout_s, goal_listeners=listeners)
             mon.send_goal(exp.waypoints)
             t_goal = mon.now()
             print(f'[{exp.name}/seed {exp.seed}] goal sent at t = {t_goal:.2f} s: '
@@ -87,9 +94,10 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
 
 
 def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
-                settle_s: float = 2.0) -> None:
-    """Until the clock runs, the planner has a state and listens for goals, the controller
-    commands and the recorder is subscribed; then ``settle_s`` more (start-up load)."""
+                settle_s: float = 2.0, goal_listeners: int = 2) -> None:
+    """Until the clock runs, the planner has a state and ``goal_listeners`` listen for goals
+    (planner, recorder and a live view), the controller commands and the recorder is
+    subscribed; then ``settle_s`` more (start-up load)."""
     t_end = time.monotonic() + timeout_s
     last_msg = 0.0
     while time.monotonic() < t_end:
@@ -99,8 +107,8 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
             raise RuntimeError(f'{dead[0]} exited during start-up:\n{kids.log_tail(dead[0])}')
         checks = {
             'clock': bool(mon.log.truth_t),
-            'goal subscribers': mon.count_subscribers('goal_pose') >= 2
-            and mon.count_subscribers('goal_path') >= 2,     # planner + recorder
+            'goal subscribers': mon.count_subscribers('goal_pose') >= goal_listeners
+            and mon.count_subscribers('goal_path') >= goal_listeners,
             'controller': mon.count_publishers('track_controller/commands') >= 1,
             'recorder': mon.count_subscribers('plan') >= 2 and mon.count_subscribers('pose') >= 2
             and mon.count_subscribers('base_estimate') >= 2,
@@ -238,6 +246,9 @@ def _parser() -> argparse.ArgumentParser:
                     help='end each run this many simulated seconds after the goal')
     ap.add_argument('--reference-bags', type=Path, default=None, metavar='DIR',
                     help='regenerate the small reference bags DIR/A, DIR/B, DIR/C instead')
+    ap.add_argument('--foxglove', type=int, nargs='?', const=8765, default=None,
+                    metavar='PORT', help='also run slq-mpc live-view on ws://127.0.0.1:PORT '
+                    '(default 8765) for the Foxglove app; needs foxglove-sdk')
     return ap
 
 
@@ -247,6 +258,12 @@ def main(argv: list[str]) -> int:
     if args.json is None and args.reference_bags is None:
         ap.error('the following arguments are required: --json')
     apply_ros_env_defaults()
+    if args.foxglove is not None:
+        try:
+            require_foxglove()
+        except FoxgloveMissing as exc:
+            print(f'slq-mpc demo --foxglove: {exc}', file=sys.stderr)
+            return 2
     if args.reference_bags is not None:
         return reference_bags(args.reference_bags, args.rtf, args.domain_id)
     out = args.out or args.json.parent
@@ -259,7 +276,7 @@ def main(argv: list[str]) -> int:
               flush=True)
         run_dir = out / f'{exp.name}_seed{exp.seed}'
         row = run_once(exp, run_dir, args.rtf, args.domain_id,
-                       max_duration_s=args.max_duration)
+                       max_duration_s=args.max_duration, foxglove_port=args.foxglove)
         plot_overhead(row, exp, run_dir / 'overhead.png')
         row['overhead_png'] = str(run_dir / 'overhead.png')
         rows.append(row)

@@ -11,17 +11,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 
 from slq_mpc.ros import conversions as cv
-from slq_mpc.ros.node_main import spin_for
+from slq_mpc.ros.observer import GraphObserver
 from slq_mpc.ros.qos import GOAL_QOS
 
 
@@ -55,12 +52,10 @@ class SystemMonitor:
                  ee: bool = True, paths: bool = True, name: str = 'slq_mpc_monitor'):
         self.log = SystemLog()
         self._plot_every = max(1, plot_every_path)
-        self.ctx = rclpy.Context()
-        # Ctrl-C must raise KeyboardInterrupt in the caller (which stops the children), not
-        # silently shut the context down
-        rclpy.init(context=self.ctx, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(name, namespace=namespace or '/', context=self.ctx)
+        # Ctrl-C raises KeyboardInterrupt in the caller (which stops the children)
+        self._graph = GraphObserver(name, domain_id, namespace)
+        self.ctx, self.node, self.executor = (self._graph.ctx, self._graph.node,
+                                              self._graph.executor)
         n = self.node
         n.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, 50)
         if ee:
@@ -70,8 +65,6 @@ class SystemMonitor:
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
         self._goal_pose = n.create_publisher(PoseStamped, 'goal_pose', GOAL_QOS)
         self._goal_path = n.create_publisher(PathMsg, 'goal_path', GOAL_QOS)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(n)
         self._now = 0.0
 
     def __enter__(self) -> 'SystemMonitor':
@@ -81,9 +74,7 @@ class SystemMonitor:
         self.close()
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.ctx)
+        self._graph.close()
 
     # ------------------------------------------------------------------ time and spin
     def now(self) -> float:
@@ -92,7 +83,7 @@ class SystemMonitor:
 
     def spin(self, duration_s: float) -> None:
         """Process messages for ``duration_s`` of wall time."""
-        spin_for(self.executor, duration_s)
+        self._graph.spin(duration_s)
 
     def _stamp(self, m) -> float:
         self._now = max(self._now, cv.time_to_sec(m.header.stamp))

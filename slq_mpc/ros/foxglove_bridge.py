@@ -20,9 +20,10 @@ from slq_mpc.ros.conversions import time_to_sec, yaw_to_quaternion
 
 try:
     import foxglove
+    from foxglove import channels as fc
     from foxglove import messages as fm
 except ImportError:           # optional: see require_foxglove
-    foxglove = fm = None
+    foxglove = fc = fm = None
 
 INSTALL_HINT = ('the live view needs the foxglove-sdk package: pip install foxglove-sdk '
                 "(or pip install 'slq_mpc[viz]')")
