@@ -4,6 +4,7 @@ planner's diagnostics; a Foxglove protocol client subscribes to every channel an
 decoded values against what was published. Domains 61-62."""
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -205,20 +206,44 @@ def check_plots(got, policy, hold) -> None:
     assert rep['paths'] >= 10
 
 
+def layout_topics(node) -> set:
+    """The topics a Foxglove layout refers to (3D panel topics, plot series)."""
+    out = set()
+    if isinstance(node, dict):
+        out |= set(node.get('topics', {}))
+        if isinstance(node.get('value'), str):
+            out.add(node['value'].split('.')[0])
+        for v in node.values():
+            out |= layout_topics(v)
+    elif isinstance(node, list):
+        for v in node:
+            out |= layout_topics(v)
+    return out
+
+
 def test_live_view_command_serves_the_namespaced_channels(tmp_path):
+    layout = tmp_path / 'layout.json'
     proc = subprocess.Popen(
         [sys.executable, '-m', 'slq_mpc.cli', 'live-view', '--namespace', 'robot2',
-         '--port', '0', '--duration', '20', '--domain-id', '62'],
+         '--port', '0', '--duration', '20', '--domain-id', '62', '--layout', str(layout)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         line = proc.stdout.readline()
         assert 'ws://127.0.0.1:' in line, line + proc.stdout.read()
         port = int(line.split('ws://127.0.0.1:')[1].split()[0])
+        assert 'Foxglove layout' in proc.stdout.readline()
         with FoxgloveClient(port) as client:
             assert client.wait_for_topics(['/robot2/tf', '/robot2/plots/tracking'])
             schemas = {t: c['schemaName'] for t, c in client.topics().items()}
             assert schemas['/robot2/plan_markers'] == 'foxglove.SceneUpdate'
             assert client.topics()['/robot2/plots/replanning']['encoding'] == 'json'
+            used = layout_topics(json.loads(layout.read_text()))
+            assert len(used) >= 10 and used <= set(schemas), used - set(schemas)
+        busy = subprocess.run(
+            [sys.executable, '-m', 'slq_mpc.cli', 'live-view', '--port', str(port),
+             '--duration', '1', '--domain-id', '62'], capture_output=True, text=True,
+            timeout=60)
+        assert busy.returncode == 2 and f'cannot serve on 127.0.0.1:{port}' in busy.stderr
     finally:
         proc.terminate()
         proc.wait(10)

@@ -17,11 +17,13 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
@@ -29,6 +31,7 @@ from visualization_msgs.msg import MarkerArray
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.errors import ConfigError, SlqError
 from slq_mpc.experiments import live_metrics as lm
+from slq_mpc.experiments.live_layout import write_layout
 from slq_mpc.models.robot import load_robot
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import foxglove_bridge as fb
@@ -129,9 +132,12 @@ class LiveView:
         self._latest = {'planned_path': None, 'plan': None}
         self.fox_ctx = fg.Context()
         self.channels = Channels(self.fox_ctx, self.namespace)
-        self.server = fg.start_server(name=f'slq_mpc {self.namespace or "/"}', host=HOST,
-                                      port=int(port), context=self.fox_ctx,
-                                      capabilities=[fg.Capability.Time])
+        try:
+            self.server = fg.start_server(name=f'slq_mpc {self.namespace or "/"}', host=HOST,
+                                          port=int(port), context=self.fox_ctx,
+                                          capabilities=[fg.Capability.Time])
+        except RuntimeError as exc:       # e.g. the port is taken
+            raise ConfigError(f'cannot serve on {HOST}:{port}: {exc}') from None
         self.graph = GraphObserver('slq_mpc_live_view', domain_id, self.namespace)
         self.node = self.graph.node
         self._subscribe(plan_rate_hz)
@@ -145,10 +151,10 @@ class LiveView:
         n.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, SENSOR_QOS)
         n.create_subscription(Odometry, 'base_estimate', self._on_estimate, SENSOR_QOS)
         n.create_subscription(PointStamped, 'ground_truth/ee_point', self._on_ee, SENSOR_QOS)
-        n.create_subscription(Path, 'planned_path', self._on_path, 10, raw=True)
+        n.create_subscription(PathMsg, 'planned_path', self._on_path, 10, raw=True)
         n.create_subscription(Float64MultiArray, 'plan', self._on_plan, PLAN_QOS, raw=True)
         n.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, GOAL_QOS)
-        n.create_subscription(Path, 'goal_path', self._on_goal_path, GOAL_QOS)
+        n.create_subscription(PathMsg, 'goal_path', self._on_goal_path, GOAL_QOS)
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
         n.create_timer(1.0 / plan_rate_hz, self._tick)
 
@@ -236,7 +242,7 @@ class LiveView:
     def _on_goal_pose(self, m: PoseStamped) -> None:
         self._on_goal(m, cv.goal_pose_from_msg)
 
-    def _on_goal_path(self, m: Path) -> None:
+    def _on_goal_path(self, m: PathMsg) -> None:
         self._on_goal(m, cv.goal_path_from_msg)
 
     def _on_goal(self, m, decode) -> None:
@@ -274,7 +280,7 @@ class LiveView:
         data, self._latest['planned_path'] = self._latest['planned_path'], None
         if data is None:
             return
-        m = deserialize_message(data, Path)
+        m = deserialize_message(data, PathMsg)
         st = self.state
         st.path_t = np.array([cv.time_to_sec(p.header.stamp) for p in m.poses])
         st.path_xy = np.array([(p.pose.position.x, p.pose.position.y) for p in m.poses])
@@ -315,6 +321,9 @@ def _parser() -> argparse.ArgumentParser:
                     default=int(os.environ.get('ROS_DOMAIN_ID', '0') or 0))
     ap.add_argument('--duration', type=float, default=None,
                     help='stop after this many seconds (default: Ctrl-C)')
+    ap.add_argument('--layout', type=Path, default=None, metavar='FILE',
+                    help='also write a Foxglove layout of these channels to FILE (import it '
+                    'in the app: Layouts, Import from file)')
     return ap
 
 
@@ -333,6 +342,9 @@ def main(argv: list[str]) -> int:
     with contextlib.closing(view):
         print(f'live view of {view.namespace or "/"} (ROS domain {args.domain_id}): open '
               f'ws://{HOST}:{view.port} in the Foxglove app', flush=True)
+        if args.layout is not None:
+            print(f'Foxglove layout: {write_layout(args.layout, view.namespace, args.frame)}',
+                  flush=True)
         try:
             view.spin(args.duration)
         except KeyboardInterrupt:
