@@ -26,6 +26,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from foxglove_client import SUBPROTOCOLS, FoxgloveClient  # noqa: E402
 from ros_support import Spinner, ros_context  # noqa: E402
+from slq_mpc.errors import ConfigError  # noqa: E402
 from slq_mpc.experiments.live_view import CHANNELS, LiveView  # noqa: E402
 from slq_mpc.models.robot import load_robot  # noqa: E402
 from slq_mpc.ros import conversions as cv  # noqa: E402
@@ -204,6 +205,11 @@ def check_plots(got, policy, hold) -> None:
     assert (rep['solve_time_ms'], rep['lq_iterations'], rep['seq']) == (4.5, 3.0, 12.0)
     assert 5.0 < rep['path_rate_hz'] < 40.0                      # ~14 paths/s were sent
     assert rep['paths'] >= 10
+
+
+def test_live_view_rejects_non_positive_rates():
+    with pytest.raises(ConfigError, match='rates must be > 0'):
+        LiveView(port=0, rate_hz=0.0)
 
 
 def layout_topics(node) -> set:

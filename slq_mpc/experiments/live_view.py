@@ -123,12 +123,14 @@ class LiveView:
                  robot='if1', domain_id: int | None = None, rate_hz: float = 20.0,
                  plan_rate_hz: float = 10.0):
         fg = fb.require_foxglove()
+        if not (rate_hz > 0 and plan_rate_hz > 0):
+            raise ConfigError(f'rates must be > 0, got {rate_hz} and {plan_rate_hz} Hz')
         self.namespace = '/' + namespace.strip('/') if namespace.strip('/') else ''
         self.frame_id = frame_id
         self.robot = load_robot(robot) if isinstance(robot, str) else robot
         self.state = ViewState()
         self.paths = lm.RateMeter(1.0)
-        self._pose_throttle, self._ee_throttle = lm.Throttle(rate_hz), lm.Throttle(rate_hz)
+        self._throttles = {k: lm.Throttle(rate_hz) for k in ('truth', 'estimate', 'ee')}
         self._latest = {'planned_path': None, 'plan': None}
         self.fox_ctx = fg.Context()
         self.channels = Channels(self.fox_ctx, self.namespace)
@@ -172,7 +174,7 @@ class LiveView:
                 return
             self.graph.spin(0.05)
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ logging, time
     def _log(self, name: str, msg) -> None:
         self.channels.log(name, msg, self.state.now)
 
@@ -199,7 +201,7 @@ class LiveView:
         t = self._stamp(m.header)
         st = self.state
         st.truth = (pose.x, pose.y, pose.yaw)
-        if not self._pose_throttle.ready(t):
+        if not self._throttles['truth'].ready(t):
             return
         goal = None if st.goal is None else st.goal.waypoints[-1]
         self._log('ground_truth/pose', fb.odometry_pose(m))
@@ -214,13 +216,15 @@ class LiveView:
         if pose is None:
             return
         self.state.estimate = (pose.x, pose.y, pose.yaw)
+        if not self._throttles['estimate'].ready(pose.t):
+            return
         self._log('base_estimate/pose', fb.odometry_pose(m))
         self._log('tf', fb.fm.FrameTransforms(
             transforms=[fb.odometry_transform(m, ESTIMATE_FRAME)]))
 
     def _on_ee(self, m: PointStamped) -> None:
         t = self._stamp(m.header)
-        if not self._ee_throttle.ready(t):
+        if not self._throttles['ee'].ready(t):
             return
         p = np.array([m.point.x, m.point.y, m.point.z])
         sphere = mk.sphere_marker(NS_EE_POINT, p, m.header.frame_id, t,
