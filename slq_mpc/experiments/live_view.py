@@ -68,6 +68,7 @@ CHANNELS = {
 ESTIMATE_FRAME = 'base_estimate'   #: child frame of the controller's estimate in ``tf``
 NS_TRUTH_FOOTPRINT, NS_EE_POINT = 'truth_footprint', 'ee_point'
 EE_POINT_RGBA = (1.0, 1.0, 1.0, 1.0)
+EE_PATH_POINTS = 100               #: nodes of ``planned_ee_path`` at most
 
 
 def json_schema(title: str, keys) -> dict:
@@ -302,7 +303,8 @@ class LiveView:
                 st.ee_hold = self.robot.ee_positions(policy.x_nom[:1])[0]
                 st.hold_after = None
             arr = mk.plan_markers(policy, self.robot, self.frame_id, st.ee_hold)
-            ee = self.robot.ee_positions(policy.x_nom)
+            idx = mk.strided_indices(len(policy.times), EE_PATH_POINTS)
+            ee = self.robot.ee_positions(policy.x_nom[idx])
         except SlqError as exc:
             self._warn(f'plan not shown: {exc}')
             return

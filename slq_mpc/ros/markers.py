@@ -55,6 +55,9 @@ GOAL_RGBA = (0.1, 0.8, 0.2, 1.0)
 LINE_WIDTH_M = 0.02           #: line strips: scale.x
 EE_HOLD_DIAMETER_M = 0.08     #: hold-point sphere: scale.x = y = z
 GOAL_ARROW_M = (0.5, 0.05, 0.1)   #: arrows: length, shaft and head diameter (scale x, y, z)
+#: nodes of the end-effector path (forward kinematics per node is the builders' main cost:
+#: about 0.05 ms a node with MobileManipulator.ee_positions)
+EE_PATH_MAX_POINTS = 50
 
 
 def _color(rgba) -> ColorRGBA:
@@ -105,15 +108,16 @@ def delete_marker(ns: str, frame_id: str, t: float, mid: int = 0) -> Marker:
     return m
 
 
-def _strided(n: int, max_points: int) -> np.ndarray:
+def strided_indices(n: int, max_points: int) -> np.ndarray:
     """At most ``max_points`` evenly strided indices of ``n`` (first and last included)."""
     return np.unique(np.linspace(0, n - 1, min(n, max(2, max_points))).round().astype(int))
 
 
-def ee_path_marker(policy: Policy, robot, frame_id: str, max_points: int = 200) -> Marker:
+def ee_path_marker(policy: Policy, robot, frame_id: str,
+                   max_points: int = EE_PATH_MAX_POINTS) -> Marker:
     """The planned end-effector path, ``robot.ee_positions(policy.x_nom)`` (at most
     ``max_points`` nodes), stamped with the plan's start."""
-    idx = _strided(len(policy.times), max_points)
+    idx = strided_indices(len(policy.times), max_points)
     return line_strip_marker(NS_EE_PATH, robot.ee_positions(policy.x_nom[idx]), frame_id,
                              policy.t_start, EE_PATH_RGBA)
 
@@ -162,7 +166,7 @@ def ee_hold_marker(point, frame_id: str, t: float,
 
 
 def plan_markers(policy: Policy, robot, frame_id: str, ee_hold=None,
-                 max_points: int = 200) -> MarkerArray:
+                 max_points: int = EE_PATH_MAX_POINTS) -> MarkerArray:
     """The markers of one plan (publish on :data:`PLAN_MARKERS_TOPIC`): end-effector path,
     base footprint at ``policy.x_nom[0]``, hold point (or its DELETE), all stamped with the
     plan's start."""
