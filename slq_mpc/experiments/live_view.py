@@ -68,7 +68,6 @@ CHANNELS = {
 ESTIMATE_FRAME = 'base_estimate'   #: child frame of the controller's estimate in ``tf``
 NS_TRUTH_FOOTPRINT, NS_EE_POINT = 'truth_footprint', 'ee_point'
 EE_POINT_RGBA = (1.0, 1.0, 1.0, 1.0)
-EE_PATH_POINTS = 100               #: nodes of ``planned_ee_path`` at most
 
 
 def json_schema(title: str, keys) -> dict:
@@ -122,7 +121,7 @@ class LiveView:
 
     def __init__(self, namespace: str = '', port: int = DEFAULT_PORT, frame_id: str = 'world',
                  robot='if1', domain_id: int | None = None, rate_hz: float = 20.0,
-                 plan_rate_hz: float = 10.0):
+                 plan_rate_hz: float = 5.0):
         fg = fb.require_foxglove()
         if not (rate_hz > 0 and plan_rate_hz > 0):
             raise ConfigError(f'rates must be > 0, got {rate_hz} and {plan_rate_hz} Hz')
@@ -303,12 +302,11 @@ class LiveView:
                 st.ee_hold = self.robot.ee_positions(policy.x_nom[:1])[0]
                 st.hold_after = None
             arr = mk.plan_markers(policy, self.robot, self.frame_id, st.ee_hold)
-            idx = mk.strided_indices(len(policy.times), EE_PATH_POINTS)
-            ee = self.robot.ee_positions(policy.x_nom[idx])
         except SlqError as exc:
             self._warn(f'plan not shown: {exc}')
             return
         self._log('plan_markers', fb.scene_update(arr))
+        ee = [(p.x, p.y, p.z) for p in arr.markers[0].points]    # the ee_path marker's
         self._log('planned_ee_path', fb.points_poses(policy.t_start, self.frame_id, ee))
 
 
@@ -321,7 +319,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--robot', default='if1', help='robot name or YAML (end-effector path)')
     ap.add_argument('--rate', type=float, default=20.0,
                     help='poses and plotted errors per second (sim time)')
-    ap.add_argument('--plan-rate', type=float, default=10.0,
+    ap.add_argument('--plan-rate', type=float, default=5.0,
                     help='plans and planned paths decoded per second (wall time)')
     ap.add_argument('--domain-id', type=int,
                     default=int(os.environ.get('ROS_DOMAIN_ID', '0') or 0))
