@@ -38,6 +38,8 @@ setup(
                  'protobuf'],
         # optional third peer of ``slq-mpc bench peers`` (skipped cleanly when missing)
         'peers': ['crocoddyl'],
+        # py-spy: ``slq-mpc bench realtime --profile-s S`` (where the nodes spend their CPU)
+        'profile': ['py-spy'],
     },
     zip_safe=True,
     maintainer='slq_mpc developers',

@@ -12,7 +12,8 @@ pytest.importorskip('rclpy')
 
 REQUIRED = ('final_position_error_m', 'final_heading_error_rad', 'ee_minmax_mm', 'ee_std_mm',
             'replan_hz_median', 'replan_hz_p5', 'iterations_median',
-            'controller_period_p99_ms', 'replans', 'bag')
+            'controller_lateness_p99_ms', 'settle_time_s', 'meets_targets', 'replans',
+            'bag')
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ BENCHES = {
     'peers': 'slq_mpc.bench.peers',
     'replan': 'slq_mpc.bench.replan',
     'estimator': 'slq_mpc.bench.estimator',
+    'realtime': 'slq_mpc.bench.realtime',
 }
 
 

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from slq_mpc.experiments.metrics import RunMetrics, settled, summarize
+from slq_mpc.experiments.metrics import RunMetrics, SettleWatch, summarize
 from slq_mpc.experiments.scenarios import Experiment
 from slq_mpc.models.if1 import If1Params
 from slq_mpc.mpc.control import Controller, ControllerSettings
@@ -27,7 +27,8 @@ def run_closed_loop(exp: Experiment, sim_config=None, planner_settings=None,
     The planner replans every ``replan_period_s`` from the latest pose estimate; the
     controller runs at 250 Hz on the simulated sensor streams (the planner reads the
     controller's fused estimate when ``planner_uses_estimate``). Returns the metrics and
-    a log (times, truth poses, end-effector positions, replan count, iterations).
+    a log (times, truth poses, end-effector positions, replan count, iterations, the sim
+    time the base first settled or None); the run ends 5 s after the base settles.
     """
     params = params or If1Params.from_config()
     cfg = sim_config or SimConfig()
@@ -39,7 +40,8 @@ def run_closed_loop(exp: Experiment, sim_config=None, planner_settings=None,
     n_ctrl = cfg.decimation('joint_state_rate_hz')
     n_replan = max(1, int(round(replan_period_s * cfg.physics_rate_hz)))
     log = {'t': [], 'pose': [], 'ee': [], 'iterations': [], 'replans': 0, 'stops': 0}
-    goal_sent, since, done = False, None, False
+    goal_sent, done = False, False
+    watch = SettleWatch(exp.waypoints[-1])
     with Simulation(params, cfg) as sim:
         while sim.t < exp.timeout_s and not done:
             ev = sim.step()
@@ -70,7 +72,8 @@ def run_closed_loop(exp: Experiment, sim_config=None, planner_settings=None,
                 log['t'].append(t)
                 log['pose'].append(np.array(tr.x[:3], float))
                 log['ee'].append(np.array(tr.ee, float))
-                done, since = settled(t, log['pose'][-1], exp.waypoints[-1], since)
+                done = watch.update(t, log['pose'][-1])
+    log['settled_at'] = watch.settled_at
     ts = np.array(log['t'])
     metrics = summarize(exp.waypoints[-1], ts, np.array(log['pose']), ts, np.array(log['ee']),
                         exp.ee_hold)

@@ -1,19 +1,20 @@
 """``slq-mpc demo``: the paper's IF1 experiments A, B, C in closed loop with the real nodes.
 
-``slq-mpc demo --experiment A|B|C [--runs N] [--seed S] --json PATH [--out DIR] [--rtf R]``
+``slq-mpc demo --experiment A|B|C|R [--runs N] [--seed S] [--sync realtime|lockstep] --json PATH
+[--out DIR] [--rtf R]``
 
 For every run: start the simulator, controller and planner as ROS 2 nodes in separate
 processes (DDS on loopback, ``use_sim_time``), plus a bag recorder process; send the
 experiment's goal (``goal_pose``, or ``goal_path`` for C); watch ground truth until the base
 has settled at the goal or the run times out; stop everything, validate the bag, and compute
-the summary from the simulator's ground-truth topics. Prints progress while it runs; writes
+the summary from the simulator's ground-truth topics (final errors 5 s after the base first
+settles). Prints progress while it runs; writes
 the JSON summary and PNG plots (overhead paths like Fig. 5, end-effector statistics like
 Fig. 6) next to the JSON.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import sys
@@ -24,13 +25,16 @@ from pathlib import Path
 import numpy as np
 
 from slq_mpc.bags.regress import run_regression
+from slq_mpc.bench.common import write_json
 from slq_mpc.bags.validate import validate_bag
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.experiments.launcher import NodeProcesses, node_command, system_env
-from slq_mpc.experiments.metrics import settled, summarize
+from slq_mpc.experiments.metrics import (FINAL_AFTER_S, TARGET_EE_MINMAX_MM,
+                                         TARGET_HEADING_RAD, TARGET_POSITION_M,
+                                         SettleWatch, meets_targets, summarize)
 from slq_mpc.experiments.monitor import SystemLog, SystemMonitor
-from slq_mpc.experiments.plots import TARGET_EE_MINMAX_MM, plot_ee_stats, plot_overhead
-from slq_mpc.experiments.scenarios import EXPERIMENTS, Experiment, experiment
+from slq_mpc.experiments.plots import plot_ee_stats, plot_overhead
+from slq_mpc.experiments.scenarios import EXPERIMENTS, R_FIRST_SEED, Experiment, experiment
 from slq_mpc.models.planar import wrap_angle
 from slq_mpc.mpc.planning import Planner
 from slq_mpc.ros.foxglove_bridge import FoxgloveMissing, require_foxglove
@@ -46,14 +50,22 @@ REFERENCE_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan', '/
                     'base_estimate')
 REFERENCE_EVERY = ('plan:100:2', 'joint_states:10')
 REFERENCE_DURATION_S = 8.0
-TARGET_POSITION_M = 0.01   # final base position error target (paper's robot: < 2 cm)
+#: lockstep: the goal's stamp [s, sim]; the planner takes it from then on, whenever it arrives
+LOCKSTEP_GOAL_TIME_S = 10.0
+SYNC_MODES = ('realtime', 'lockstep')
 
 
-def _node_commands(exp: Experiment, rtf: float) -> dict[str, list[str]]:
-    sim = {'initial_state': [float(v) for v in exp.x0], 'seed': exp.seed,
-           'real_time_factor': float(rtf)}
-    return {'simulator': node_command('simulator', sim), 'controller': node_command('controller'),
-            'planner': node_command('planner')}
+def _node_commands(exp: Experiment, rtf: float, sync: str = 'realtime',
+                   node_params: dict | None = None) -> dict[str, list[str]]:
+    """The three nodes' commands: the experiment's start state and seed, the real-time
+    factor and sync mode, plus ``node_params`` ({node: {parameter: value}})."""
+    extra = node_params or {}
+    common = {'sync.mode': sync}
+    sim = dict(common, initial_state=[float(v) for v in exp.x0], seed=exp.seed,
+               real_time_factor=float(rtf), **extra.get('simulator', {}))
+    return {'simulator': node_command('simulator', sim),
+            'controller': node_command('controller', dict(common, **extra.get('controller', {}))),
+            'planner': node_command('planner', dict(common, **extra.get('planner', {})))}
 
 
 def _recorder_command(bag: Path, topics, every) -> list[str]:
@@ -63,18 +75,24 @@ def _recorder_command(bag: Path, topics, every) -> list[str]:
 
 def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
              topics=RECORD_TOPICS, every=RECORD_EVERY, max_duration_s: float | None = None,
-             ready_timeout_s: float = 120.0, foxglove_port: int | None = None) -> dict:
+             ready_timeout_s: float = 120.0, foxglove_port: int | None = None,
+             sync: str = 'realtime', goal_time_s: float = LOCKSTEP_GOAL_TIME_S,
+             node_params: dict | None = None, probe=None) -> dict:
     """One closed-loop run with the node processes; returns its summary row.
 
-    Ends when the base settled at the goal, after the experiment's timeout, or after
-    ``max_duration_s`` of simulated time from the goal when given. With ``foxglove_port``,
-    ``slq-mpc live-view`` runs beside the nodes on that port (docs/visualisation.md).
+    Ends 5 s (simulated) after the base first settled at the goal, after the experiment's
+    timeout, or after ``max_duration_s`` of simulated time from the goal when given. With
+    ``foxglove_port``, ``slq-mpc live-view`` runs beside the nodes on that port
+    (docs/visualisation.md). ``sync='lockstep'``: the nodes run in lockstep and the goal is
+    stamped ``goal_time_s`` (sim time), so a run is deterministic for its seed. ``probe``
+    (optional) has ``started(kids, mon)``, called when the goal is sent, ``finished(kids,
+    mon)``, called before the nodes stop, and ``result()``, stored in the row as ``probe``.
     """
     if run_dir.exists():
         shutil.rmtree(run_dir)
     bag = run_dir / 'bag'
     with NodeProcesses(run_dir, system_env(domain_id)) as kids:
-        for name, args in _node_commands(exp, rtf).items():
+        for name, args in _node_commands(exp, rtf, sync, node_params).items():
             kids.start(name, args)
         kids.start('recorder', _recorder_command(bag, topics, every))
         if foxglove_port is not None:
@@ -83,21 +101,32 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
                   f'{foxglove_port}', flush=True)
         with SystemMonitor(domain_id) as mon:
             listeners = 2 if foxglove_port is None else 3    # planner, recorder, live view
-            _wait_ready(mon, kids, ready_timeout_s, goal_listeners=listeners)
-            mon.send_goal(exp.waypoints)
-            t_goal = mon.now()
-            print(f'[{exp.name}/seed {exp.seed}] goal sent at t = {t_goal:.2f} s: '
+            lockstep = sync == 'lockstep'
+            _wait_ready(mon, kids, ready_timeout_s, goal_listeners=listeners,
+                        inputs_only=lockstep)
+            t_goal = mon.send_goal(exp.waypoints, stamp=goal_time_s if lockstep else None)
+            print(f'[{exp.name}/seed {exp.seed}] goal sent, stamped t = {t_goal:.2f} s: '
                   f'{exp.description}', flush=True)
-            status = _monitor(exp, mon, kids, t_goal, max_duration_s)
+            if probe is not None:
+                probe.started(kids, mon)
+            status, settled_at = _monitor(exp, mon, kids, t_goal, max_duration_s)
+            if probe is not None:
+                probe.finished(kids, mon)
         kids.stop(['recorder'])
-    return _summary_row(exp, mon.log, t_goal, status, bag, validate_bag(bag))
+    row = _summary_row(exp, mon.log, t_goal, status, bag, validate_bag(bag))
+    row['settle_time_s'] = None if settled_at is None else settled_at - t_goal
+    row['sync'] = sync
+    if probe is not None:
+        row['probe'] = probe.result()
+    return row
 
 
 def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
-                settle_s: float = 2.0, goal_listeners: int = 2) -> None:
+                settle_s: float = 2.0, goal_listeners: int = 2, inputs_only: bool = False) -> None:
     """Until the clock runs, the planner has a state and ``goal_listeners`` listen for goals
     (planner, recorder and a live view), the controller commands and the recorder is
-    subscribed; then ``settle_s`` more (start-up load)."""
+    subscribed; then ``settle_s`` more (start-up load). ``inputs_only`` (lockstep): only
+    until the goal's listeners and the recorder are subscribed."""
     t_end = time.monotonic() + timeout_s
     last_msg = 0.0
     while time.monotonic() < t_end:
@@ -115,8 +144,10 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
             'planner state': 'planner' in mon.log.status
             and 'no state' not in mon.log.status['planner'],
         }
+        if inputs_only:
+            checks = {k: checks[k] for k in ('goal subscribers', 'recorder')}
         if all(checks.values()):
-            mon.spin(settle_s)
+            mon.spin(0.0 if inputs_only else settle_s)
             return
         if time.monotonic() - last_msg > 5.0:
             print('  waiting for nodes: ' + ', '.join(f'{k} {v}' for k, v in checks.items()),
@@ -126,26 +157,26 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
 
 
 def _monitor(exp: Experiment, mon: SystemMonitor, kids: NodeProcesses, t_goal: float,
-             max_duration_s: float | None = None) -> str:
-    since, last_print = None, -1e9
+             max_duration_s: float | None = None) -> tuple[str, float | None]:
+    """Watch the run until it ends; its status and the sim time the base first settled."""
+    watch, last_print = SettleWatch(exp.waypoints[-1]), -1e9
     log = mon.log
     while True:
         mon.spin(0.02)
         dead = kids.dead()
         if dead:
             print(f'  {dead[0]} died:\n{kids.log_tail(dead[0])}', flush=True)
-            return f'{dead[0]} died'
+            return f'{dead[0]} died', watch.settled_at
         t = mon.now()
         if not log.truth_pose or t < t_goal:
             continue
         pose = np.array(log.truth_pose[-1])
-        done, since = settled(t, pose, exp.waypoints[-1], since)
-        if done:
-            return 'settled'
+        if watch.update(t, pose):
+            return 'settled', watch.settled_at
         if t - t_goal > exp.timeout_s:
-            return 'timeout'
+            return 'timeout', watch.settled_at
         if max_duration_s is not None and t - t_goal > max_duration_s:
-            return 'time_limit'
+            return 'time_limit', watch.settled_at
         if t - last_print >= 5.0:
             last_print = t
             _print_progress(exp, log, t - t_goal, pose)
@@ -168,12 +199,18 @@ def rates_hz(walls: list) -> np.ndarray:
     return 1.0 / d if d.size else np.array([])
 
 
-def _controller_timing(log: SystemLog) -> tuple[float | None, int]:
-    reports = [kv for _, kv in log.reports.get('controller', []) if 'period_p99_ms' in kv]
+CONTROLLER_TIMING_KEYS = ('lateness_p50_ms', 'lateness_p99_ms', 'lateness_max_ms',
+                          'ticks', 'ticks_late_over_1ms', 'ticks_late_over_10ms',
+                          'plan_age_p50_ms', 'plan_age_p99_ms')
+
+
+def controller_timing(log: SystemLog) -> dict:
+    """The controller's newest tick statistics (diagnostics): lateness against the control
+    schedule [ms], tick counts, plan age when used [ms]; {} before its first report."""
+    reports = [kv for _, kv in log.reports.get('controller', []) if 'lateness_p99_ms' in kv]
     if not reports:
-        return None, 0
-    return (max(float(kv['period_p99_ms']) for kv in reports),
-            max(int(kv.get('missed_deadlines', 0)) for kv in reports))
+        return {}
+    return {k: float(reports[-1][k]) for k in CONTROLLER_TIMING_KEYS if k in reports[-1]}
 
 
 def _summary_row(exp: Experiment, log: SystemLog, t_goal: float, status: str, bag: Path,
@@ -183,7 +220,7 @@ def _summary_row(exp: Experiment, log: SystemLog, t_goal: float, status: str, ba
     kb, ke = bt >= t_goal, et >= t_goal
     m = summarize(exp.waypoints[-1], bt[kb], bp[kb], et[ke], ee[ke], exp.ee_hold)
     rates = rates_hz(log.path_wall)
-    p99, missed = _controller_timing(log)
+    timing = controller_timing(log)
     return {
         'experiment': exp.name, 'seed': exp.seed, 'status': status,
         'description': exp.description,
@@ -191,10 +228,12 @@ def _summary_row(exp: Experiment, log: SystemLog, t_goal: float, status: str, ba
         'final_heading_error_rad': m.final_heading_error_rad,
         'ee_minmax_mm': list(m.ee_minmax_mm), 'ee_std_mm': list(m.ee_std_mm),
         'ee_max_deviation_mm': m.ee_max_deviation_mm,
+        'meets_targets': status == 'settled' and meets_targets(m),
         'replan_hz_median': float(np.median(rates)) if rates.size else 0.0,
         'replan_hz_p5': float(np.percentile(rates, 5)) if rates.size else 0.0,
         'iterations_median': float(np.median(log.iterations)) if log.iterations else None,
-        'controller_period_p99_ms': p99, 'controller_missed_deadlines': missed,
+        'controller_lateness_p99_ms': timing.get('lateness_p99_ms'),
+        'controller_lateness_max_ms': timing.get('lateness_max_ms'),
         'replans': len(log.path_wall), 'duration_s': m.duration_s,
         'bag': str(bag), 'bag_valid': report.ok,
         'bag_errors': list(report.errors)[:5],
@@ -203,30 +242,40 @@ def _summary_row(exp: Experiment, log: SystemLog, t_goal: float, status: str, ba
 
 
 def _print_summary(rows: list[dict]) -> None:
-    print('\nrun  status    pos err [mm]  yaw err [mrad]  EE min-max x/y/z [mm]   EE std '
-          'x/y/z [mm]   replan Hz (med/p5)  iters  ctrl p99 [ms]')
+    print('\nseed  status    pos err [mm]  yaw err [mrad]  EE min-max x/y/z [mm]   EE std '
+          'x/y/z [mm]   replan Hz (med/p5)  iters  lateness p99 [ms]')
     for r in rows:
         mm, sd = r['ee_minmax_mm'], r['ee_std_mm']
-        p99 = r['controller_period_p99_ms']
-        print(f'{r["seed"]:3d}  {r["status"]:8s} {1e3 * r["final_position_error_m"]:9.1f}  '
+        p99 = r['controller_lateness_p99_ms']
+        print(f'{r["seed"]:4d}  {r["status"]:8s} {1e3 * r["final_position_error_m"]:9.1f}  '
               f'{1e3 * r["final_heading_error_rad"]:12.1f}    {mm[0]:5.1f}/{mm[1]:5.1f}/'
               f'{mm[2]:5.1f}      {sd[0]:4.1f}/{sd[1]:4.1f}/{sd[2]:4.1f}     '
               f'{r["replan_hz_median"]:6.1f}/{r["replan_hz_p5"]:5.1f}    '
               f'{r["iterations_median"] if r["iterations_median"] is not None else "-"}   '
-              f'{p99 if p99 is None else round(p99, 2)}')
+              f'{"-" if p99 is None else round(p99, 2)}')
+
+
+TARGETS = {'final_position_error_m': TARGET_POSITION_M,
+           'final_heading_error_rad': TARGET_HEADING_RAD,
+           'ee_minmax_mm': TARGET_EE_MINMAX_MM,
+           'final_errors_read_after_settling_s': FINAL_AFTER_S}
 
 
 def aggregate(rows: list[dict]) -> dict:
-    """Over all runs: worst final error, worst EE min-max per axis, target checks."""
+    """Over all runs: worst final errors, worst EE min-max per axis, target checks."""
     if not rows:
         return {}
     mm = np.array([r['ee_minmax_mm'] for r in rows])
     pos = max(r['final_position_error_m'] for r in rows)
+    yaw = max(r['final_heading_error_rad'] for r in rows)
     return {'runs': len(rows), 'max_final_position_error_m': pos,
+            'max_final_heading_error_rad': yaw,
             'max_ee_minmax_mm': mm.max(0).tolist(),
             'all_settled': all(r['status'] == 'settled' for r in rows),
             'all_bags_valid': all(r['bag_valid'] for r in rows),
+            'runs_meeting_targets': sum(bool(r['meets_targets']) for r in rows),
             'target_position_met': pos < TARGET_POSITION_M,
+            'target_heading_met': yaw < TARGET_HEADING_RAD,
             'target_ee_minmax_met': bool(mm.max() < TARGET_EE_MINMAX_MM)}
 
 
@@ -234,7 +283,11 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='slq-mpc demo', description=__doc__.split('\n')[0])
     ap.add_argument('--experiment', choices=EXPERIMENTS, default='B')
     ap.add_argument('--runs', type=int, default=1)
-    ap.add_argument('--seed', type=int, default=0, help='seed of the first run (+1 per run)')
+    ap.add_argument('--seed', type=int, default=None,
+                    help='seed of the first run (+1 per run; default 0, R: 1000)')
+    ap.add_argument('--sync', choices=SYNC_MODES, default='realtime',
+                    help='realtime (default) or lockstep: the nodes wait for each other and '
+                    'a run is deterministic for its seed')
     ap.add_argument('--json', type=Path, default=None,
                     help='summary JSON path (required unless --reference-bags)')
     ap.add_argument('--out', type=Path, default=None,
@@ -268,15 +321,18 @@ def main(argv: list[str]) -> int:
         return reference_bags(args.reference_bags, args.rtf, args.domain_id)
     out = args.out or args.json.parent
     out.mkdir(parents=True, exist_ok=True)
-    _prebuild()
+    prebuild()
     rows = []
+    first_seed = args.seed if args.seed is not None else (
+        R_FIRST_SEED if args.experiment == 'R' else 0)
     for i in range(args.runs):
-        exp = experiment(args.experiment, args.seed + i)
+        exp = experiment(args.experiment, first_seed + i)
         print(f'== experiment {exp.name}, run {i + 1}/{args.runs} (seed {exp.seed}) ==',
               flush=True)
         run_dir = out / f'{exp.name}_seed{exp.seed}'
         row = run_once(exp, run_dir, args.rtf, args.domain_id,
-                       max_duration_s=args.max_duration, foxglove_port=args.foxglove)
+                       max_duration_s=args.max_duration, foxglove_port=args.foxglove,
+                       sync=args.sync)
         plot_overhead(row, exp, run_dir / 'overhead.png')
         row['overhead_png'] = str(run_dir / 'overhead.png')
         rows.append(row)
@@ -287,11 +343,9 @@ def main(argv: list[str]) -> int:
     plot_ee_stats(rows, ee_png)
     _print_summary(rows)
     clean = [{k: v for k, v in r.items() if not k.startswith('_')} for r in rows]
-    summary = {'experiment': args.experiment, 'runs': clean, 'aggregate': aggregate(clean),
-               'ee_stats_png': str(ee_png),
-               'targets': {'final_position_error_m': TARGET_POSITION_M,
-                           'ee_minmax_mm': TARGET_EE_MINMAX_MM}}
-    args.json.write_text(json.dumps(summary, indent=2))
+    summary = {'experiment': args.experiment, 'sync': args.sync, 'runs': clean,
+               'aggregate': aggregate(clean), 'ee_stats_png': str(ee_png), 'targets': TARGETS}
+    write_json(args.json, summary, {'options': vars(args)})
     print(f'\nsummary: {args.json}\naggregate: {summary["aggregate"]}')
     ok = ('settled', 'time_limit') if args.max_duration is not None else ('settled',)
     return 0 if all(r['status'] in ok and r['bag_valid'] for r in clean) else 1
@@ -299,7 +353,7 @@ def main(argv: list[str]) -> int:
 
 def reference_bags(dest: Path, rtf: float, domain_id: int) -> int:
     """Record the small reference bags of experiments A, B, C (seed 0) into ``dest``."""
-    _prebuild()
+    prebuild()
     dest.mkdir(parents=True, exist_ok=True)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
@@ -320,7 +374,7 @@ def reference_bags(dest: Path, rtf: float, domain_id: int) -> int:
     return 0 if ok else 1
 
 
-def _prebuild() -> None:
+def prebuild() -> None:
     """Compile the planner's problem once here so the planner node starts at once."""
     t0 = time.perf_counter()
     Planner.from_config()

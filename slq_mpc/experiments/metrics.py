@@ -40,13 +40,56 @@ def summarize(goal: np.ndarray, base_t: np.ndarray, base_pose: np.ndarray, ee_t:
                       tuple(float(v) for v in sd), dev, dur)
 
 
-def settled(t: float, pose: np.ndarray, goal: np.ndarray, since: float | None,
-            pos_tol: float = 0.005, yaw_tol: float = 0.01, hold_s: float = 2.0):
-    """Track when the base has stayed within tolerance of the final goal; returns
-    (done, since)."""
-    ok = np.hypot(pose[0] - goal[0], pose[1] - goal[1]) < pos_tol and \
-        abs(wrap_angle(pose[2] - goal[2])) < yaw_tol
-    if not ok:
-        return False, None
-    since = t if since is None else since
-    return t - since >= hold_s, since
+#: The base counts as settled when it stays within ``NEAR_*`` of the goal and moves less
+#: than ``STILL_*`` over ``STILL_WINDOW_S``; the final errors are read ``FINAL_AFTER_S``
+#: later (not at the instant it settles, which would make the error bound hold by
+#: construction).
+NEAR_POSITION_M = 0.05
+NEAR_HEADING_RAD = 0.1
+STILL_POSITION_M = 0.002
+STILL_HEADING_RAD = 0.002
+STILL_WINDOW_S = 1.0
+FINAL_AFTER_S = 5.0
+#: Closed-loop targets: final base error and heading, end-effector min-max per axis.
+TARGET_POSITION_M = 0.005
+TARGET_HEADING_RAD = 0.01
+TARGET_EE_MINMAX_MM = 20.0
+
+
+class SettleWatch:
+    """Watches ground-truth base poses (sim time) for the first time the base settles near
+    ``goal`` (x, y, yaw) and says when the run may end (:data:`FINAL_AFTER_S` later)."""
+
+    def __init__(self, goal: np.ndarray):
+        self.goal = np.asarray(goal, float)
+        self.settled_at: float | None = None
+        self._window: list = []          # (t, x, y, yaw) over the last STILL_WINDOW_S
+
+    def update(self, t: float, pose: np.ndarray) -> bool:
+        """Add a pose at ``t`` [s]; True once :data:`FINAL_AFTER_S` have passed since the
+        base first settled."""
+        if self.settled_at is None:
+            self._window.append((t, *pose[:3]))
+            while self._window and self._window[0][0] < t - STILL_WINDOW_S:
+                self._window.pop(0)
+            if self._is_settled(t, pose):
+                self.settled_at = t
+        return self.settled_at is not None and t - self.settled_at >= FINAL_AFTER_S
+
+    def _is_settled(self, t: float, pose: np.ndarray) -> bool:
+        g = self.goal
+        near = (np.hypot(pose[0] - g[0], pose[1] - g[1]) < NEAR_POSITION_M
+                and abs(wrap_angle(pose[2] - g[2])) < NEAR_HEADING_RAD)
+        if not near or t - self._window[0][0] < 0.9 * STILL_WINDOW_S:
+            return False
+        w = np.array(self._window)
+        span = np.ptp(w[:, 1:3], axis=0)
+        yaw = np.unwrap(w[:, 3])
+        return bool(np.hypot(*span) < STILL_POSITION_M and np.ptp(yaw) < STILL_HEADING_RAD)
+
+
+def meets_targets(m: RunMetrics) -> bool:
+    """Whether one run meets the closed-loop targets (final base error, heading, EE)."""
+    return (m.final_position_error_m < TARGET_POSITION_M
+            and m.final_heading_error_rad < TARGET_HEADING_RAD
+            and max(m.ee_minmax_mm) < TARGET_EE_MINMAX_MM)

@@ -7,12 +7,11 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
+from slq_mpc.experiments.metrics import TARGET_EE_MINMAX_MM
 from slq_mpc.experiments.scenarios import Experiment
 
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the file backend)
-
-TARGET_EE_MINMAX_MM = 20.0  #: end-effector min-max target drawn in the statistics plot
 
 
 def plot_overhead(row: dict, exp: Experiment, path: Path) -> None:

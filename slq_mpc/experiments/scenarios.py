@@ -2,7 +2,9 @@
 
 * A: rotate the base about 90 deg on the spot while holding the end-effector position;
 * B: reposition the base by 1.5-3.0 m (drawn from the seed) while holding it;
-* C: a V-shaped base motion through two waypoints while holding it.
+* C: a V-shaped base motion through two waypoints while holding it;
+* R: an evaluation set no tuning has seen (seeds >= 1000): a random reachable goal 1-2.5 m
+  ahead with a lateral offset up to 1 m and a heading change up to 60 deg, end effector held.
 
 The end effector starts at ``EE_HEIGHT_M`` above ground at a hold point chosen so that it
 stays within the arm's reach along the whole motion; the start arm pose comes from a small
@@ -19,7 +21,14 @@ from slq_mpc.errors import ConfigError
 from slq_mpc.models.if1 import If1Params, ee_position
 
 EE_HEIGHT_M = 1.8
-EXPERIMENTS = ('A', 'B', 'C')
+EXPERIMENTS = ('A', 'B', 'C', 'R')
+R_FIRST_SEED = 1000      #: experiment R draws its goals from seeds >= this
+R_MAX_DRAWS = 50         #: goals drawn per seed until one is reachable
+R_MAX_LATERAL_M = 1.0
+R_MAX_HEADING_RAD = np.pi / 3
+R_DISTANCE_M = (1.0, 2.5)
+HOLD_SIDE_M = 1.0        #: the hold point lies this far left of the mount's straight path
+IK_TOLERANCE_M = 1e-4
 
 
 @dataclass(frozen=True)
@@ -51,7 +60,7 @@ def arm_ik(params: If1Params, base: np.ndarray, target: np.ndarray,
                         xtol=1e-12, ftol=1e-12, gtol=1e-12)
     q = sol.x
     err = np.linalg.norm(ee_position(params, np.concatenate([base, q])) - target)
-    if err > 1e-4:
+    if err > IK_TOLERANCE_M:
         raise ConfigError(f'end-effector target {target} unreachable from base {base} '
                           f'(residual {err:.3g} m)')
     return q
@@ -80,7 +89,55 @@ def experiment(name: str, seed: int = 0, params: If1Params | None = None) -> Exp
         q_guess = np.array([np.arctan2(1.5, 1.0), 0.3, -0.3, 0.0, 0.8, 0.0])
         wps = np.array([[1.0, 0.4, 0.0], [2.0, 0.0, 0.0]])
         timeout, desc = 150.0, 'V-shaped base motion through two waypoints, end effector held'
+    elif name == 'R':
+        return random_goal(params, seed)
     else:
         raise ConfigError(f'unknown experiment {name!r}; choose one of {EXPERIMENTS}')
     q0 = arm_ik(params, base0, ee, q_guess)
     return Experiment(name, seed, np.concatenate([base0, q0]), wps, ee, timeout, desc)
+
+
+def mount_point(params: If1Params, base: np.ndarray) -> np.ndarray:
+    """The arm mount's planar position (2,) [m, world] for the base pose (x, y, yaw)."""
+    c, s = np.cos(base[2]), np.sin(base[2])
+    mx, my = float(params.mount_xyz[0]), float(params.mount_xyz[1])
+    return np.array([base[0] + c * mx - s * my, base[1] + s * mx + c * my])
+
+
+def random_goal(params: If1Params, seed: int) -> Experiment:
+    """Experiment R for ``seed`` (>= :data:`R_FIRST_SEED`): goals drawn until the hold point
+    is reachable from the start, the goal and the pose half-way between them."""
+    if seed < R_FIRST_SEED:
+        raise ConfigError(f'experiment R takes seeds >= {R_FIRST_SEED} (seeds below are the '
+                          f'tuning set), got {seed}')
+    rng = np.random.default_rng(seed)
+    base0 = np.zeros(3)
+    for _ in range(R_MAX_DRAWS):
+        goal = np.array([rng.uniform(*R_DISTANCE_M),
+                         rng.uniform(-R_MAX_LATERAL_M, R_MAX_LATERAL_M),
+                         rng.uniform(-R_MAX_HEADING_RAD, R_MAX_HEADING_RAD)])
+        m0, m1 = mount_point(params, base0), mount_point(params, goal)
+        along = (m1 - m0) / max(1e-9, float(np.linalg.norm(m1 - m0)))
+        hold = np.array([*(0.5 * (m0 + m1) + HOLD_SIDE_M * np.array([-along[1], along[0]])),
+                         EE_HEIGHT_M])
+        q0 = _reachable(params, (base0, 0.5 * (base0 + goal), goal), hold)
+        if q0 is not None:
+            desc = (f'goal ({goal[0]:.2f} m, {goal[1]:+.2f} m, {np.degrees(goal[2]):+.0f} deg), '
+                    'end effector held')
+            return Experiment('R', seed, np.concatenate([base0, q0]), goal[None, :], hold,
+                              60.0 + 30.0 * float(np.hypot(goal[0], goal[1])), desc)
+    raise ConfigError(f'experiment R, seed {seed}: no reachable goal in {R_MAX_DRAWS} draws')
+
+
+def _reachable(params: If1Params, bases, hold: np.ndarray) -> np.ndarray | None:
+    """Joint angles at the first of ``bases`` placing tool0 at ``hold``, or None when any of
+    ``bases`` cannot reach it."""
+    qs = []
+    for base in bases:
+        rel = hold[:2] - mount_point(params, base)
+        guess = np.array([np.arctan2(rel[1], rel[0]) - base[2], 0.3, -0.3, 0.0, 0.8, 0.0])
+        try:
+            qs.append(arm_ik(params, base, hold, guess))
+        except ConfigError:
+            return None
+    return qs[0]

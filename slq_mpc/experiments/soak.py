@@ -1,17 +1,19 @@
 """``slq-mpc soak``: a long closed-loop run of the real nodes with repeated goals.
 
-``slq-mpc soak [--sim-minutes 30] [--rtf 5.25] [--goal-period-s 30] [--warmup-s 120]
-[--domain 97] [--out DIR] [--json PATH]``
+``slq-mpc soak [--sim-minutes 30] [--rtf 5.25] [--sync realtime|lockstep]
+[--goal-period-s 30] [--warmup-s 120] [--domain 97] [--out DIR] [--json PATH]``
 
 Starts the simulator (``real_time_factor`` = ``--rtf``), the planner and the controller as
 separate processes (:mod:`slq_mpc.experiments.launcher`), sends a new goal every
-``--goal-period-s`` of simulated time (a fixed cycle of nearby poses), and samples every
+``--goal-period-s`` of simulated time (a fixed cycle of nearby poses; a goal counts as
+reached when the base comes within ``GOAL_REACHED_M`` of it before the next one), and
+samples every
 ``--sample-s`` of wall time:
 
 * the resident set size (``VmRSS``) of each node process;
-* the controller's /diagnostics (``period_p99_ms``, ``missed_deadlines``: wall-clock periods
-  over its last 2500 ticks) and the planner's (``solves``, ``overruns``, ``rejected_solves``,
-  ``solve_time_ms``);
+* the controller's /diagnostics (tick lateness against its schedule: ``lateness_p99_ms``,
+  ``lateness_max_ms``, ``ticks_late_over_10ms``) and the planner's (``solves``,
+  ``overruns``, ``rejected_solves``, ``solve_time_ms``);
 * the simulator's count of track commands and of gaps > 2 control periods of simulated time
   between them (a missed controller deadline as the robot sees it).
 
@@ -19,7 +21,10 @@ Memory growth is measured after the warm-up: ``(mean of the last 10 % of samples
 (mean of the first 10 %) - 1`` per process. The summary (JSON) also has the achieved real
 time factor (simulated time over the wall time between the first and the last ground-truth
 message; the node start-up before that is ``startup_s``), node deaths and the number of goals
-reached. Exit code 0 when every node survived and each growth is below ``--max-growth``.
+reached. With ``--sync lockstep`` the nodes wait for each other and the simulation runs as
+fast as the machine allows (``--rtf`` is then not used). Exit code 0 when every node
+survived, every goal whose period ended was reached and each growth is below
+``--max-growth``.
 """
 from __future__ import annotations
 
@@ -41,7 +46,8 @@ from slq_mpc.ros.node_main import EXECUTORS
 
 GOALS = ((0.6, 0.0, 0.0), (0.6, 0.4, 0.5), (0.0, 0.4, 0.0), (0.0, 0.0, 0.0))
 NODES = ('simulator', 'planner', 'controller')
-GOAL_REACHED_M = 0.05
+GOAL_REACHED_M = 0.01
+SYNC_MODES = ('realtime', 'lockstep')
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,7 @@ class SoakSettings:
     controller_executor: str = 'events'
     simulator_executor: str = 'events'
     max_catch_up_s: float = 1.0
+    sync: str = 'realtime'
 
 
 def growth(samples: list[float]) -> float:
@@ -77,10 +84,13 @@ def _commands(s: SoakSettings, control_hz: float) -> dict[str, list[str]]:
            'odom_rate_hz': s.odom_rate_hz, 'physics_rate_hz': s.physics_rate_hz,
            'clock_rate_hz': float(min(s.physics_rate_hz, control_hz)),
            'command_rate_hz': control_hz, 'joint_state_rate_hz': s.joint_state_rate_hz,
-           'executor': s.simulator_executor, 'max_catch_up_s': s.max_catch_up_s}
+           'executor': s.simulator_executor, 'max_catch_up_s': s.max_catch_up_s,
+           'sync.mode': s.sync}
     return {'simulator': node_command('simulator', sim),
-            'planner': node_command('planner', {'replan_rate_hz': s.planner_rate_hz}),
-            'controller': node_command('controller', {'executor': s.controller_executor})}
+            'planner': node_command('planner', {'replan_rate_hz': s.planner_rate_hz,
+                                                'sync.mode': s.sync}),
+            'controller': node_command('controller', {'executor': s.controller_executor,
+                                                      'sync.mode': s.sync})}
 
 
 @dataclass
@@ -89,6 +99,7 @@ class _Progress:
     goals_reached: int = 0
     goal: tuple | None = None
     reached_this: bool = False
+    results: list = field(default_factory=list)     # reached? per goal whose period ended
     next_goal_t: float = 5.0
     t_sim0: float | None = None
     wall_sim0: float | None = None
@@ -99,6 +110,8 @@ class _Progress:
 
 def _step_goals(mon: SystemMonitor, pr: _Progress, s: SoakSettings, t: float) -> None:
     if t >= pr.next_goal_t and mon.goal_listeners() > 0:
+        if pr.goal is not None:
+            pr.results.append(pr.reached_this)
         pr.goal = GOALS[pr.goals_sent % len(GOALS)]
         mon.send_goal(np.array([pr.goal]))
         pr.goals_sent += 1
@@ -181,12 +194,11 @@ def _summary(s: SoakSettings, mon: SystemMonitor, pr: _Progress, codes: dict, wa
     t0 = pr.t_sim0 or 0.0
     t_last = mon.now()
     span_wall = (log.truth_wall[-1] - pr.wall_sim0) if pr.t_sim0 is not None else 0.0
-    ctrl = [(t, kv) for t, kv in log.reports.get('controller', []) if 'period_p99_ms' in kv]
+    ctrl = log.diagnostics.get('controller', {})
     plan = log.diagnostics.get('planner', {})
     solve_ms = [float(kv['solve_time_ms']) for _, kv in log.reports.get('planner', [])
                 if 'solve_time_ms' in kv]
     sim = log.diagnostics.get('simulator', {})
-    p99 = [float(kv['period_p99_ms']) for _, kv in ctrl]
     return dict(
         settings=asdict(s), sim_minutes=(t_last - t0) / 60.0, wall_minutes=wall / 60.0,
         startup_s=(pr.wall_sim0 - wall0) if pr.t_sim0 is not None else None,
@@ -198,13 +210,15 @@ def _summary(s: SoakSettings, mon: SystemMonitor, pr: _Progress, codes: dict, wa
         rss_growth={n: growth(pr.rss[n]) for n in NODES},
         rss_samples={n: len(pr.rss[n]) for n in NODES},
         goals_sent=pr.goals_sent, goals_reached=pr.goals_reached,
+        goals_completed=len(pr.results), goals_missed=pr.results.count(False),
         track_commands_received=int(sim.get('track_commands', 0)),
         command_gaps_over_2_periods_sim=int(sim.get('command_gaps', 0)),
         max_command_gap_sim_s=float(sim.get('max_command_gap_s', 'nan')),
         track_commands_expected=int(control_hz * (t_last - t0)),
-        controller_period_p99_ms_median=float(np.median(p99)) if p99 else None,
-        controller_period_p99_ms_max=max(p99, default=None),
-        controller_missed_deadlines_total=_sum_windows(ctrl, control_hz),
+        controller_lateness_p99_ms=_float(ctrl.get('lateness_p99_ms')),
+        controller_lateness_max_ms=_float(ctrl.get('lateness_max_ms')),
+        controller_ticks=int(ctrl.get('ticks', 0)),
+        controller_ticks_late_over_10ms=int(ctrl.get('ticks_late_over_10ms', 0)),
         planner_solves=int(plan.get('solves', 0)),
         planner_overruns=int(plan.get('overruns', 0)),
         planner_rejected_solves=int(plan.get('rejected_solves', 0)),
@@ -212,19 +226,8 @@ def _summary(s: SoakSettings, mon: SystemMonitor, pr: _Progress, codes: dict, wa
         planner_solve_ms_max=max(solve_ms, default=None))
 
 
-def _sum_windows(ctrl: list, control_hz: float) -> int | None:
-    """Total missed deadlines from overlapping reports of the last-2500-ticks window (one
-    report per second of sim time = ``control_hz`` ticks)."""
-    if not ctrl:
-        return None
-    total, ticks_since = 0, None
-    window = max(int(kv['samples']) for _, kv in ctrl)
-    for _, kv in ctrl:
-        if ticks_since is None or ticks_since >= window:
-            total += int(kv['missed_deadlines'])
-            ticks_since = 0
-        ticks_since += control_hz
-    return int(total)
+def _float(value) -> float | None:
+    return None if value is None else float(value)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -254,6 +257,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--max-catch-up-s', type=float, default=d.max_catch_up_s,
                    help='[s] wall: how far behind schedule the simulator still catches up '
                    '(throughput; the command gaps this causes are counted)')
+    p.add_argument('--sync', choices=SYNC_MODES, default=d.sync,
+                   help='realtime, or lockstep (the nodes wait for each other; as fast as the '
+                   'machine allows)')
     p.add_argument('--domain', type=int, default=d.domain)
     p.add_argument('--max-growth', type=float, default=0.10)
     p.add_argument('--out', type=Path, default=None, help='directory for the node logs')
@@ -270,7 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     print(text)
     if a.json:
         a.json.write_text(text)
-    ok = not summary['deaths'] and all(g < a.max_growth for g in summary['rss_growth'].values())
+    ok = (not summary['deaths'] and summary['goals_missed'] == 0
+          and all(g < a.max_growth for g in summary['rss_growth'].values()))
     return 0 if ok else 1
 
 

@@ -17,11 +17,16 @@ Subscriptions:
   [m/s] as velocity) drive the estimator's dead reckoning instead of the commands
 Publishers (depth 1, reliable):
   ``track_controller/commands`` (Float64MultiArray): track speeds [m/s], ``track_order``
+  (``base_output`` track_commands or both)
+  ``cmd_vel`` (geometry_msgs/TwistStamped): the body twist (v_x, v_y, omega) in
+  ``base_frame``, stamped with the tick's time (``base_output`` cmd_vel or both)
   ``arm_controller/commands`` (Float64MultiArray): joint speeds [rad/s], robot joint order
   ``base_estimate`` (nav_msgs/Odometry, depth 10): the filtered base pose, its covariance and
   the estimated body twist at ``estimate_rate_hz``, while the last accepted pose is younger
   than ``state_timeout_s`` (the planner plans from it)
   ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): timing and safety counters, 1 Hz
+Services:
+  ``~/reset_statistics`` (std_srvs/Trigger): the tick statistics start again at the next tick
 
 The control law, estimator and safety rules are in :mod:`slq_mpc.mpc.control`.
 Measurements are time-stamped with the node clock at receipt (``use_sim_time`` aware).
@@ -36,10 +41,12 @@ import time
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
+from std_srvs.srv import Trigger
 
 from slq_mpc.config import config_path
 from slq_mpc.core.errors import PolicyError
@@ -57,6 +64,7 @@ from slq_mpc.ros.qos import COMMAND_QOS, PLAN_QOS, SENSOR_QOS
 from slq_mpc.settings import from_flat, section, setting, validate
 
 NODE_NAME = 'controller'
+BASE_OUTPUTS = ('track_commands', 'cmd_vel', 'both')
 SWITCH_INTERVAL_S = 1e-4   #: sys.setswitchinterval: the control thread gets the GIL fast
 
 
@@ -90,6 +98,13 @@ class ControllerNodeSettings:
                                  'command', length=2, read_only=True)
     executor: str = setting('events', 'executor: events (EventsExecutor) or single '
                             '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
+    base_output: str = setting('track_commands', 'base commands published: track_commands '
+                               '(Float64MultiArray [v_left, v_right] on '
+                               'track_controller/commands), cmd_vel (geometry_msgs/'
+                               'TwistStamped, body frame, as diff_drive_controller takes) or '
+                               'both', choices=BASE_OUTPUTS, read_only=True)
+    base_frame: str = setting('base_link', 'frame of the robot base (cmd_vel, estimate '
+                              'child frame)', read_only=True)
     controller: ControllerSettings = section(ControllerSettings, prefix='')
     gates: GateSettings = section(GateSettings, 'input gates of the pose and joint streams')
     sync: ls.SyncSettings = section(ls.SyncSettings, 'real time or lockstep')
@@ -108,9 +123,21 @@ class TickStats:
         self.duration = LatencyHistogram()        # tick's own work [s] wall
         self.plan_age = LatencyHistogram(1e-4, 100.0)   # t - plan start when used [s]
         self.ticks = self.skipped = self.lockstep_timeouts = 0
+        self.late_over_1ms = self.late_over_10ms = 0
+
+    def add_tick(self, lateness_s: float, skipped: int) -> None:
+        """Count one tick ``lateness_s`` [s, wall] after its schedule, ``skipped`` ticks
+        after the previous one."""
+        self.ticks += 1
+        self.skipped += skipped
+        self.lateness.add(lateness_s)
+        self.late_over_1ms += lateness_s > 1e-3
+        self.late_over_10ms += lateness_s > 1e-2
 
     def values(self) -> dict:
         out = {'ticks': self.ticks, 'ticks_skipped': self.skipped,
+               'ticks_late_over_1ms': self.late_over_1ms,
+               'ticks_late_over_10ms': self.late_over_10ms,
                'lockstep_timeouts': self.lockstep_timeouts}
         for name, h in (('lateness', self.lateness), ('tick_duration', self.duration),
                         ('plan_age', self.plan_age)):
@@ -143,6 +170,7 @@ class ControllerNode(Node):
         self._reject_log: dict = {}
         self.last_command = None
         self.stats = TickStats()
+        self._reset_stats = threading.Event()   # set by ~/reset_statistics, read by a tick
         self._pending_plans: list = []          # lockstep: plans not yet active
         self._newest_seq = -1                   # lockstep: newest plan received
         self._received = {'joint_states': -1.0, 'pose': -1.0}   # newest stamps [s]
@@ -159,8 +187,13 @@ class ControllerNode(Node):
 
     def _make_interfaces(self) -> None:
         cfg = self.cfg
-        self.track_pub = self.create_publisher(Float64MultiArray, 'track_controller/commands',
-                                               COMMAND_QOS)
+        self.track_pub = self.cmd_vel_pub = None
+        if cfg.base_output in ('track_commands', 'both'):
+            self.track_pub = self.create_publisher(Float64MultiArray,
+                                                   'track_controller/commands', COMMAND_QOS)
+        if cfg.base_output in ('cmd_vel', 'both'):
+            self.cmd_vel_pub = self.create_publisher(TwistStamped, 'cmd_vel', COMMAND_QOS)
+        self._twist_msg = TwistStamped()
         self.arm_pub = self.create_publisher(Float64MultiArray, 'arm_controller/commands',
                                              COMMAND_QOS)
         self._track_msg = cv.commands_to_msg([0.0, 0.0], list(cfg.track_order))
@@ -171,6 +204,7 @@ class ControllerNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.estimate_pub = self.create_publisher(Odometry, 'base_estimate', 10)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.create_service(Trigger, '~/reset_statistics', self._on_reset_statistics)
         self._pose_frame = 'world'
         self._step_answers = ls.Answers()
         self._planner_answers = ls.Answers()
@@ -327,10 +361,11 @@ class ControllerNode(Node):
 
     def _tick(self, tick: Tick, period: float) -> None:
         w0 = time.monotonic()
+        if self._reset_stats.is_set():
+            self._reset_stats.clear()
+            self.stats = TickStats()
         st = self.stats
-        st.ticks += 1
-        st.skipped += tick.skipped
-        st.lateness.add(tick.lateness_s)
+        st.add_tick(tick.lateness_s, tick.skipped)
         t = tick.t
         with self._lock:
             if self.cfg.sync.lockstep:
@@ -339,7 +374,7 @@ class ControllerNode(Node):
             plan = self.controller.plan
         if cmd.ok and plan is not None:
             st.plan_age.add(t - plan.t_start)
-        self._publish_commands(cmd)
+        self._publish_commands(t, cmd)
         self.last_command = cmd
         published = self._publish_estimate(t) if self._estimate_due(t) else ''
         if self.cfg.sync.lockstep:
@@ -347,12 +382,18 @@ class ControllerNode(Node):
         st.duration.add(time.monotonic() - w0)
         self._log_state(t, cmd)
 
-    def _publish_commands(self, cmd) -> None:
-        self._track_msg.data[0] = float(cmd.wheels[self._track_perm[0]])
-        self._track_msg.data[1] = float(cmd.wheels[self._track_perm[1]])
+    def _publish_commands(self, t: float, cmd) -> None:
+        """The tick's base command(s) (``base_output``) and arm command, reusing the
+        messages (no allocation per tick)."""
+        if self.track_pub is not None:
+            self._track_msg.data[0] = float(cmd.wheels[self._track_perm[0]])
+            self._track_msg.data[1] = float(cmd.wheels[self._track_perm[1]])
+            self.track_pub.publish(self._track_msg)
+        if self.cmd_vel_pub is not None:
+            self.cmd_vel_pub.publish(cv.twist_to_msg(t, self.cfg.base_frame, cmd.twist,
+                                                     self._twist_msg))
         for k in range(len(self.joint_names)):
             self._arm_msg.data[k] = float(cmd.joints[k])
-        self.track_pub.publish(self._track_msg)
         self.arm_pub.publish(self._arm_msg)
 
     # ------------------------------------------------------------------ lockstep
@@ -428,6 +469,13 @@ class ControllerNode(Node):
         except PolicyError as e:
             self.rejected_plans += 1
             self.get_logger().error(f'rejected plan: {e}')
+
+    def _on_reset_statistics(self, request, response):
+        """``~/reset_statistics``: the timing histograms and counters start again at the
+        next tick (a benchmark measures from its own start)."""
+        self._reset_stats.set()
+        response.success, response.message = True, 'tick statistics reset at the next tick'
+        return response
 
     # ------------------------------------------------------------------ outputs
     def _publish_diagnostics(self) -> None:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
-from geometry_msgs.msg import Pose, PoseStamped, Quaternion
+from geometry_msgs.msg import Pose, PoseStamped, Quaternion, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -319,3 +319,29 @@ def commands_from_msg(msg: Float64MultiArray, n: int) -> np.ndarray:
     if not np.all(np.isfinite(v)):
         raise MessageError('command message contains NaN/Inf')
     return v
+
+
+def twist_to_msg(t: float, frame_id: str, twist, msg: TwistStamped | None = None) -> TwistStamped:
+    """Body twist (v_x, v_y, omega) [m/s, m/s, rad/s] at ``t`` [s] -> ``TwistStamped`` in
+    ``frame_id`` (into ``msg`` when given: no allocation per call)."""
+    msg = msg or TwistStamped()
+    ns = int(round(t * 1e9))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    msg.header.frame_id = frame_id
+    msg.twist.linear.x, msg.twist.linear.y = float(twist[0]), float(twist[1])
+    msg.twist.angular.z = float(twist[2])
+    return msg
+
+
+def twist_from_msg(msg: TwistStamped) -> tuple[float, np.ndarray]:
+    """``TwistStamped`` -> (stamp [s], body twist (v_x, v_y, omega)); :class:`MessageError`
+    for a non-finite value or a twist with z, roll or pitch components (a planar base)."""
+    tw = msg.twist
+    v = np.array([tw.linear.x, tw.linear.y, tw.angular.z], float)
+    rest = np.array([tw.linear.z, tw.angular.x, tw.angular.y], float)
+    if not (np.all(np.isfinite(v)) and np.all(np.isfinite(rest))):
+        raise MessageError('cmd_vel has a non-finite value')
+    if np.any(rest != 0.0):
+        raise MessageError('cmd_vel of a planar base: linear.z, angular.x and angular.y must '
+                           'be 0')
+    return time_to_sec(msg.header.stamp), v

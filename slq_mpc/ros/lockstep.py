@@ -52,6 +52,9 @@ class SyncSettings:
                                      'of this sim time', 's', 0.001, 10.0)
     plan_latency_s: float = setting(0.02, 'lockstep: a plan starting at t is used from t + '
                                     'this on (the planning delay it models)', 's', 0.0, 10.0)
+    with_planner: bool = setting(True, 'lockstep: the simulator takes its first step once a '
+                                 'controller and a planner have joined (false: a '
+                                 'controller only)')
     timeout_s: float = setting(10.0, 'lockstep: a node waits at most this long (wall) for a '
                                'peer, then goes on and logs an error', 's', 0.01, 3600.0)
 

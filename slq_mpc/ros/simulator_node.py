@@ -25,6 +25,7 @@ Publishers (reliable, depth 10):
 
 Subscriptions (best effort, depth 1; stale after command_timeout_s):
   track_controller/commands (std_msgs/Float64MultiArray): [v_left, v_right] [m/s]
+  cmd_vel (geometry_msgs/TwistStamped): body twist, converted to track speeds by eq. (10)
   arm_controller/commands (std_msgs/Float64MultiArray): joint velocities [rad/s]
 """
 from __future__ import annotations
@@ -36,12 +37,14 @@ from dataclasses import dataclass
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Header
 
 from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
 from slq_mpc.mpc.scheduling import make_realtime
+from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import lockstep as ls
 from slq_mpc.ros.node_main import EXECUTORS, node_main
 from slq_mpc.ros.params import declare_settings
@@ -91,8 +94,10 @@ class SimulatorNode(Node):
             ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT))
         self.create_subscription(Float64MultiArray, 'track_controller/commands',
                                  self._on_track_cmd, cmd_qos)
+        self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd_vel, cmd_qos)
         self.create_subscription(Float64MultiArray, 'arm_controller/commands',
                                  self._on_arm_cmd, cmd_qos)
+        self._base = self.model.base_model()
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.cmd_stats = {'track_commands': 0, 'arm_commands': 0, 'command_gaps': 0,
                           'max_command_gap_s': 0.0, 'control_steps': 0, 'fresh_steps': 0,
@@ -128,6 +133,17 @@ class SimulatorNode(Node):
             self._count_command(self.sim.world.t)
         except SimConfigError as exc:
             self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
+
+    def _on_cmd_vel(self, msg: TwistStamped) -> None:
+        """A body twist (v_x, v_y, omega) for the base, converted to track speeds with
+        eq. (10) as a diff_drive_controller would."""
+        try:
+            _, twist = cv.twist_from_msg(msg)
+            v_left, v_right = self._base.wheel_speeds(0.0, twist)   # body = world at yaw 0
+            self.sim.world.set_track_command(v_left, v_right)
+            self._count_command(self.sim.world.t)
+        except (cv.MessageError, SimConfigError) as exc:
+            self.get_logger().warning(f'cmd_vel dropped: {exc}', throttle_duration_sec=5.0)
 
     def _count_command(self, t: float) -> None:
         st = self.cmd_stats
@@ -235,6 +251,7 @@ class SimulatorNode(Node):
         """Each control step: physics, sensors, the step's manifest and /clock, then wait
         for the controller's answer and both of its commands (slq_mpc.ros.lockstep)."""
         world, n = self.sim.world, self._n_control
+        self._wait_for_peers()
         while self._alive():
             published = []
             for _ in range(n):
@@ -250,6 +267,23 @@ class SimulatorNode(Node):
                     f'lockstep: no controller answer for t = {t:.3f} s within '
                     f'{self.sync.timeout_s} s; stepping on (the run is no longer '
                     'deterministic)', throttle_duration_sec=5.0)
+
+    def _wait_for_peers(self) -> None:
+        """Lockstep: hold at the first step until a controller subscribes to the steps and,
+        with ``sync.with_planner``, a planner listens to the controller's answers (no peer
+        timeout before the run starts: the nodes may take long to start)."""
+        answers = self.resolve_topic_name(ls.CONTROLLER_TOPIC)
+        logged = time.monotonic()
+        while self._alive():
+            controller = self.pub_step.get_subscription_count() >= 1
+            planner = self.count_subscribers(answers) >= 2     # this node and the planner
+            if controller and (planner or not self.sync.with_planner):
+                return
+            if time.monotonic() - logged > 10.0:
+                self.get_logger().info('lockstep: waiting for the controller'
+                                       + (' and the planner' if self.sync.with_planner else ''))
+                logged = time.monotonic()
+            time.sleep(0.01)
 
     def _wait_for_commands(self, t: float, tracks: int, arms: int) -> bool:
         st = self.cmd_stats

@@ -1,0 +1,364 @@
+"""``slq-mpc bench realtime``: the running system's real-time contract, measured.
+
+``slq-mpc bench realtime [--runs 3] [--seed 0] [--series idle,busy] [--json PATH]
+[--markdown PATH]``
+
+Runs the five processes of the demo (simulator in real time, controller, planner, bag
+recorder and this process's monitor) on experiment B for ``--runs`` seeds, once per series:
+``idle`` (nothing else running) and ``busy`` (one extra busy process per core beside them).
+For every run, from the moment the goal is sent until the run ends:
+
+* CPU per process [% of one core] (``/proc/<pid>/stat`` user + system time; the monitor from
+  ``os.times``) and their sum;
+* the controller's tick lateness against its 250 Hz schedule (p50, p99, max [ms], ticks
+  late by more than 1 and 10 ms), from its diagnostics after a ``~/reset_statistics`` call
+  at the goal, and the plan age when a plan was used (p50, p99 [ms]);
+* the fraction of 4 ms control steps during which the simulator received a fresh track
+  command (its ``control_steps`` / ``fresh_steps`` counters);
+* the replanning rate in the loop (median, p5 [Hz]) from the arrival times of the planned
+  paths.
+
+The baseline in the same run is the planner alone: ``bench replan``'s warm-started replan
+rate on this machine, measured first. The targets (``TARGETS``) are checked per series.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from std_srvs.srv import Trigger
+
+from slq_mpc.bench import replan
+from slq_mpc.bench.common import command_settings, write_json
+from slq_mpc.bench.profile import ProcessProfiles, py_spy
+from slq_mpc.env import apply_ros_env_defaults
+from slq_mpc.experiments import demo
+from slq_mpc.experiments.scenarios import experiment
+
+TARGETS = {'lateness_p99_ms': 1.0, 'lateness_max_ms': 10.0, 'fresh_command_fraction': 0.99,
+           'replan_hz_median': 100.0, 'replan_p5_over_median': 0.5,
+           'cpu_total_percent_of_one_core': 150.0}
+SERIES = ('idle', 'busy')
+PROCESSES = ('simulator', 'controller', 'planner', 'recorder', 'monitor')
+CLK_TCK = os.sysconf('SC_CLK_TCK')
+RESET_SERVICE = 'controller/reset_statistics'
+
+
+def process_cpu_s(pid: int) -> float | None:
+    """User + system CPU time [s] of process ``pid`` (None once it has gone)."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def own_cpu_s() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
+class RealtimeProbe:
+    """Measures one run between :meth:`started` (goal sent) and :meth:`finished`; with
+    ``profile_s``, also py-spy profiles of the node processes over that wall time."""
+
+    def __init__(self, profile_s: float | None = None, profile_dir: Path | None = None):
+        self._cpu0: dict = {}
+        self._out: dict = {}
+        self._profile = (profile_s, profile_dir)
+        self._profiles: ProcessProfiles | None = None
+
+    def started(self, kids, mon) -> None:
+        self._out['statistics_reset'] = _reset_statistics(mon)
+        if self._profile[0]:
+            pids = {n: kids.pid(n) for n in PROCESSES if n in kids.names}
+            self._profiles = ProcessProfiles(pids, self._profile[0], self._profile[1])
+        self._wall0 = time.monotonic()
+        self._cpu0 = self._cpu(kids)
+        self._sim0 = _sim_counters(mon.log)
+        self._paths0 = len(mon.log.path_wall)
+
+    def finished(self, kids, mon) -> None:
+        wall = time.monotonic() - self._wall0
+        cpu1 = self._cpu(kids)
+        mon.spin(1.5)       # the controller's and the simulator's next 1 Hz reports
+        sim1 = _sim_counters(mon.log)
+        cpu = {n: 100.0 * (cpu1[n] - self._cpu0[n]) / wall for n in PROCESSES
+               if cpu1.get(n) is not None and self._cpu0.get(n) is not None}
+        steps = sim1[0] - self._sim0[0]
+        rates = demo.rates_hz(mon.log.path_wall[self._paths0:])
+        self._out.update(
+            wall_s=wall, cpu_percent=cpu, cpu_total_percent=float(sum(cpu.values())),
+            control_steps=steps,
+            fresh_command_fraction=(sim1[1] - self._sim0[1]) / steps if steps > 0 else None,
+            replan_hz_median=float(np.median(rates)) if rates.size else 0.0,
+            replan_hz_p5=float(np.percentile(rates, 5)) if rates.size else 0.0,
+            controller=demo.controller_timing(mon.log))
+        if self._profiles is not None:
+            self._out['profile'] = self._profiles.collect()
+
+    def result(self) -> dict:
+        return dict(self._out)
+
+    @staticmethod
+    def _cpu(kids) -> dict:
+        out = {n: process_cpu_s(kids.pid(n)) for n in PROCESSES if n in kids.names}
+        out['monitor'] = own_cpu_s()
+        return out
+
+
+def _sim_counters(log) -> tuple[int, int]:
+    kv = log.diagnostics.get('simulator', {})
+    return int(kv.get('control_steps', 0)), int(kv.get('fresh_steps', 0))
+
+
+def _reset_statistics(mon, timeout_s: float = 5.0) -> bool:
+    """Call the controller's ``~/reset_statistics``; whether it answered."""
+    client = mon.node.create_client(Trigger, RESET_SERVICE)
+    try:
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            return False
+        future = client.call_async(Trigger.Request())
+        end = time.monotonic() + timeout_s
+        while not future.done() and time.monotonic() < end:
+            mon.spin(0.02)
+        return bool(future.done() and future.result().success)
+    finally:
+        mon.node.destroy_client(client)
+
+
+def busy_processes(n: int) -> list[subprocess.Popen]:
+    """``n`` processes spinning on the CPU (normal priority) until killed."""
+    return [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(n)]
+
+
+def run_series(name: str, seeds: list[int], out: Path, domain_id: int) -> dict:
+    """The runs of one series (``idle`` or ``busy``) and their aggregate."""
+    hogs = busy_processes(os.cpu_count() or 1) if name == 'busy' else []
+    runs = []
+    try:
+        for seed in seeds:
+            exp = experiment('B', seed)
+            print(f'== {name}: experiment B, seed {seed} ==', flush=True)
+            probe = RealtimeProbe()
+            row = demo.run_once(exp, out / f'{name}_B_seed{seed}', 1.0, domain_id,
+                                probe=probe)
+            runs.append(_run_row(row))
+            _print_run(runs[-1])
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    return {'series': name, 'busy_processes': len(hogs), 'runs': runs,
+            'aggregate': aggregate(runs)}
+
+
+def _run_row(row: dict) -> dict:
+    p = row['probe']
+    c = p.get('controller', {})
+    keep = ('seed', 'status', 'final_position_error_m', 'final_heading_error_rad',
+            'ee_minmax_mm', 'replans')
+    return dict({k: row[k] for k in keep},
+                statistics_reset=p['statistics_reset'], wall_s=p['wall_s'],
+                cpu_percent=p['cpu_percent'], cpu_total_percent=p['cpu_total_percent'],
+                lateness_p50_ms=c.get('lateness_p50_ms'), lateness_p99_ms=c.get('lateness_p99_ms'),
+                lateness_max_ms=c.get('lateness_max_ms'), ticks=c.get('ticks'),
+                ticks_late_over_1ms=c.get('ticks_late_over_1ms'),
+                ticks_late_over_10ms=c.get('ticks_late_over_10ms'),
+                plan_age_p50_ms=c.get('plan_age_p50_ms'), plan_age_p99_ms=c.get('plan_age_p99_ms'),
+                fresh_command_fraction=p['fresh_command_fraction'],
+                control_steps=p['control_steps'],
+                replan_hz_median=p['replan_hz_median'], replan_hz_p5=p['replan_hz_p5'])
+
+
+def _worst(runs: list[dict], key: str, fn=max):
+    vals = [r[key] for r in runs if r.get(key) is not None]
+    return fn(vals) if vals else None
+
+
+def aggregate(runs: list[dict]) -> dict:
+    """Worst case over the runs (the lowest rates and fractions, the highest latencies and
+    CPU) and the CPU per process averaged over the runs."""
+    cpu = {n: float(np.mean([r['cpu_percent'][n] for r in runs if n in r['cpu_percent']]))
+           for n in PROCESSES if any(n in r['cpu_percent'] for r in runs)}
+    return dict(runs=len(runs), all_settled=all(r['status'] == 'settled' for r in runs),
+                lateness_p50_ms_max=_worst(runs, 'lateness_p50_ms'),
+                lateness_p99_ms_max=_worst(runs, 'lateness_p99_ms'),
+                lateness_max_ms=_worst(runs, 'lateness_max_ms'),
+                plan_age_p99_ms_max=_worst(runs, 'plan_age_p99_ms'),
+                fresh_command_fraction_min=_worst(runs, 'fresh_command_fraction', min),
+                replan_hz_median_min=_worst(runs, 'replan_hz_median', min),
+                replan_hz_p5_min=_worst(runs, 'replan_hz_p5', min),
+                cpu_percent_mean=cpu, cpu_total_percent_max=_worst(runs, 'cpu_total_percent'))
+
+
+def check_targets(agg: dict, solo_hz: float) -> dict:
+    """Each target: the measured worst case, the bound and whether it is met. The replanning
+    bound is 100 Hz or the planner's solo rate where that is lower."""
+    replan_bound = min(TARGETS['replan_hz_median'], solo_hz)
+    med, p5 = agg['replan_hz_median_min'], agg['replan_hz_p5_min']
+
+    def row(value, bound, below: bool):
+        met = value is not None and (value < bound if below else value >= bound)
+        return {'value': value, 'bound': bound, 'met': bool(met)}
+
+    return {
+        'lateness_p99_ms': row(agg['lateness_p99_ms_max'], TARGETS['lateness_p99_ms'], True),
+        'lateness_max_ms': row(agg['lateness_max_ms'], TARGETS['lateness_max_ms'], True),
+        'fresh_command_fraction': row(agg['fresh_command_fraction_min'],
+                                      TARGETS['fresh_command_fraction'], False),
+        'replan_hz_median': row(med, replan_bound, False),
+        'replan_hz_p5': row(p5, TARGETS['replan_p5_over_median'] * (med or 0.0), False),
+        'cpu_total_percent': row(agg['cpu_total_percent_max'],
+                                 TARGETS['cpu_total_percent_of_one_core'], True),
+    }
+
+
+def _print_run(r: dict) -> None:
+    print(f'  {r["status"]}: lateness p50/p99/max {_ms(r["lateness_p50_ms"])}/'
+          f'{_ms(r["lateness_p99_ms"])}/{_ms(r["lateness_max_ms"])} ms, fresh commands '
+          f'{_pct(r["fresh_command_fraction"])}, replan {r["replan_hz_median"]:.0f} Hz median '
+          f'/ {r["replan_hz_p5"]:.0f} Hz p5, CPU '
+          + ', '.join(f'{n} {v:.0f} %' for n, v in r['cpu_percent'].items())
+          + f' (sum {r["cpu_total_percent"]:.0f} %)', flush=True)
+
+
+def _ms(v) -> str:
+    return '-' if v is None else f'{v:.2f}'
+
+
+def _pct(v) -> str:
+    return '-' if v is None else f'{100.0 * v:.2f} %'
+
+
+def markdown(result: dict) -> str:
+    """The result as Markdown tables: one row per series, then the targets."""
+    solo = result['solo_replan']
+    lines = [f'Planner alone (`bench replan`, same run): {solo["replan_rate_hz_median"]:.0f} Hz '
+             f'median ({1e3 * solo["replan_wall_median_s"]:.2f} ms per replan).', '',
+             '| series | runs | lateness p50 / p99 / max [ms] | fresh commands | replan median '
+             '/ p5 [Hz] | replan median / solo | plan age p99 [ms] | CPU sim / ctrl / plan / '
+             'rec / mon [%] | CPU sum [%] |',
+             '|---|---|---|---|---|---|---|---|---|']
+    for s in result['series']:
+        a = s['aggregate']
+        cpu = a['cpu_percent_mean']
+        lines.append(
+            f'| {s["series"]} | {a["runs"]} | {_ms(a["lateness_p50_ms_max"])} / '
+            f'{_ms(a["lateness_p99_ms_max"])} / {_ms(a["lateness_max_ms"])} | '
+            f'{_pct(a["fresh_command_fraction_min"])} | {a["replan_hz_median_min"]:.0f} / '
+            f'{a["replan_hz_p5_min"]:.0f} | '
+            f'{a["replan_hz_median_min"] / solo["replan_rate_hz_median"]:.2f} | '
+            f'{_ms(a["plan_age_p99_ms_max"])} | '
+            + ' / '.join(f'{cpu.get(n, float("nan")):.0f}' for n in PROCESSES)
+            + f' | {a["cpu_total_percent_max"]:.0f} |')
+    lines += ['', 'Worst case over the runs of a series; CPU in % of one core (2 cores: 200 %).',
+              '', '| series | target | measured | bound | met |', '|---|---|---|---|---|']
+    for s in result['series']:
+        for k, t in s['targets'].items():
+            v = t['value']
+            lines.append(f'| {s["series"]} | {k} | {"-" if v is None else f"{v:.4g}"} | '
+                         f'{t["bound"]:.4g} | {"yes" if t["met"] else "no"} |')
+    if 'profile' in result:
+        lines += profile_markdown(result['profile'])
+    return '\n'.join(lines) + '\n'
+
+
+def profile_markdown(profile: dict, top: int = 8) -> list[str]:
+    """Per process: its CPU share and the functions with the most self time."""
+    lines = ['', f'Profile (py-spy, {profile["duration_s"]:g} s of one run, seed '
+             f'{profile["seed"]}): functions by share of the process\'s CPU samples.', '']
+    for name, p in profile['processes'].items():
+        cpu = profile['cpu_percent'].get(name)
+        lines.append(f'**{name}** ({"-" if cpu is None else f"{cpu:.0f}"} % of a core)')
+        if 'error' in p:
+            lines += ['', f'not profiled: {p["error"]}', '']
+            continue
+        lines += ['', '| self | function | inclusive | function (slq_mpc) |', '|---|---|---|---|']
+        rows = max(len(p['top_self'][:top]), len(p['top_inclusive'][:top]))
+        for i in range(rows):
+            a = p['top_self'][i] if i < len(p['top_self']) else ('', None)
+            b = p['top_inclusive'][i] if i < len(p['top_inclusive']) else ('', None)
+            lines.append(f'| {_share(a[1])} | `{a[0]}` | {_share(b[1])} | `{b[0]}` |')
+        lines.append('')
+    return lines
+
+
+def _share(v) -> str:
+    return '' if v is None else f'{100.0 * v:.1f} %'
+
+
+def profile_run(seed: int, out: Path, domain_id: int, profile_s: float) -> dict:
+    """One more run of B with py-spy on every node (not part of the timing series: the
+    sampler takes CPU of its own); the profiles and the run's CPU shares."""
+    print(f'== profile: experiment B, seed {seed}, {profile_s:g} s of py-spy ==', flush=True)
+    probe = RealtimeProbe(profile_s, out / 'profiles')
+    row = demo.run_once(experiment('B', seed), out / f'profile_B_seed{seed}', 1.0, domain_id,
+                        probe=probe)
+    p = row['probe']
+    return {'seed': seed, 'duration_s': profile_s, 'cpu_percent': p['cpu_percent'],
+            'processes': p.get('profile', {})}
+
+
+def run(runs: int = 3, seed: int = 0, series=SERIES, out: Path | None = None,
+        domain_id: int = 0, solo_replans: int = 300, profile_s: float | None = None) -> dict:
+    """The solo baseline, then each series, then the profile run when ``profile_s``;
+    returns the result dict."""
+    out = Path(out or tempfile.mkdtemp(prefix='slq_realtime_'))
+    print(f'planner alone: {solo_replans} warm-started replans', flush=True)
+    solo = replan.run(solo_replans)
+    print(f'  {solo["replan_rate_hz_median"]:.0f} Hz median', flush=True)
+    seeds = list(range(seed, seed + runs))
+    result = {'experiment': 'B', 'seeds': seeds, 'targets': TARGETS, 'solo_replan': solo,
+              'series': []}
+    for name in series:
+        s = run_series(name, seeds, out, domain_id)
+        s['targets'] = check_targets(s['aggregate'], solo['replan_rate_hz_median'])
+        result['series'].append(s)
+    if profile_s:
+        result['profile'] = profile_run(seed, out, domain_id, profile_s)
+    return result
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog='slq-mpc bench realtime', description=__doc__)
+    ap.add_argument('--json', type=Path, default=Path('docs/results/realtime.json'))
+    ap.add_argument('--markdown', type=Path, default=None,
+                    help='Markdown tables (default: the JSON path with .md)')
+    ap.add_argument('--runs', type=int, default=3)
+    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--series', default=','.join(SERIES),
+                    help='comma-separated: idle (nothing else running), busy (one busy '
+                    'process per core beside the nodes)')
+    ap.add_argument('--out', type=Path, default=None, help='run directories (logs, bags)')
+    ap.add_argument('--profile-s', type=float, default=None, metavar='S',
+                    help='also one profiled run: py-spy on every node for S s of wall time '
+                    "(needs the profile extra: pip install -e '.[profile]')")
+    ap.add_argument('--domain-id', type=int,
+                    default=int(os.environ.get('ROS_DOMAIN_ID', '0') or 0))
+    args = ap.parse_args(argv)
+    series = [s for s in args.series.split(',') if s]
+    bad = [s for s in series if s not in SERIES]
+    if bad:
+        ap.error(f'unknown series {bad[0]!r}; choose from {", ".join(SERIES)}')
+    if args.profile_s and py_spy() is None:
+        ap.error("--profile-s needs py-spy: pip install -e '.[profile]'")
+    apply_ros_env_defaults()
+    demo.prebuild()
+    result = run(args.runs, args.seed, series, args.out, args.domain_id,
+                 profile_s=args.profile_s)
+    write_json(args.json, result, command_settings(args, ('receding_horizon',)))
+    md = markdown(result)
+    (args.markdown or args.json.with_suffix('.md')).write_text(md)
+    print('\n' + md)
+    return 0 if all(t['met'] for s in result['series'] for t in s['targets'].values()) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1:]))
