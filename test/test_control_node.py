@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -15,6 +16,7 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
 from ros_support import Spinner, clock_msg, ros_context
 from slq_mpc.config import config_path
@@ -67,6 +69,8 @@ class Harness(Node):
                                  lambda m: self.tracks.append(np.array(m.data)), q1)
         self.create_subscription(Float64MultiArray, '/arm_controller/commands',
                                  lambda m: self.arm.append(np.array(m.data)), q1)
+        self.twists = []
+        self.create_subscription(TwistStamped, '/cmd_vel', self.twists.append, q1)
 
     def send_state(self, t, pose, q):
         self.odom_pub.publish(cv.odometry_to_msg(cv.BasePose(t, 'world', *pose)))
@@ -158,6 +162,52 @@ def test_control_node_interpolated_command(params_file_args):
             np.testing.assert_allclose(h.arm[-1], [qd1] + qd_rest, atol=1e-9)
         finally:
             sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def test_control_node_cmd_vel_matches_the_track_speeds(params_file_args):
+    """base_output both: the body twist on cmd_vel, stamped with the tick, gives the track
+    speeds of track_controller/commands through eq. (10)."""
+    with ros_context(18, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx, base_output='both')
+        try:
+            _tick(sp, h, ctrl, T0 + 0.5)
+            h.plan_pub.publish(pmsg.plan_to_msg(synthetic_plan(), seq=1))
+            assert sp.until(lambda: ctrl.plan_seq == 1, 5.0)
+            _send_state(sp, h, ctrl, T0 + 0.5, (0.4, -0.2, 0.4), np.zeros(6))
+            _tick(sp, h, ctrl, T0 + 0.75)
+            assert sp.until(lambda: h.twists and cv.time_to_sec(h.twists[-1].header.stamp)
+                            == pytest.approx(T0 + 0.75), 5.0)
+            tw = h.twists[-1]
+            assert tw.header.frame_id == 'base_link'
+            b = 0.475                          # config/if1.yaml base.half_gauge_b
+            v, w = tw.twist.linear.x, tw.twist.angular.z
+            assert abs(w) > 0.01 and abs(v) > 0.01
+            np.testing.assert_allclose(h.tracks[-1], [v - b * w, v + b * w], atol=1e-12)
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def test_control_node_reset_statistics_service(params_file_args):
+    with ros_context(18, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx)
+        client = h.create_client(Trigger, '/controller/reset_statistics')
+        try:
+            for k in range(5):
+                _tick(sp, h, ctrl, T0 + 0.004 * k)
+            assert ctrl.stats.ticks == 5
+            assert sp.until(lambda: client.service_is_ready(), 5.0)
+            future = client.call_async(Trigger.Request())
+            assert sp.until(future.done, 5.0) and future.result().success
+            _tick(sp, h, ctrl, T0 + 0.02)
+            assert ctrl.stats.ticks == 1
+            assert ctrl.stats.lateness.count == 1
+        finally:
+            sp.shutdown()
+            h.destroy_client(client)
             ctrl.destroy_node()
             h.destroy_node()
 

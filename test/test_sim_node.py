@@ -223,3 +223,53 @@ def test_sim_node_slows_down_after_a_stall_instead_of_bursting():
     # 30 ms of wall after the stall: at most 30 ms of sim time + the catch-up + 2 steps
     # (scheduling), not the 150 ms that the stall left behind
     assert t_sim[within][-1] - t_sim[k] <= 0.03 + 0.004 + 2 * world.dt + 0.01
+
+
+@pytest.mark.ros
+def test_sim_node_takes_cmd_vel_as_track_speeds():
+    """A TwistStamped on cmd_vel drives the tracks at eq. (10)'s speeds (v -/+ b omega)."""
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    env = apply_ros_env_defaults(dict(os.environ))
+    env['ROS_DOMAIN_ID'] = DOMAIN
+    env['PYTHONPATH'] = os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')])
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'slq_mpc.cli', 'simulator', '--ros-args',
+         '-p', 'noise_enabled:=false', '-p', 'track.time_constant_s:=0.0'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(DOMAIN))
+    node = rclpy.create_node('sim_cmd_vel_probe', context=ctx)
+    belts = []
+    node.create_subscription(JointState, '/joint_states', lambda m: belts.append(
+        np.array(m.velocity[6:])), QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE))
+    pub = node.create_publisher(TwistStamped, '/cmd_vel', 1)
+    cmd = TwistStamped()
+    cmd.header.frame_id = 'base_link'
+    cmd.twist.linear.x, cmd.twist.angular.z = 0.1, 0.2
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    b = If1Params.from_config().b
+    expect = [0.1 - b * 0.2, 0.1 + b * 0.2]
+    try:
+        deadline = time.monotonic() + 40.0
+        hits = 0
+        while time.monotonic() < deadline and hits < 50:
+            executor.spin_once(timeout_sec=0.005)
+            pub.publish(cmd)
+            hits = sum(np.allclose(v, expect, atol=1e-9) for v in belts[-100:])
+            assert proc.poll() is None, proc.stdout.read()
+        assert hits >= 50, belts[-3:]
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.communicate(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
