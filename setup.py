@@ -21,7 +21,7 @@ setup(
     python_requires='>=3.10',
     install_requires=[
         'numpy', 'scipy', 'casadi>=3.6', 'pyyaml', 'matplotlib',
-        'pybullet', 'mcap', 'mcap-ros2-support', 'urdfdom-py',
+        'pybullet', 'mcap', 'urdfdom-py',
     ],
     extras_require={
         # On a real ROS 2 Jazzy install, rclpy and the messages come from /opt/ros.
@@ -33,7 +33,9 @@ setup(
         # the Foxglove live view (``slq-mpc live-view``, ``slq-mpc demo --foxglove``)
         'viz': ['foxglove-sdk>=0.30'],
         # websockets + protobuf: the live view's tests read the Foxglove WebSocket protocol
+        # mcap-ros2-support: an independent decoder of the recorded bags
         'test': ['pytest', 'pytest-timeout', 'flake8', 'colcon-common-extensions', 'catkin_pkg',
+                 'mcap-ros2-support',
                  'pin', 'example-robot-data', 'foxglove-sdk>=0.30', 'websockets>=13',
                  'protobuf'],
         # optional third peer of ``slq-mpc bench peers`` (skipped cleanly when missing)

@@ -9,6 +9,8 @@ import math
 import numpy as np
 import pytest
 from geometry_msgs.msg import TwistStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -94,16 +96,18 @@ def _setup(ctx, **overrides):
 
 
 def _wrap_step(ctrl):
-    """Record the time of each controller step (the node's own step stays untouched)."""
-    orig = ctrl.controller.step
+    """Record the time of each controller step or hold (the node's own stay untouched)."""
     ctrl._stepped = None
 
-    def step(t, period_s=0.0):
-        cmd = orig(t, period_s)
-        ctrl._stepped = t
-        return cmd
+    def recorded(orig):
+        def call(t, *args):
+            cmd = orig(t, *args)
+            ctrl._stepped = t
+            return cmd
+        return call
 
-    ctrl.controller.step = step
+    ctrl.controller.step = recorded(ctrl.controller.step)
+    ctrl.controller.hold = recorded(ctrl.controller.hold)
 
 
 def _tick(sp, h, ctrl, t):
@@ -185,6 +189,60 @@ def test_control_node_cmd_vel_matches_the_track_speeds(params_file_args):
             v, w = tw.twist.linear.x, tw.twist.angular.z
             assert abs(w) > 0.01 and abs(v) > 0.01
             np.testing.assert_allclose(h.tracks[-1], [v - b * w, v + b * w], atol=1e-12)
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def _change_state(sp, h, transition_id):
+    """Request a lifecycle transition of /controller with a real service client."""
+    client = h.create_client(ChangeState, '/controller/change_state')
+    try:
+        assert sp.until(client.service_is_ready, 5.0)
+        future = client.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
+        assert sp.until(future.done, 5.0)
+        return future.result().success
+    finally:
+        h.destroy_client(client)
+
+
+def test_control_node_commands_only_while_active(params_file_args):
+    """autostart false: zero commands while unconfigured and inactive; configure + activate
+    through the lifecycle services: it commands; deactivate: zero again."""
+    plan = synthetic_plan()
+    with ros_context(18, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx, autostart=False)
+        try:
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=2))
+            assert sp.until(lambda: ctrl.plan_seq == 2, 5.0)
+            t = T0 + 0.5
+
+            def tick_with_state():
+                nonlocal t
+                _tick(sp, h, ctrl, t)
+                _send_state(sp, h, ctrl, t, (0.4, -0.2, 0.4), np.zeros(6))
+                t += 0.004
+                _tick(sp, h, ctrl, t)
+                t += 0.004
+                return ctrl.last_command
+
+            cmd = tick_with_state()
+            assert not cmd.ok and 'unconfigured' in cmd.reason
+            assert not np.any(h.tracks[-1]) and not np.any(h.arm[-1])
+            assert _change_state(sp, h, Transition.TRANSITION_CONFIGURE)
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=3))   # configure forgets plans
+            assert sp.until(lambda: ctrl.plan_seq == 3, 5.0)
+            cmd = tick_with_state()
+            assert not cmd.ok and 'inactive' in cmd.reason
+            assert _change_state(sp, h, Transition.TRANSITION_ACTIVATE)
+            cmd = tick_with_state()
+            assert cmd.ok, cmd.reason
+            assert np.any(h.tracks[-1])
+            assert _change_state(sp, h, Transition.TRANSITION_DEACTIVATE)
+            cmd = tick_with_state()
+            assert not cmd.ok and 'inactive' in cmd.reason
+            assert not np.any(h.tracks[-1]) and not np.any(h.arm[-1])
         finally:
             sp.shutdown()
             ctrl.destroy_node()

@@ -118,19 +118,10 @@ def _sim_counters(log) -> tuple[int, int]:
     return int(kv.get('control_steps', 0)), int(kv.get('fresh_steps', 0))
 
 
-def _reset_statistics(mon, timeout_s: float = 5.0) -> bool:
-    """Call the controller's ``~/reset_statistics``; whether it answered."""
-    client = mon.node.create_client(Trigger, RESET_SERVICE)
-    try:
-        if not client.wait_for_service(timeout_sec=timeout_s):
-            return False
-        future = client.call_async(Trigger.Request())
-        end = time.monotonic() + timeout_s
-        while not future.done() and time.monotonic() < end:
-            mon.spin(0.02)
-        return bool(future.done() and future.result().success)
-    finally:
-        mon.node.destroy_client(client)
+def _reset_statistics(mon) -> bool:
+    """Call the controller's ``~/reset_statistics``; whether it answered with success."""
+    res = mon.call_service(Trigger, RESET_SERVICE, Trigger.Request(), timeout_s=5.0)
+    return bool(res is not None and res.success)
 
 
 def busy_processes(n: int) -> list[subprocess.Popen]:

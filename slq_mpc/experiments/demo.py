@@ -58,13 +58,15 @@ SYNC_MODES = ('realtime', 'lockstep')
 def _node_commands(exp: Experiment, rtf: float, sync: str = 'realtime',
                    node_params: dict | None = None) -> dict[str, list[str]]:
     """The three nodes' commands: the experiment's start state and seed, the real-time
-    factor and sync mode, plus ``node_params`` ({node: {parameter: value}})."""
+    factor and sync mode, the controller waiting to be activated, plus ``node_params``
+    ({node: {parameter: value}})."""
     extra = node_params or {}
     common = {'sync.mode': sync}
+    ctrl = dict(common, autostart=False, **extra.get('controller', {}))
     sim = dict(common, initial_state=[float(v) for v in exp.x0], seed=exp.seed,
                real_time_factor=float(rtf), **extra.get('simulator', {}))
     return {'simulator': node_command('simulator', sim),
-            'controller': node_command('controller', dict(common, **extra.get('controller', {}))),
+            'controller': node_command('controller', ctrl),
             'planner': node_command('planner', dict(common, **extra.get('planner', {})))}
 
 
@@ -104,6 +106,7 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
             lockstep = sync == 'lockstep'
             _wait_ready(mon, kids, ready_timeout_s, goal_listeners=listeners,
                         inputs_only=lockstep)
+            mon.activate_controller()
             t_goal = mon.send_goal(exp.waypoints, stamp=goal_time_s if lockstep else None)
             print(f'[{exp.name}/seed {exp.seed}] goal sent, stamped t = {t_goal:.2f} s: '
                   f'{exp.description}', flush=True)

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.serialization import deserialize_message
@@ -137,6 +139,35 @@ class SystemMonitor:
         else:
             self._goal_path.publish(cv.goal_path_to_msg(t, frame, wps))
         return t
+
+    def call_service(self, srv_type, name: str, request, timeout_s: float = 10.0):
+        """Call service ``name`` (relative to the namespace) and spin until it answers; the
+        response, or None when it is not there or does not answer within ``timeout_s``."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            end = time.monotonic() + timeout_s
+            while not client.service_is_ready():
+                if time.monotonic() > end:
+                    return None
+                self.spin(0.05)
+            future = client.call_async(request)
+            while not future.done() and time.monotonic() < end:
+                self.spin(0.02)
+            return future.result() if future.done() else None
+        finally:
+            self.node.destroy_client(client)
+
+    def activate_controller(self, node: str = 'controller', timeout_s: float = 10.0) -> None:
+        """Configure and activate the lifecycle controller ``node`` (its standard
+        ``change_state`` service); :class:`RuntimeError` when a transition fails."""
+        for tid, label in ((Transition.TRANSITION_CONFIGURE, 'configure'),
+                           (Transition.TRANSITION_ACTIVATE, 'activate')):
+            res = self.call_service(ChangeState, f'{node}/change_state',
+                                    ChangeState.Request(transition=Transition(id=tid)),
+                                    timeout_s)
+            if res is None or not res.success:
+                raise RuntimeError(f'could not {label} the {node} (lifecycle change_state '
+                                   f'{"did not answer" if res is None else "refused"})')
 
     def goal_listeners(self) -> int:
         """Subscribers of ``goal_pose`` (the planner, and a recorder if one runs)."""

@@ -264,6 +264,11 @@ class Controller:
             return f'plan starts {plan.t_start - t:.3f} s in the future'
         return ''
 
+    def hold(self, t: float, reason: str) -> Command:
+        """Advance the estimator to ``t`` [s] and return a zero command saying ``reason`` (a
+        controller that is switched off keeps its estimate)."""
+        return self._zero(self._advance(t) or reason)
+
     def step(self, t: float, period_s: float = 0.0) -> Command:
         """Advance the estimator to ``t`` [s] and compute the command that holds until
         ``t + period_s`` (the next step): a plan that is stale by then is not used."""

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
@@ -98,6 +98,9 @@ class ControllerNodeSettings:
                                  'command', length=2, read_only=True)
     executor: str = setting('events', 'executor: events (EventsExecutor) or single '
                             '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
+    autostart: bool = setting(True, 'configure and activate at start-up (false: wait for the '
+                              'lifecycle services, as a lifecycle manager drives them; '
+                              'zero commands until active)', read_only=True)
     base_output: str = setting('track_commands', 'base commands published: track_commands '
                                '(Float64MultiArray [v_left, v_right] on '
                                'track_controller/commands), cmd_vel (geometry_msgs/'
@@ -145,8 +148,9 @@ class TickStats:
         return out
 
 
-class ControllerNode(Node):
-    """Runs :class:`slq_mpc.mpc.control.Controller` in a real-time control thread."""
+class ControllerNode(LifecycleNode):
+    """Runs :class:`slq_mpc.mpc.control.Controller` in a real-time control thread; a
+    managed (lifecycle) node: it commands only while active, zero otherwise."""
 
     def __init__(self, model: If1Params | None = None, start_loop: bool = True, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -182,8 +186,12 @@ class ControllerNode(Node):
         self.get_logger().info(f'controller at {cfg.control_rate_hz} Hz, '
                                f'b={self.model.b} m, plan on {self.resolve_topic_name("plan")}'
                                f', sync {cfg.sync.mode}')
+        self._active = False
         if start_loop:
             self._thread.start()
+        if cfg.autostart:
+            self.trigger_configure()
+            self.trigger_activate()
 
     def _make_interfaces(self) -> None:
         cfg = self.cfg
@@ -215,6 +223,39 @@ class ControllerNode(Node):
                                      ls.LOCKSTEP_QOS)
             self.answer_pub = self.create_publisher(Header, ls.CONTROLLER_TOPIC,
                                                     ls.LOCKSTEP_QOS)
+
+    # ------------------------------------------------------------------ lifecycle
+    def _state_label(self) -> str:
+        """'inactive' / 'unconfigured' / ... (the lifecycle state, for zero-command reasons)."""
+        return self._state_machine.current_state[1]
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Configured: a fresh estimate and no plan (inputs arrive from now on)."""
+        with self._lock:
+            self.controller.reset()
+        self.get_logger().info('configured')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Active: the control loop commands from the next tick on."""
+        self._active = True
+        self.get_logger().info('active: commanding')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Inactive: zero commands from the next tick on (the loop keeps ticking)."""
+        self._active = False
+        self.get_logger().info('inactive: zero commands')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        with self._lock:
+            self.controller.reset()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        return TransitionCallbackReturn.SUCCESS
 
     # ------------------------------------------------------------------ helpers
     def now_s(self) -> float:
@@ -370,7 +411,8 @@ class ControllerNode(Node):
         with self._lock:
             if self.cfg.sync.lockstep:
                 self._activate_plans(t)
-            cmd = self.controller.step(t, period)
+            cmd = (self.controller.step(t, period) if self._active else
+                   self.controller.hold(t, f'controller is {self._state_label()}'))
             plan = self.controller.plan
         if cmd.ok and plan is not None:
             st.plan_age.add(t - plan.t_start)
