@@ -24,6 +24,8 @@
     sync.replan_period_s: 0.02
     # lockstep: a plan starting at t is used from t + this on (the planning delay it models) [s]; in [0, 10]
     sync.plan_latency_s: 0.02
+    # lockstep: the simulator takes its first step once a controller and a planner have joined (false: a controller only)
+    sync.with_planner: true
     # lockstep: a node waits at most this long (wall) for a peer, then goes on and logs an error [s]; in [0.01, 3600]
     sync.timeout_s: 10.0
 
@@ -33,12 +35,12 @@ planner:
     replan_rate_hz: 100.0
     # the published plan covers its first this many seconds (the controller's plan_timeout_s and some margin; the planner keeps the whole horizon for its warm start); 0: the whole horizon (e.g. to record plans for `slq-mpc regress`, which warm-starts from them) [s]; in [0, 1000]
     plan_window_s: 2.0
-    # frames accepted for goals and poses; start-up only
-    accepted_frames: [world, odom, map]
-    # frame id of the planned path; start-up only
-    plan_frame: world
+    # frame of goals, base estimates, the planned path and the markers (REP-105); start-up only
+    map_frame: map
     # poses in the planned path; in [2, 100000]
     planned_path_max_poses: 200
+    # plan markers (end-effector path, footprint, hold point) on plan_markers at most this often, wall clock (0: off); goal markers with every accepted goal [Hz]; in [0, 100]
+    markers_rate_hz: 5.0
     # rate of /diagnostics [Hz]; in [0.1, 100]
     diagnostics_rate_hz: 2.0
     # executor: events (EventsExecutor) or single (SingleThreadedExecutor); one of events, single; start-up only
@@ -88,8 +90,10 @@ controller:
     estimate_rate_hz: 50.0
     # minimum period of repeated zero-command logs [s]; in [0, 60]
     log_throttle_s: 1.0
-    # pose header frames accepted (others are dropped with a logged reason); start-up only
-    accepted_frames: [world, odom, map]
+    # frame of the absolute pose and of the estimate (REP-105: poses in other frames are dropped with a logged reason); start-up only
+    map_frame: map
+    # dead-reckon the base from the twist of the wheel odometry on odom (nav_msgs/Odometry, as diff_drive_controller publishes it) instead of the track encoders
+    use_odometry: false
     # dead-reckon the base from the track encoder speeds in joint_states (when present and fresh) instead of the commands
     use_track_encoders: true
     # names of the (left, right) track encoders in joint_states (velocity = belt speed [m/s]); 2 values; start-up only
@@ -98,6 +102,12 @@ controller:
     track_order: [left, right]
     # executor: events (EventsExecutor) or single (SingleThreadedExecutor); one of events, single; start-up only
     executor: events
+    # configure and activate at start-up (false: wait for the lifecycle services, as a lifecycle manager drives them; zero commands until active); start-up only
+    autostart: true
+    # base commands published: track_commands (Float64MultiArray [v_left, v_right] on track_controller/commands), cmd_vel (geometry_msgs/TwistStamped, body frame, as diff_drive_controller takes) or both; one of track_commands, cmd_vel, both; start-up only
+    base_output: track_commands
+    # frame of the robot base (cmd_vel, estimate child frame); start-up only
+    base_frame: base_link
     # a plan whose start time is older than this is stale: zero commands [s]; in (0, 60]
     plan_timeout_s: 1.0
     # base pose or joint state older than this: zero commands [s]; in (0, 10]
@@ -175,8 +185,10 @@ simulator:
     command_rate_hz: 250.0
     # initial robot state [x_c, y_c, theta, q_1..q_n] [[m, m, rad, rad...]]
     initial_state: [0.0, 0.0, 0.0, 0.0, 0.3, -0.3, 0.0, 0.8, 0.0]
-    # fiducial pose estimate rate (RCARS-like) [Hz]; in (0, 10000]
-    odom_rate_hz: 20.0
+    # fiducial pose estimate rate (RCARS-like, map frame) [Hz]; in (0, 10000]
+    pose_rate_hz: 20.0
+    # wheel odometry rate (the drive encoders integrated, odom frame) [Hz]; in (0, 10000]
+    odom_rate_hz: 50.0
     # joint encoder rate [Hz]; in (0, 10000]
     joint_state_rate_hz: 250.0
     # ground-truth (Total-Station-like) rate [Hz]; in (0, 10000]

@@ -27,7 +27,7 @@ def _drive(seed: int = 3, duration_s: float = 20.0):
                 cmd = (0.2, 0.2) if t < 1.0 or t > 12.0 else (0.17, 0.23)
                 sim.world.set_track_command(*cmd)
                 events.append((t, 'cmd', cmd))
-            if ev.odom:
+            if ev.pose:
                 events.append((t, 'odom', tuple(sim.last_estimate)))
             if ev.ground_truth:
                 truth.append((t, *sim.world.pose))

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 from nav_msgs.msg import Odometry
@@ -62,7 +62,7 @@ class Harness(Node):
         super().__init__('controller_test_harness', context=ctx)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.plan_pub = self.create_publisher(Float64MultiArray, '/plan', PLAN_QOS)
-        self.odom_pub = self.create_publisher(Odometry, '/pose', 10)
+        self.odom_pub = self.create_publisher(PoseWithCovarianceStamped, '/pose', 10)
         self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
         self.tracks, self.arm, self.estimates = [], [], []
         q1 = QoSProfile(depth=10)
@@ -75,7 +75,7 @@ class Harness(Node):
         self.create_subscription(TwistStamped, '/cmd_vel', self.twists.append, q1)
 
     def send_state(self, t, pose, q):
-        self.odom_pub.publish(cv.odometry_to_msg(cv.BasePose(t, 'world', *pose)))
+        self.odom_pub.publish(cv.pose_with_covariance_to_msg(cv.BasePose(t, 'map', *pose)))
         self.js_pub.publish(cv.joint_state_to_msg(t, JOINTS, q))
 
 
@@ -325,7 +325,7 @@ def test_control_node_missing_state_gives_zero(params_file_args):
             assert not ctrl.last_command.ok and 'base pose is' in ctrl.last_command.reason
             np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
             # a NaN pose is rejected and never reaches the estimate or a command
-            bad = cv.odometry_to_msg(cv.BasePose(T0 + 0.9, 'world', 0.0, 0.0, 0.3))
+            bad = cv.pose_with_covariance_to_msg(cv.BasePose(T0 + 0.9, 'map', 0.0, 0.0, 0.3))
             bad.pose.pose.position.x = float('nan')
             n_rej = ctrl.controller.rejected_inputs
             h.odom_pub.publish(bad)
@@ -360,7 +360,7 @@ def test_control_node_publishes_estimate_while_fresh(params_file_args):
                  if abs(cv.time_to_sec(m.header.stamp) - (T0 + 0.25)) < 1e-9][0]
             est = ctrl.controller.estimator
             pose = cv.odometry_from_msg(m)
-            assert pose.frame_id == 'world'
+            assert (pose.frame_id, m.child_frame_id) == ('map', 'base_link')
             np.testing.assert_allclose([pose.x, pose.y, pose.yaw], est.pose, atol=1e-12)
             assert abs(pose.x - 0.4) > 1e-4, 'not dead-reckoned between poses'
             cov = np.array(m.pose.covariance).reshape(6, 6)

@@ -15,12 +15,14 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import Marker, MarkerArray
 
 from ros_support import Spinner, ros_context
 from slq_mpc.config import config_path, load_yaml
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import plan_message as pmsg
 from slq_mpc.ros.planner_node import PlannerNode
+from slq_mpc.ros.markers import MARKER_QOS
 from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS
 
 pytestmark = pytest.mark.ros
@@ -43,9 +45,13 @@ class Harness(Node):
                                  lambda m: self.paths.append(m), PLAN_QOS)
         self.create_subscription(DiagnosticArray, '/diagnostics',
                                  lambda m: self.diags.append(m), 10)
+        self.markers = {'plan': [], 'goal': []}
+        for kind in self.markers:
+            self.create_subscription(MarkerArray, f'/{kind}_markers',
+                                     self.markers[kind].append, MARKER_QOS)
 
     def send_state(self, t, pose, q):
-        self.odom_pub.publish(cv.odometry_to_msg(cv.BasePose(t, 'world', *pose)))
+        self.odom_pub.publish(cv.odometry_to_msg(cv.BasePose(t, 'map', *pose)))
         self.js_pub.publish(cv.joint_state_to_msg(t, JOINTS, q))
 
 
@@ -73,13 +79,13 @@ def test_planning_node_publishes_valid_plan(window_s):
                             and planner.plan_pub.get_subscription_count() > 0, 10.0)
             t = planner.now_s()
             h.send_state(t, pose0, Q0)
-            # a goal in an unknown frame is rejected: no goal, no plan
-            h.goal_pub.publish(cv.goal_pose_to_msg(t, 'camera_link', 1.5, 0.5, 0.0))
+            # a goal in a frame it cannot relate to map (odom) is rejected: no goal, no plan
+            h.goal_pub.publish(cv.goal_pose_to_msg(t, 'odom', 1.5, 0.5, 0.0))
             sp.for_(0.5)
             assert planner.planner.waypoints is None and not h.plans
-            # a goal in the world frame is planned for
+            # a goal in the map frame is planned for
             h.send_state(planner.now_s(), pose0, Q0)
-            h.goal_pub.publish(cv.goal_pose_to_msg(t, 'world', 1.5, 0.5, 0.0))
+            h.goal_pub.publish(cv.goal_pose_to_msg(t, 'map', 1.5, 0.5, 0.0))
             # keep the state fresh (state_timeout_s = 0.5 s) until three plans are in: on a
             # loaded machine three solves can take longer than one state's lifetime
             deadline = time.monotonic() + 30.0
@@ -93,11 +99,25 @@ def test_planning_node_publishes_valid_plan(window_s):
                 sp.for_(0.05)
             assert sp.until(lambda: h.diags and any(
                 kv.key == 'iterations' for kv in h.diags[-1].status[0].values), 5.0)
+            assert sp.until(lambda: h.markers['plan'] and h.markers['goal'], 5.0)
+            hold = planner.planner.ee_hold.copy()
         finally:
             sp.shutdown()
             planner.destroy_node()
             h.destroy_node()
 
+    # goal markers: DELETEALL, then one arrow at the accepted goal (the rejected one has none)
+    (goal_markers,) = h.markers['goal']
+    clear, arrow = goal_markers.markers
+    assert clear.action == Marker.DELETEALL and arrow.type == Marker.ARROW
+    assert (arrow.pose.position.x, arrow.pose.position.y) == (1.5, 0.5)
+    # plan markers: the planned end-effector path starts at the hold point it holds
+    by_ns = {m.ns: m for m in h.markers['plan'][-1].markers}
+    assert set(by_ns) == {'ee_path', 'footprint', 'ee_hold'}
+    p0 = by_ns['ee_path'].points[0]
+    np.testing.assert_allclose([p0.x, p0.y, p0.z], hold, atol=0.02)
+    c = by_ns['ee_hold'].pose.position
+    np.testing.assert_allclose([c.x, c.y, c.z], hold, atol=1e-9)
     pm = pmsg.plan_from_msg(h.plans[0])
     pol = pm.policy
     assert pm.seq == 1
@@ -119,7 +139,7 @@ def test_planning_node_publishes_valid_plan(window_s):
     assert seqs == sorted(seqs) and seqs[-1] >= 3
     # the planned path is the nominal base path of a published plan
     last_path = h.paths[-1]
-    assert last_path.header.frame_id == 'world' and len(last_path.poses) >= 2
+    assert last_path.header.frame_id == 'map' and len(last_path.poses) >= 2
     # diagnostics carry the solve statistics
     kv = {k.key: k.value for k in h.diags[-1].status[0].values}
     for key in ('iterations', 'solve_time_ms', 'ise_g1', 'ise_g2', 'replan_rate_hz'):

@@ -23,7 +23,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from geometry_msgs.msg import PoseStamped  # noqa: E402
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rcl_interfaces.msg import Log  # noqa: E402
 from rclpy.node import Node  # noqa: E402
@@ -68,7 +68,7 @@ class Robot(Node):
     def __init__(self, ctx):
         super().__init__('reliability_robot', context=ctx)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
-        self.odom_pub = self.create_publisher(Odometry, '/pose', 10)
+        self.odom_pub = self.create_publisher(PoseWithCovarianceStamped, '/pose', 10)
         # the planner's input (the controller's estimate): faults are injected here too
         self.est_pub = self.create_publisher(Odometry, '/base_estimate', 10)
         self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
@@ -101,9 +101,9 @@ class Robot(Node):
         with contextlib.suppress(PolicyError):
             self.plans.append((self.t, pmsg.plan_from_msg(m), self.x[:3].copy()))
 
-    def pose_msg(self, stamp=None, pose=None, frame='world') -> Odometry:
-        return cv.odometry_to_msg(cv.BasePose(self.t if stamp is None else stamp, frame,
-                                              *(self.x[:3] if pose is None else pose)))
+    def pose_msg(self, stamp=None, pose=None, frame='map') -> PoseWithCovarianceStamped:
+        return cv.pose_with_covariance_to_msg(cv.BasePose(
+            self.t if stamp is None else stamp, frame, *(self.x[:3] if pose is None else pose)))
 
     def step(self, odom=True, odom_msg=None):
         """Integrate the last commands over DT, publish /clock and the sensors."""
@@ -122,7 +122,9 @@ class Robot(Node):
             else:
                 # between two estimates (stamped on the controller's ticks), so that a fault
                 # with the current stamp is judged on its content, not as a duplicate stamp
-                m = copy.deepcopy(odom_msg)
+                # the same fault in the planner's input (its estimate is an Odometry)
+                m = Odometry(header=copy.deepcopy(odom_msg.header),
+                             pose=copy.deepcopy(odom_msg.pose), child_frame_id='base_link')
                 if abs(cv.time_to_sec(m.header.stamp) - (self.t - 0.5 * DT)) < 0.6 * DT:
                     m.header.stamp = cv.sec_to_time(self.t + 0.5 * DT)
                 self.est_pub.publish(m)
@@ -130,6 +132,12 @@ class Robot(Node):
 
     def text(self, node: str, level: int = 30) -> str:
         return '\n'.join(t for n, lv, t in self.logs if n == node and lv >= level)
+
+    def wait_logs(self, sp, node: str, wants, level: int = 30, timeout_s: float = 10.0) -> str:
+        """The node's log once every text of ``wants`` is in it (or after ``timeout_s``):
+        /rosout arrives on its own, later than the commands on a loaded machine."""
+        sp.until(lambda: all(w in self.text(node, level) for w in wants), timeout_s)
+        return self.text(node, level)
 
 
 def _run(sp, robot, duration_s, **kw):
@@ -208,7 +216,7 @@ def _start_goal(sp, robot, run_s=1.5, timeout_s=10.0):
     """Send the goal and run ``run_s``, then on until the robot is being commanded (a
     loaded machine can delay the first plan), at most ``timeout_s`` more."""
     _run(sp, robot, 0.2)
-    robot.goal_pub.publish(cv.goal_pose_to_msg(robot.t, 'world', *GOAL))
+    robot.goal_pub.publish(cv.goal_pose_to_msg(robot.t, 'map', *GOAL))
     _run(sp, robot, run_s)
     waited = 0.0
     while not (robot.plans and _commanding(robot)) and waited < timeout_s:
@@ -230,8 +238,8 @@ def test_reliability_bad_odometry_and_goals_are_rejected():
         assert n_ok > 50, 'the robot is not moving before the faults'
         # goals: unknown frame, 1 km away, NaN -> rejected, the goal stays
         wps = plan.planner.waypoints.copy()
-        for frame, g in (('camera_link', (0.5, 0.0, 0.0)), ('world', (1000.0, 0.0, 0.0)),
-                         ('world', (math.nan, 0.0, 0.0))):
+        for frame, g in (('odom', (0.5, 0.0, 0.0)), ('map', (1000.0, 0.0, 0.0)),
+                         ('map', (math.nan, 0.0, 0.0))):
             robot.goal_pub.publish(cv.goal_pose_to_msg(robot.t, frame, *g))
             _run(sp, robot, 0.1)
         np.testing.assert_array_equal(plan.planner.waypoints, wps)
@@ -264,13 +272,15 @@ def test_reliability_bad_odometry_and_goals_are_rejected():
         speeds = np.array([np.max(np.abs(c)) for _, c in robot.cmds])
         assert speeds.max() <= 0.5 + 1e-9
         assert _gap(robot) < gap0 - 0.05, 'the robot did not carry on toward the goal'
+        wants = ('NaN/Inf', 'implausible pose jump of 50', 'implausible heading jump',
+                 's old (> stamp_timeout_s', 'out of order', 'in the future')
         for node in ('planner', 'controller'):
-            log = robot.text(node)
-            for want in ('NaN/Inf', 'implausible pose jump of 50', 'implausible heading jump',
-                         's old (> stamp_timeout_s', 'out of order', 'in the future'):
+            log = robot.wait_logs(sp, node, wants)
+            for want in wants:
                 assert want in log, f'{node} did not log {want!r}:\n{log}'
-        log = robot.text('planner', 40)
-        assert "frame 'camera_link'" in log and 'max_goal_distance_m' in log and \
+        log = robot.wait_logs(sp, 'planner', ("frame 'odom' cannot be related",
+                                              'max_goal_distance_m', 'NaN/Inf'), 40)
+        assert "frame 'odom' cannot be related" in log and 'max_goal_distance_m' in log and \
             'NaN/Inf' in log
 
 
@@ -294,10 +304,12 @@ def test_reliability_odometry_dropout_stops_and_resumes():
         assert all(not np.any(c) for t, c in robot.cmds if t_last + 0.56 < t < t_back)
         moving = [t for t, c in robot.cmds if t > t_back and np.any(c)]
         assert moving and moving[0] - t_back < 0.3, 'no resume after the dropout'
-        log = robot.text('controller', 20)
+        log = robot.wait_logs(sp, 'controller', ('base pose is', 'state_timeout_s=0.5',
+                                                 'commands resumed'), 20)
         assert 'base pose is' in log and 'state_timeout_s=0.5' in log
         assert 'commands resumed' in log
-        assert 'not replanning: state is' in robot.text('planner')
+        assert 'not replanning: state is' in robot.wait_logs(sp, 'planner',
+                                                             ('not replanning: state is',))
 
 
 def _plan(t0, n=4, nx=9, nu=9, v=0.2) -> Policy:
@@ -339,7 +351,8 @@ def test_reliability_malformed_plans_keep_previous_then_stop():
         assert not ctrl.last_command.ok and 'plan is' in ctrl.last_command.reason
         assert not np.any(robot.cmds[-1][1])
         _assert_stops_at_the_timeout(ctrl, robot, good.t_start)
-        log = robot.text('controller', 40)
+        log = robot.wait_logs(sp, 'controller', [why for why, _ in bad]
+                              + ['keeping the current plan'], 40)
         for why, _ in bad:
             assert why in log, f'no rejection log for {why!r}:\n{log}'
         assert 'keeping the current plan' in log
@@ -381,7 +394,8 @@ def test_reliability_planner_killed_controller_stops():
             _assert_stops_at_the_timeout(ctrl, robot, last_start)
             assert all(not np.any(c) for t, c in robot.cmds if t > last_start + 1.01)
             assert not ctrl.last_command.ok and 'plan is' in ctrl.last_command.reason
-            assert 'plan_timeout_s=1.0' in robot.text('controller')
+            # /rosout is delivered on its own: spin until the log is in (a loaded machine)
+            assert sp.until(lambda: 'plan_timeout_s=1.0' in robot.text('controller'), 10.0)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -439,7 +453,9 @@ def test_reliability_solver_divergence_keeps_last_good_plan():
         solver.solve = real
         _run(sp, robot, 0.6)
         assert plan.seq > seq and ctrl.last_command.ok, ctrl.last_command.reason
-        log = robot.text('planner', 40)
+        log = robot.wait_logs(sp, 'planner', (
+            'solve rejected: numerical_error', 'keeping the last good plan',
+            'replanning failed: RankDeficiencyError: forced by the test'), 40)
         assert 'solve rejected: numerical_error' in log and 'keeping the last good plan' in log
         assert 'replanning failed: RankDeficiencyError: forced by the test' in log
 
@@ -468,4 +484,5 @@ def test_reliability_clock_jump_backwards_resets_both_nodes():
         assert ctrl.controller.plan.t_start < 60.0
         assert plan._worker.is_alive() and plan.planner.plan.t_start < 60.0
         for node in ('planner', 'controller'):
-            assert 'clock jumped backwards by 51.' in robot.text(node, 40), node
+            assert 'clock jumped backwards by 51.' in robot.wait_logs(
+                sp, node, ('clock jumped backwards by 51.',), 40), node

@@ -12,6 +12,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
+from geometry_msgs.msg import PoseWithCovarianceStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import MultiArrayDimension  # noqa: E402
@@ -179,9 +180,14 @@ def _odom(rng) -> Odometry:
 def test_reliability_fuzz_odometry_and_joint_states():
     rng = np.random.default_rng(11)
     n_ok = n_bad = 0
-    for _ in range(2500):
+    for k in range(2500):
         m = _odom(rng)
-        pose, why = _expect_rejection(ValueError, lambda: cv.odometry_from_msg(m), ('odometry',))
+        if k % 2:       # the same fields as the absolute pose (PoseWithCovarianceStamped)
+            m = PoseWithCovarianceStamped(header=m.header, pose=m.pose)
+            decode, words = cv.pose_with_covariance_from_msg, ('pose',)
+        else:
+            decode, words = cv.odometry_from_msg, ('odometry',)
+        pose, why = _expect_rejection(ValueError, lambda: decode(m), words)
         if pose is None:
             n_bad += 1
             continue

@@ -28,7 +28,7 @@ def _stamp(h) -> float:
 
 @pytest.mark.ros
 def test_sim_node_publishes_and_obeys_commands():
-    from geometry_msgs.msg import PointStamped
+    from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -48,11 +48,13 @@ def test_sim_node_publishes_and_obeys_commands():
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=int(DOMAIN))
     node = rclpy.create_node('sim_probe', context=ctx)
-    got = {'clock': [], 'odom': [], 'js': [], 'gt': [], 'ee': []}
+    got = {'clock': [], 'odom': [], 'wheel': [], 'js': [], 'gt': [], 'ee': []}
     qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
     node.create_subscription(Clock, '/clock', lambda m: got['clock'].append(
         m.clock.sec + m.clock.nanosec * 1e-9), qos)
-    node.create_subscription(Odometry, '/pose', lambda m: got['odom'].append(
+    node.create_subscription(PoseWithCovarianceStamped, '/pose', lambda m: got['odom'].append(
+        (_stamp(m.header), m.header.frame_id, 'base_link')), qos)
+    node.create_subscription(Odometry, '/odom', lambda m: got['wheel'].append(
         (_stamp(m.header), m.header.frame_id, m.child_frame_id)), qos)
     node.create_subscription(JointState, '/joint_states', lambda m: got['js'].append(
         (_stamp(m.header), list(m.name), np.array(m.position), np.array(m.velocity))), qos)
@@ -108,9 +110,13 @@ def test_sim_node_publishes_and_obeys_commands():
     assert len(clock) >= 0.95 * span / period
     assert np.diff(clock).max() <= period + 1e-9
     np.testing.assert_allclose(np.diff(clock).min(), 1.0 / cfg.physics_rate_hz, atol=1e-9)
-    # /odom at 20 Hz of sim time with the right frames (noise and dropouts off)
+    # the fiducial pose at 20 Hz of sim time in map (noise and dropouts off)
     t_odom = np.array([o[0] for o in got['odom']])
-    assert {(o[1], o[2]) for o in got['odom']} == {('world', 'base_link')}
+    assert {(o[1], o[2]) for o in got['odom']} == {('map', 'base_link')}
+    # wheel odometry at 50 Hz in odom (REP-105)
+    assert {(o[1], o[2]) for o in got['wheel']} == {('odom', 'base_link')}
+    np.testing.assert_allclose(np.median(np.diff([o[0] for o in got['wheel']])), 0.02,
+                               atol=1e-9)
     np.testing.assert_allclose(np.median(np.diff(t_odom)), 0.05, atol=1e-9)
     assert len(t_odom) >= 0.9 * (t_odom[-1] - t_odom[0]) / 0.05
     # /joint_states at 250 Hz, names joint_1..joint_6 and the track encoders
@@ -132,7 +138,7 @@ def test_sim_node_publishes_and_obeys_commands():
             g = gt_by_t[key]
             x = np.concatenate([[g[1], g[2], g[3]], js_by_t[key]])
             np.testing.assert_allclose(ee, ee_position(params, x), atol=1e-4)
-            assert frame == 'world'
+            assert frame == 'map'
             n_cmp += 1
     assert n_cmp > 20
     # commands move the base at (1 - longitudinal slip) * 0.2 m/s, then time out to zero
@@ -180,10 +186,10 @@ def test_sim_node_bad_config_exits_2_with_a_message():
     env['ROS_DOMAIN_ID'] = '49'
     env['PYTHONPATH'] = os.pathsep.join([str(ROOT), env.get('PYTHONPATH', '')])
     res = subprocess.run([sys.executable, '-m', 'slq_mpc.cli', 'simulator', '--ros-args',
-                          '-p', 'odom_rate_hz:=30.0'], env=env, capture_output=True,
+                          '-p', 'pose_rate_hz:=30.0'], env=env, capture_output=True,
                          text=True, timeout=60)
     assert res.returncode == 2, res.stdout + res.stderr
-    assert 'simulator: odom_rate_hz=30.0 must be > 0 and divide' in res.stderr
+    assert 'simulator: pose_rate_hz=30.0 must be > 0 and divide' in res.stderr
     assert 'Traceback' not in res.stderr
 
 
@@ -227,8 +233,12 @@ def test_sim_node_slows_down_after_a_stall_instead_of_bursting():
 
 @pytest.mark.ros
 def test_sim_node_takes_cmd_vel_as_track_speeds():
-    """A TwistStamped on cmd_vel drives the tracks at eq. (10)'s speeds (v -/+ b omega)."""
+    """A TwistStamped on cmd_vel drives the tracks at eq. (10)'s speeds (v -/+ b omega);
+    the robot's URDF is on robot_description (latched)."""
     from geometry_msgs.msg import TwistStamped
+    from std_msgs.msg import String
+
+    from slq_mpc.ros.markers import ROBOT_DESCRIPTION_QOS
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
@@ -246,6 +256,9 @@ def test_sim_node_takes_cmd_vel_as_track_speeds():
     belts = []
     node.create_subscription(JointState, '/joint_states', lambda m: belts.append(
         np.array(m.velocity[6:])), QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE))
+    descriptions = []
+    node.create_subscription(String, '/robot_description', descriptions.append,
+                             ROBOT_DESCRIPTION_QOS)
     pub = node.create_publisher(TwistStamped, '/cmd_vel', 1)
     cmd = TwistStamped()
     cmd.header.frame_id = 'base_link'
@@ -263,6 +276,8 @@ def test_sim_node_takes_cmd_vel_as_track_speeds():
             hits = sum(np.allclose(v, expect, atol=1e-9) for v in belts[-100:])
             assert proc.poll() is None, proc.stdout.read()
         assert hits >= 50, belts[-3:]
+        assert len(descriptions) == 1 and '<robot' in descriptions[0].data
+        assert 'joint_6' in descriptions[0].data
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -231,28 +231,51 @@ def test_sim_world_seed_reproducible(if1):
 
 def test_sim_world_sensor_rates(if1):
     cfg = SimConfig(initial_state=X0, noise_enabled=False, physics_rate_hz=500.0,
-                    clock_rate_hz=250.0, odom_rate_hz=20.0, joint_state_rate_hz=250.0,
+                    clock_rate_hz=250.0, pose_rate_hz=20.0, joint_state_rate_hz=250.0,
                     ground_truth_rate_hz=100.0)
     with Simulation(if1, cfg) as sim:
         ev = [sim.step() for _ in range(1000)]
-    assert sum(e.odom for e in ev) == 40
+    assert sum(e.pose for e in ev) == 40
     assert sum(e.joint_states for e in ev) == 500
     assert sum(e.ground_truth for e in ev) == 200
+    assert sum(e.odom for e in ev) == 100           # wheel odometry, 50 Hz by default
     # /clock: every 2nd step plus the odd steps with a sample (truth k = 5, 15, ...: 100)
     assert sum(e.clock for e in ev) == 500 + 100
     # every sensor sample goes out with a /clock update at its own stamp
-    assert all(e.clock for e in ev if e.joint_states or e.ground_truth or e.odom)
+    assert all(e.clock for e in ev if e.joint_states or e.ground_truth or e.pose or e.odom)
+
+
+def test_sim_wheel_odometry_follows_the_encoders_not_the_ground(if1):
+    """Without slip the wheel odometry (odom frame, from the origin) is the true motion;
+    with longitudinal slip it overshoots the ground truth by the slip."""
+    travelled = {}
+    for slip in (0.0, 0.2):
+        cfg = SimConfig.ideal(initial_state=X0, **{'slip': SlipParams.off()})
+        if slip:
+            cfg = from_flat(SimConfig, {'slip.longitudinal': slip}, base=cfg)
+        with Simulation(if1, cfg) as sim:
+            for _ in range(500):                       # 1 s at 0.2 m/s, turning
+                sim.world.set_track_command(0.15, 0.25)
+                sim.step()
+            truth = np.array(sim.world.pose) - np.array(X0[:3])
+            travelled[slip] = (np.hypot(*sim.odom_pose[:2]), np.hypot(*truth[:2]))
+            if not slip:
+                np.testing.assert_allclose(sim.odom_pose[2], truth[2], atol=1e-9)
+                np.testing.assert_allclose(travelled[slip][0], travelled[slip][1], rtol=1e-6)
+    odom, ground = travelled[0.2]
+    assert odom == pytest.approx(travelled[0.0][0], rel=1e-6)
+    assert ground < 0.9 * odom
 
 
 def test_sim_world_config_round_trip_and_validation():
     cfg = SimConfig()
-    assert cfg.decimation('odom_rate_hz') * cfg.odom_rate_hz == pytest.approx(
+    assert cfg.decimation('pose_rate_hz') * cfg.pose_rate_hz == pytest.approx(
         cfg.physics_rate_hz)
     assert from_flat(SimConfig, to_flat(cfg)) == cfg
     with pytest.raises(ConfigError, match='slip.nope'):
         from_flat(SimConfig, {'slip.nope': 1.0})
-    with pytest.raises(SimConfigError, match='odom_rate_hz'):
-        SimConfig(odom_rate_hz=30.0, physics_rate_hz=500.0)
+    with pytest.raises(SimConfigError, match='pose_rate_hz'):
+        SimConfig(pose_rate_hz=30.0, physics_rate_hz=500.0)
     with pytest.raises(SimConfigError, match='clock_rate_hz'):
         SimConfig(clock_rate_hz=300.0, physics_rate_hz=500.0)
     with pytest.raises(SimConfigError, match='initial_state'):

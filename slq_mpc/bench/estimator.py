@@ -125,7 +125,7 @@ def resimulate(tracks: list, arm: list, seed: int, config=None, params=None,
             while ia < len(arm) and arm[ia][0] <= t:
                 sim.world.set_arm_command(arm[ia][1])
                 ia += 1
-            if ev.odom:
+            if ev.pose:
                 events.append((t, 'odom', tuple(float(v) for v in sim.last_estimate)))
             if ev.ground_truth:
                 truth.append((t, *sim.world.pose))

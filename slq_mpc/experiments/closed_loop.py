@@ -47,7 +47,7 @@ def run_closed_loop(exp: Experiment, sim_config=None, planner_settings=None,
             ev = sim.step()
             k = sim.world.step_count
             t = sim.t
-            if ev.odom:
+            if ev.pose:
                 ctrl.on_base_pose(t, *sim.last_estimate)
                 est = ctrl.estimator.pose if planner_uses_estimate else sim.last_estimate
                 planner.set_state(t, np.concatenate([est, sim.world.joint_states()[0]]))

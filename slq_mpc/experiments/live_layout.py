@@ -38,7 +38,7 @@ def _topic_settings(fl, kind: str, color: str):
     return fl.BaseRendererSceneUpdateTopicSettings(visible=True)
 
 
-def layout(prefix: str = '', frame_id: str = 'world'):
+def layout(prefix: str = '', frame_id: str = 'map'):
     """The ``foxglove.layouts.Layout`` for the channels under ``prefix`` (the namespace)."""
     require_foxglove()
     import foxglove.layouts as fl      # optional dependency, large: imported when used
@@ -57,7 +57,7 @@ def layout(prefix: str = '', frame_id: str = 'world'):
                                                              items=plots))]))
 
 
-def write_layout(path: Path, prefix: str = '', frame_id: str = 'world') -> Path:
+def write_layout(path: Path, prefix: str = '', frame_id: str = 'map') -> Path:
     """Write the layout JSON to ``path``; returns it."""
     path = Path(path)
     path.write_text(layout(prefix, frame_id).to_json())

@@ -1,6 +1,6 @@
 """``slq-mpc live-view``: the running system in the Foxglove app, without a ROS install.
 
-``slq-mpc live-view [--namespace NS] [--port 8765] [--frame world] [--robot if1]``
+``slq-mpc live-view [--namespace NS] [--port 8765] [--frame map] [--robot if1]``
 
 Joins the ROS graph like the demo's monitor (its own rclpy context, no /clock: "now" is the
 newest ground-truth stamp) and serves what it sees over the Foxglove WebSocket protocol
@@ -119,7 +119,7 @@ class LiveView:
     """A Foxglove WebSocket server on 127.0.0.1:``port`` (0: any free port) showing robot
     ``namespace`` of the graph on ``domain_id``; :meth:`spin`, then :meth:`close`."""
 
-    def __init__(self, namespace: str = '', port: int = DEFAULT_PORT, frame_id: str = 'world',
+    def __init__(self, namespace: str = '', port: int = DEFAULT_PORT, frame_id: str = 'map',
                  robot='if1', domain_id: int | None = None, rate_hz: float = 20.0,
                  plan_rate_hz: float = 5.0):
         fg = fb.require_foxglove()
@@ -315,7 +315,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--namespace', default='', help='the robot\'s namespace, e.g. /robot1')
     ap.add_argument('--port', type=int, default=DEFAULT_PORT,
                     help=f'WebSocket port on {HOST} (0: any free port)')
-    ap.add_argument('--frame', default='world', help='frame id of the plan markers')
+    ap.add_argument('--frame', default='map', help='frame id of the plan markers')
     ap.add_argument('--robot', default='if1', help='robot name or YAML (end-effector path)')
     ap.add_argument('--rate', type=float, default=20.0,
                     help='poses and plotted errors per second (sim time)')

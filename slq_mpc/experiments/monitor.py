@@ -127,7 +127,7 @@ class SystemMonitor:
                 log.iterations.append(float(kv['lq_iterations']))
 
     # ------------------------------------------------------------------ goals and graph
-    def send_goal(self, waypoints: np.ndarray, frame: str = 'world',
+    def send_goal(self, waypoints: np.ndarray, frame: str = 'map',
                   stamp: float | None = None) -> float:
         """``goal_pose`` for one waypoint (x, y, yaw), ``goal_path`` for several, stamped
         ``stamp`` (default: now; in lockstep the planner takes a goal from its stamp on);

@@ -64,7 +64,7 @@ class SoakSettings:
     physics_rate_hz: float = 500.0
     joint_state_rate_hz: float = 125.0
     ground_truth_rate_hz: float = 10.0
-    odom_rate_hz: float = 20.0
+    pose_rate_hz: float = 20.0
     controller_executor: str = 'events'
     simulator_executor: str = 'events'
     max_catch_up_s: float = 1.0
@@ -81,7 +81,7 @@ def growth(samples: list[float]) -> float:
 
 def _commands(s: SoakSettings, control_hz: float) -> dict[str, list[str]]:
     sim = {'real_time_factor': s.rtf, 'ground_truth_rate_hz': s.ground_truth_rate_hz,
-           'odom_rate_hz': s.odom_rate_hz, 'physics_rate_hz': s.physics_rate_hz,
+           'pose_rate_hz': s.pose_rate_hz, 'physics_rate_hz': s.physics_rate_hz,
            'clock_rate_hz': float(min(s.physics_rate_hz, control_hz)),
            'command_rate_hz': control_hz, 'joint_state_rate_hz': s.joint_state_rate_hz,
            'executor': s.simulator_executor, 'max_catch_up_s': s.max_catch_up_s,
@@ -250,7 +250,7 @@ def _parser() -> argparse.ArgumentParser:
                    help='simulator joint-state rate [Hz] (must divide the physics rate)')
     p.add_argument('--ground-truth-rate-hz', type=float, default=d.ground_truth_rate_hz,
                    help='simulator ground-truth rate [Hz] (for the goal checks only)')
-    p.add_argument('--odom-rate-hz', type=float, default=d.odom_rate_hz,
+    p.add_argument('--pose-rate-hz', type=float, default=d.pose_rate_hz,
                    help='simulator fiducial pose rate [Hz]')
     p.add_argument('--controller-executor', choices=EXECUTORS, default=d.controller_executor)
     p.add_argument('--simulator-executor', choices=EXECUTORS, default=d.simulator_executor)

@@ -11,7 +11,10 @@ under one short lock.
 
 Subscriptions:
   ``plan`` (std_msgs/Float64MultiArray, reliable + transient local, depth 1): the plan
-  ``pose`` (nav_msgs/Odometry, sensor-data QoS): absolute base pose, world frame
+  ``pose`` (geometry_msgs/PoseWithCovarianceStamped, sensor-data QoS): absolute base
+  pose in ``map_frame`` (REP-105: a fiducial or localisation fix, may jump)
+  ``odom`` (nav_msgs/Odometry, sensor-data QoS), with ``use_odometry``: wheel odometry in
+  the odom frame; its body twist drives the dead reckoning
   ``joint_states`` (sensor_msgs/JointState, sensor-data QoS): arm joints by the robot's joint
   names; with ``use_track_encoders``, the track encoders (``track_joint_names``, belt speed
   [m/s] as velocity) drive the estimator's dead reckoning instead of the commands
@@ -21,9 +24,10 @@ Publishers (depth 1, reliable):
   ``cmd_vel`` (geometry_msgs/TwistStamped): the body twist (v_x, v_y, omega) in
   ``base_frame``, stamped with the tick's time (``base_output`` cmd_vel or both)
   ``arm_controller/commands`` (Float64MultiArray): joint speeds [rad/s], robot joint order
-  ``base_estimate`` (nav_msgs/Odometry, depth 10): the filtered base pose, its covariance and
-  the estimated body twist at ``estimate_rate_hz``, while the last accepted pose is younger
-  than ``state_timeout_s`` (the planner plans from it)
+  ``base_estimate`` (nav_msgs/Odometry, depth 10, ``map_frame`` -> ``base_frame``): the
+  filtered base pose, the estimated body twist and both covariances at ``estimate_rate_hz``,
+  while the last accepted pose is younger than ``state_timeout_s`` (the planner plans from
+  it)
   ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): timing and safety counters, 1 Hz
 Services:
   ``~/reset_statistics`` (std_srvs/Trigger): the tick statistics start again at the next tick
@@ -41,7 +45,7 @@ import time
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
@@ -65,6 +69,10 @@ from slq_mpc.settings import from_flat, section, setting, validate
 
 NODE_NAME = 'controller'
 BASE_OUTPUTS = ('track_commands', 'cmd_vel', 'both')
+#: the estimate's body-twist variances (v_x, v_y, omega): the estimator tracks the pose,
+#: its rate is the dead-reckoning input with the slip it estimates; this is the spread of
+#: that input (a few percent of the speeds) [m^2/s^2, m^2/s^2, rad^2/s^2]
+ESTIMATE_TWIST_VARIANCE = (0.01 ** 2, 0.01 ** 2, 0.02 ** 2)
 SWITCH_INTERVAL_S = 1e-4   #: sys.setswitchinterval: the control thread gets the GIL fast
 
 
@@ -85,9 +93,12 @@ class ControllerNodeSettings:
                                       'control_rate_hz is exact; 0 = off)', 'Hz', 0.0, 2000.0)
     log_throttle_s: float = setting(1.0, 'minimum period of repeated zero-command logs', 's',
                                     0.0, 60.0)
-    accepted_frames: tuple = setting(('world', 'odom', 'map'), 'pose header frames accepted '
-                                     '(others are dropped with a logged reason)',
-                                     read_only=True)
+    map_frame: str = setting('map', 'frame of the absolute pose and of the estimate (REP-105: '
+                             'poses in other frames are dropped with a logged reason)',
+                             read_only=True)
+    use_odometry: bool = setting(False, 'dead-reckon the base from the twist of the wheel '
+                                 'odometry on odom (nav_msgs/Odometry, as diff_drive_controller '
+                                 'publishes it) instead of the track encoders')
     use_track_encoders: bool = setting(True, 'dead-reckon the base from the track encoder '
                                        'speeds in joint_states (when present and fresh) '
                                        'instead of the commands')
@@ -207,13 +218,14 @@ class ControllerNode(LifecycleNode):
         self._track_msg = cv.commands_to_msg([0.0, 0.0], list(cfg.track_order))
         self._arm_msg = cv.commands_to_msg([0.0] * len(self.joint_names), self.joint_names)
         self.create_subscription(Float64MultiArray, 'plan', self._on_plan, PLAN_QOS)
-        self.create_subscription(Odometry, 'pose', self._on_pose, SENSOR_QOS)
+        self.create_subscription(PoseWithCovarianceStamped, 'pose', self._on_pose, SENSOR_QOS)
+        if cfg.use_odometry:
+            self.create_subscription(Odometry, 'odom', self._on_odometry, SENSOR_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joints, SENSOR_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.estimate_pub = self.create_publisher(Odometry, 'base_estimate', 10)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_service(Trigger, '~/reset_statistics', self._on_reset_statistics)
-        self._pose_frame = 'world'
         self._step_answers = ls.Answers()
         self._planner_answers = ls.Answers()
         if cfg.sync.lockstep:
@@ -322,16 +334,16 @@ class ControllerNode(LifecycleNode):
             return
         self.plan_seq = pm.seq
 
-    def _on_pose(self, msg: Odometry) -> None:
+    def _on_pose(self, msg: PoseWithCovarianceStamped) -> None:
         try:
-            pose = cv.odometry_from_msg(msg)
+            pose = cv.pose_with_covariance_from_msg(msg)
         except cv.MessageError as e:
             self._reject_input('base pose', str(e))
             return
         self._mark_received('pose', pose.t)
-        if pose.frame_id not in self.cfg.accepted_frames:
-            self._reject_input('base pose', f'frame {pose.frame_id!r} is not one of '
-                               f'{list(self.cfg.accepted_frames)}')
+        if pose.frame_id != self.cfg.map_frame:
+            self._reject_input('base pose', f'frame {pose.frame_id!r} is not the map frame '
+                               f'{self.cfg.map_frame!r} (the absolute pose, REP-105)')
             return
         t = self._clock_now()
         why = self._pose_gate.check(t, pose.t, (pose.x, pose.y, pose.yaw))
@@ -341,9 +353,7 @@ class ControllerNode(LifecycleNode):
         if self._pose_gate.note:
             self.get_logger().warning(f'base pose: {self._pose_gate.note}')
         with self._lock:
-            ok = self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw, stamp=pose.t)
-        if ok:
-            self._pose_frame = pose.frame_id
+            self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw, stamp=pose.t)
 
     def _on_joints(self, msg: JointState) -> None:
         try:
@@ -362,9 +372,25 @@ class ControllerNode(LifecycleNode):
             self._on_track_encoders(t, msg)
         self._mark_received('joint_states', stamp)
 
+    def _on_odometry(self, msg: Odometry) -> None:
+        """Wheel odometry (``use_odometry``): its body twist as the dead-reckoning input."""
+        try:
+            stamp = cv.time_to_sec(msg.header.stamp)
+            tw = msg.twist.twist
+            v, w = float(tw.linear.x), float(tw.angular.z)
+            if not (math.isfinite(v) and math.isfinite(w)):
+                raise cv.MessageError('odometry twist contains NaN/Inf')
+        except cv.MessageError as e:
+            self._reject_input('odometry', str(e))
+            return
+        b = self.model.b
+        with self._lock:
+            self.controller.on_wheels(self._clock_now(), v - b * w, v + b * w)
+        self._mark_received('odom', stamp)
+
     def _on_track_encoders(self, t: float, msg: JointState) -> None:
         """The belt speeds in a joint state (when it has them and they are used)."""
-        if not self.cfg.use_track_encoders:
+        if not self.cfg.use_track_encoders or self.cfg.use_odometry:
             return
         try:
             vt = cv.joint_velocities_from_msg(msg, list(self.cfg.track_joint_names))
@@ -550,9 +576,11 @@ class ControllerNode(LifecycleNode):
             v = list(est.rate)      # estimated world velocity (slip included)
             var = est.var
         c, sn = math.cos(yaw), math.sin(yaw)
-        msg = cv.odometry_to_msg(cv.BasePose(t, self._pose_frame, x, y, yaw),
+        msg = cv.odometry_to_msg(cv.BasePose(t, self.cfg.map_frame, x, y, yaw),
+                                 self.cfg.base_frame,
                                  twist=(c * v[0] + sn * v[1], -sn * v[0] + c * v[1], v[2]))
         msg.pose.covariance = cv.planar_pose_covariance(*var)
+        msg.twist.covariance = cv.planar_pose_covariance(*ESTIMATE_TWIST_VARIANCE)
         self.estimate_pub.publish(msg)
         return f'base_estimate@{round(t * 1e9)}'
 

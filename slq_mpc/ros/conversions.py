@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
-from geometry_msgs.msg import Pose, PoseStamped, Quaternion, TwistStamped
+from geometry_msgs.msg import (Pose, PoseStamped, PoseWithCovarianceStamped, Quaternion,
+                               TwistStamped)
 from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -95,7 +96,8 @@ def planar_pose_covariance(var_x: float, var_y: float, var_yaw: float) -> list[f
 
 def odometry_to_msg(pose: BasePose, child_frame_id: str = 'base_link',
                     twist: tuple[float, float, float] | None = None) -> Odometry:
-    """Planar pose (and optional body twist ``(vx, vy, wz)`` [m/s, rad/s]) -> Odometry."""
+    """Planar pose (and optional body twist ``(vx, vy, wz)`` [m/s, rad/s] of
+    ``child_frame_id``) -> Odometry (covariances left zero)."""
     msg = Odometry()
     msg.header.stamp = sec_to_time(pose.t)
     msg.header.frame_id = pose.frame_id
@@ -109,22 +111,47 @@ def odometry_to_msg(pose: BasePose, child_frame_id: str = 'base_link',
     return msg
 
 
+def _planar_pose(pose: Pose, header, what: str) -> BasePose:
+    """The planar part of a ``geometry_msgs/Pose`` under ``header``; :class:`MessageError`
+    naming ``what`` on a non-finite or far-off position or a bad orientation or stamp."""
+    p = pose.position
+    if not (math.isfinite(p.x) and math.isfinite(p.y)):
+        raise MessageError(f'{what} pose.position contains NaN/Inf')
+    if max(abs(p.x), abs(p.y)) > MAX_ABS_POSITION_M:
+        raise MessageError(f'{what} pose.position ({p.x:.6g}, {p.y:.6g}) is beyond '
+                           f'{MAX_ABS_POSITION_M:g} m')
+    try:
+        yaw = quaternion_to_yaw(pose.orientation)
+        t = time_to_sec(header.stamp)
+    except MessageError as exc:
+        raise MessageError(f'{what} {exc}') from None
+    return BasePose(t=t, frame_id=header.frame_id, x=float(p.x), y=float(p.y), yaw=yaw)
+
+
 def odometry_from_msg(msg: Odometry) -> BasePose:
     """Odometry -> :class:`BasePose`; :class:`MessageError` on a non-finite position or
     orientation."""
-    p = msg.pose.pose.position
-    if not (math.isfinite(p.x) and math.isfinite(p.y)):
-        raise MessageError('odometry pose.position contains NaN/Inf')
-    if max(abs(p.x), abs(p.y)) > MAX_ABS_POSITION_M:
-        raise MessageError(f'odometry pose.position ({p.x:.6g}, {p.y:.6g}) is beyond '
-                           f'{MAX_ABS_POSITION_M:g} m')
-    try:
-        yaw = quaternion_to_yaw(msg.pose.pose.orientation)
-        t = time_to_sec(msg.header.stamp)
-    except MessageError as exc:
-        raise MessageError(f'odometry {exc}') from None
-    return BasePose(t=t, frame_id=msg.header.frame_id,
-                    x=float(p.x), y=float(p.y), yaw=yaw)
+    return _planar_pose(msg.pose.pose, msg.header, 'odometry')
+
+
+def pose_with_covariance_to_msg(pose: BasePose, var=(0.0, 0.0, 0.0),
+                                msg: PoseWithCovarianceStamped | None = None
+                                ) -> PoseWithCovarianceStamped:
+    """Planar pose and its (x, y, yaw) variances [m^2, m^2, rad^2] ->
+    ``PoseWithCovarianceStamped`` (into ``msg`` when given)."""
+    msg = msg or PoseWithCovarianceStamped()
+    msg.header.stamp = sec_to_time(pose.t)
+    msg.header.frame_id = pose.frame_id
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(pose.x), float(pose.y)
+    msg.pose.pose.orientation = yaw_to_quaternion(pose.yaw)
+    msg.pose.covariance = planar_pose_covariance(*var)
+    return msg
+
+
+def pose_with_covariance_from_msg(msg: PoseWithCovarianceStamped) -> BasePose:
+    """``PoseWithCovarianceStamped`` -> :class:`BasePose` (the covariance is not used: the
+    estimator has its own measurement model); :class:`MessageError` as for odometry."""
+    return _planar_pose(msg.pose.pose, msg.header, 'pose')
 
 
 # --------------------------------------------------------------------------- joints

@@ -11,11 +11,15 @@ Subscriptions:
   ``joint_states`` (sensor_msgs/JointState, sensor-data QoS), by the robot's joint names
   ``goal_pose`` (geometry_msgs/PoseStamped, volatile reliable)
   ``goal_path`` (nav_msgs/Path, volatile reliable)
-  Goals and poses in a frame not in ``accepted_frames`` are rejected with a logged reason.
+  Goals and estimates in another frame than ``map_frame`` are rejected with the reason (the
+  planner has no transform to relate them: REP-105 goals are in map).
 Publishers:
   ``plan`` (std_msgs/Float64MultiArray, reliable + transient local, depth 1): the plan,
   layout in docs/ros_interface.md
   ``planned_path`` (nav_msgs/Path): nominal base path
+  ``plan_markers`` (visualization_msgs/MarkerArray, latched): planned end-effector path,
+  base footprint, end-effector hold point, at most ``markers_rate_hz``
+  ``goal_markers`` (visualization_msgs/MarkerArray, latched): one arrow per goal waypoint
   ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): solve statistics at
   ``diagnostics_rate_hz``
 
@@ -40,12 +44,14 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
+from visualization_msgs.msg import MarkerArray
 
 from slq_mpc.config import config_path
-from slq_mpc.models.if1 import If1Params
+from slq_mpc.models.if1 import If1Params, if1_robot
 from slq_mpc.mpc.gates import ClockWatch, GateSettings, InputGate
 from slq_mpc.mpc.planning import GoalError, Planner, PlannerSettings, robot_defaults
 from slq_mpc.ros import conversions as cv
+from slq_mpc.ros import markers as mk
 from slq_mpc.ros.node_main import EXECUTORS, node_main
 from slq_mpc.ros.params import current_values, declare_settings, settings_validator
 from slq_mpc.ros import lockstep as ls
@@ -73,10 +79,13 @@ class PlannerNodeSettings:
                                    'start); 0: the whole horizon (e.g. to record plans for '
                                    '`slq-mpc regress`, which warm-starts from them)', 's',
                                    0.0, 1000.0)
-    accepted_frames: tuple = setting(('world', 'odom', 'map'), 'frames accepted for goals '
-                                     'and poses', read_only=True)
-    plan_frame: str = setting('world', 'frame id of the planned path', read_only=True)
+    map_frame: str = setting('map', 'frame of goals, base estimates, the planned path and the '
+                             'markers (REP-105)', read_only=True)
     planned_path_max_poses: int = setting(200, 'poses in the planned path', '', 2, 100000)
+    markers_rate_hz: float = setting(5.0, 'plan markers (end-effector path, footprint, hold '
+                                     'point) on plan_markers at most this often, wall clock '
+                                     '(0: off); goal markers with every accepted goal', 'Hz',
+                                     0.0, 100.0)
     diagnostics_rate_hz: float = setting(2.0, 'rate of /diagnostics', 'Hz', 0.1, 100.0)
     executor: str = setting('events', 'executor: events (EventsExecutor) or single '
                             '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
@@ -125,6 +134,12 @@ class PlannerNode(Node):
 
         self.plan_pub = self.create_publisher(Float64MultiArray, 'plan', PLAN_QOS)
         self.path_pub = self.create_publisher(Path, 'planned_path', PLAN_QOS)
+        self.plan_markers_pub = self.create_publisher(MarkerArray, mk.PLAN_MARKERS_TOPIC,
+                                                      mk.MARKER_QOS)
+        self.goal_markers_pub = self.create_publisher(MarkerArray, mk.GOAL_MARKERS_TOPIC,
+                                                      mk.MARKER_QOS)
+        self._robot = if1_robot(self.model)
+        self._markers_wall = -math.inf
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Odometry, 'base_estimate', self._on_pose,
                                  SENSOR_QOS)
@@ -171,10 +186,11 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ callbacks
     def _frame_ok(self, frame: str, what: str) -> bool:
-        if frame in self.cfg.accepted_frames:
+        if frame == self.cfg.map_frame:
             return True
-        self.get_logger().error(f'rejected {what}: frame {frame!r} is not one of '
-                                f'{list(self.cfg.accepted_frames)}', throttle_duration_sec=1.0)
+        self.get_logger().error(f'rejected {what}: frame {frame!r} cannot be related to the map '
+                                f'frame {self.cfg.map_frame!r} (no transform here; send it in '
+                                f'{self.cfg.map_frame!r})', throttle_duration_sec=1.0)
         return False
 
     def _clock_now(self) -> float:
@@ -282,6 +298,7 @@ class PlannerNode(Node):
             self._goal = (goal.t if self.cfg.sync.lockstep else self._clock_now(), goal)
         self.get_logger().info(f'new {what} in {goal.frame_id!r}: '
                                f'{np.array2string(goal.waypoints, precision=3)}')
+        self.goal_markers_pub.publish(mk.goal_markers(goal.waypoints, goal.frame_id, goal.t))
         self._wake.set()
 
     # ------------------------------------------------------------------ worker
@@ -430,7 +447,8 @@ class PlannerNode(Node):
             self.seq += 1
             self.plan_pub.publish(plan_to_msg(res.policy, self.seq, self.cfg.plan_window_s))
             self.path_pub.publish(cv.planned_path_to_msg(
-                res.policy, self.cfg.plan_frame, self.cfg.planned_path_max_poses))
+                res.policy, self.cfg.map_frame, self.cfg.planned_path_max_poses))
+            self._publish_plan_markers(res.policy)
         else:
             self.rejected_solves += 1
             self.get_logger().error(f'{self.planner.skip_reason}; keeping the last good '
@@ -444,6 +462,17 @@ class PlannerNode(Node):
             overruns=self.overruns, rejected_solves=self.rejected_solves,
             rejected_inputs=self.rejected_inputs, rejected_goals=self.rejected_goals,
             clock_resets=self._clock_watch.jumps)
+
+    def _publish_plan_markers(self, policy) -> None:
+        """The plan's markers, at most ``markers_rate_hz`` (their forward kinematics cost
+        a few ms: not with every plan)."""
+        rate = self.cfg.markers_rate_hz
+        now = time.monotonic()
+        if rate <= 0.0 or now - self._markers_wall < 1.0 / rate:
+            return
+        self._markers_wall = now
+        self.plan_markers_pub.publish(mk.plan_markers(policy, self._robot, self.cfg.map_frame,
+                                                      self.planner.ee_hold))
 
     def replan_rate(self) -> float:
         """Measured replanning rate over the last second of solves [Hz]."""

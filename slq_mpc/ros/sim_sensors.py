@@ -1,10 +1,14 @@
 """The simulator node's sensor publishers: one preallocated message per topic, filled from
-the simulation after a step (sim-time stamps). Topic names relative, /clock global."""
+the simulation after a step (sim-time stamps). Topic names relative, /clock global.
+
+Frames after REP-105: the fiducial pose and ground truth in ``map`` (absolute, may jump),
+the wheel odometry in ``odom`` (continuous, drifts), both of ``base_link``.
+"""
 from __future__ import annotations
 
 import math
 
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -13,53 +17,70 @@ from sensor_msgs.msg import JointState
 from slq_mpc.ros import conversions as cv
 from slq_mpc.sim.simulation import Simulation, StepEvents
 
-WORLD_FRAME = 'world'
+MAP_FRAME = 'map'
+ODOM_FRAME = 'odom'
 BASE_FRAME = 'base_link'
+#: wheel odometry twist variances (v_x, v_y, omega) [m^2/s^2, m^2/s^2, rad^2/s^2]: a few
+#: percent of the robot's speeds, the spread of track slip
+ODOM_TWIST_VARIANCE = (0.01 ** 2, 0.01 ** 2, 0.02 ** 2)
 
 
 def set_stamp(stamp, t_ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
 
 
-def fill_odom(msg: Odometry, pose, twist) -> None:
-    """Pose (3,) [m, m, rad] world frame and BodyTwist (base_link frame) into ``msg``."""
-    p = msg.pose.pose
+def fill_pose(p, pose) -> None:
+    """Planar pose (3,) [m, m, rad] into the geometry_msgs/Pose ``p``."""
     p.position.x, p.position.y = float(pose[0]), float(pose[1])
     p.orientation.z, p.orientation.w = math.sin(pose[2] / 2.0), math.cos(pose[2] / 2.0)
+
+
+def fill_odom(msg: Odometry, pose, twist) -> None:
+    """Pose (3,) [m, m, rad] in the header's frame and BodyTwist (base_link frame) into
+    ``msg``."""
+    fill_pose(msg.pose.pose, pose)
     tw = msg.twist.twist
     tw.linear.x, tw.linear.y, tw.angular.z = float(twist.v_x), float(twist.v_y), \
         float(twist.omega)
 
 
 class SensorPublishers:
-    """Publishers of /clock, ``pose``, ``joint_states``, ``ground_truth/odom`` and
+    """Publishers of /clock, ``pose``, ``odom``, ``joint_states``, ``ground_truth/odom`` and
     ``ground_truth/ee_point`` on ``node``, for the robot of ``sim``."""
 
     def __init__(self, node, sim: Simulation, joint_names: list[str]):
         self.sim = sim
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.clock = node.create_publisher(Clock, '/clock', rel)
-        self.pose = node.create_publisher(Odometry, 'pose', rel)
+        self.pose = node.create_publisher(PoseWithCovarianceStamped, 'pose', rel)
+        self.odom = node.create_publisher(Odometry, 'odom', rel)
         self.joints = node.create_publisher(JointState, 'joint_states', rel)
         self.gt_odom = node.create_publisher(Odometry, 'ground_truth/odom', rel)
         self.gt_ee = node.create_publisher(PointStamped, 'ground_truth/ee_point', rel)
         self._clock_msg = Clock()
-        self._odom, self._gt_odom = Odometry(), Odometry()
-        for m in (self._odom, self._gt_odom):
-            m.header.frame_id, m.child_frame_id = WORLD_FRAME, BASE_FRAME
+        self._pose, self._odom, self._gt_odom = (PoseWithCovarianceStamped(), Odometry(),
+                                                 Odometry())
+        self._pose.header.frame_id = MAP_FRAME
+        self._odom.header.frame_id, self._odom.child_frame_id = ODOM_FRAME, BASE_FRAME
+        self._gt_odom.header.frame_id, self._gt_odom.child_frame_id = MAP_FRAME, BASE_FRAME
         cfg = sim.config
         n = cfg.noise if cfg.noise_enabled else None
         sxy = (n.white_xy_std_m ** 2 + n.bias_clip_m ** 2) if n else 1e-9
         syaw = (n.white_yaw_std_rad ** 2 + n.bias_yaw_clip_rad ** 2) if n else 1e-9
-        self._odom.pose.covariance = cv.planar_pose_covariance(sxy, sxy, syaw)
+        self._pose.pose.covariance = cv.planar_pose_covariance(sxy, sxy, syaw)
+        # the odometry's pose uncertainty grows without bound: its pose covariance says
+        # "unknown"; its twist (the encoders, not the ground) has the slip's spread
+        self._odom.pose.covariance = cv.planar_pose_covariance(*[cv.UNOBSERVED_VARIANCE] * 3)
+        self._odom.twist.covariance = cv.planar_pose_covariance(*ODOM_TWIST_VARIANCE)
         self._joints = JointState()
         self._joints.name = list(joint_names)
         self._ee = PointStamped()
-        self._ee.header.frame_id = WORLD_FRAME
+        self._ee.header.frame_id = MAP_FRAME
 
     def publish(self, ev: StepEvents, clock: bool = True) -> list[str]:
         """Publish what ``ev`` says is due (and /clock unless ``clock`` is False); returns
-        the sensor messages published as ``'<topic>@<stamp ns>'`` ('joint_states', 'pose')."""
+        the sensor messages published as ``'<topic>@<stamp ns>'`` ('joint_states', 'pose',
+        'odom')."""
         world, t_ns = self.sim.world, round(self.sim.world.t * 1e9)
         out = []
         if ev.joint_states or ev.ground_truth:
@@ -71,11 +92,16 @@ class SensorPublishers:
             self._joints.velocity = qd.tolist() + belt.tolist()
             self.joints.publish(self._joints)
             out.append(f'joint_states@{t_ns}')
+        if ev.pose:
+            set_stamp(self._pose.header.stamp, t_ns)
+            fill_pose(self._pose.pose.pose, self.sim.last_estimate)
+            self.pose.publish(self._pose)
+            out.append(f'pose@{t_ns}')
         if ev.odom:
             set_stamp(self._odom.header.stamp, t_ns)
-            fill_odom(self._odom, self.sim.last_estimate, world.twist)
-            self.pose.publish(self._odom)
-            out.append(f'pose@{t_ns}')
+            fill_odom(self._odom, self.sim.odom_pose, self.sim.odom_twist)
+            self.odom.publish(self._odom)
+            out.append(f'odom@{t_ns}')
         if ev.ground_truth:
             self._publish_truth(t_ns)
         if clock and ev.clock:

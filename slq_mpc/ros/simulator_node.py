@@ -22,6 +22,7 @@ Publishers (reliable, depth 10):
       controller deadlines as the robot sees them), max_command_gap_s, control_steps and
       fresh_steps (control steps during which a new track command arrived)
   lockstep/step (std_msgs/Header), with ``sync.mode: lockstep``: see slq_mpc.ros.lockstep
+  robot_description (std_msgs/String, reliable + transient local): the robot's URDF, once
 
 Subscriptions (best effort, depth 1; stale after command_timeout_s):
   track_controller/commands (std_msgs/Float64MultiArray): [v_left, v_right] [m/s]
@@ -40,12 +41,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray, Header
+from std_msgs.msg import Float64MultiArray, Header, String
 
-from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
+from slq_mpc.models.if1 import TRACK_JOINTS, If1Params, if1_robot
 from slq_mpc.mpc.scheduling import make_realtime
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import lockstep as ls
+from slq_mpc.ros import markers as mk
 from slq_mpc.ros.node_main import EXECUTORS, node_main
 from slq_mpc.ros.params import declare_settings
 from slq_mpc.ros.sim_sensors import SensorPublishers
@@ -98,6 +100,9 @@ class SimulatorNode(Node):
         self.create_subscription(Float64MultiArray, 'arm_controller/commands',
                                  self._on_arm_cmd, cmd_qos)
         self._base = self.model.base_model()
+        self.pub_description = self.create_publisher(String, mk.ROBOT_DESCRIPTION_TOPIC,
+                                                     mk.ROBOT_DESCRIPTION_QOS)
+        self.pub_description.publish(mk.robot_description_msg(if1_robot(self.model)))
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.cmd_stats = {'track_commands': 0, 'arm_commands': 0, 'command_gaps': 0,
                           'max_command_gap_s': 0.0, 'control_steps': 0, 'fresh_steps': 0,

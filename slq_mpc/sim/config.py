@@ -16,7 +16,8 @@ from slq_mpc.sim.slip import SlipParams
 
 #: entries of the base pose at the start of the state
 BASE_POSE = 3
-RATES = ('clock_rate_hz', 'odom_rate_hz', 'joint_state_rate_hz', 'ground_truth_rate_hz')
+RATES = ('clock_rate_hz', 'pose_rate_hz', 'odom_rate_hz', 'joint_state_rate_hz',
+         'ground_truth_rate_hz')
 
 
 @dataclass(frozen=True)
@@ -81,8 +82,10 @@ class SimConfig:
     initial_state: tuple = setting((0.0, 0.0, 0.0, 0.0, 0.3, -0.3, 0.0, 0.8, 0.0),
                                    'initial robot state [x_c, y_c, theta, q_1..q_n]',
                                    '[m, m, rad, rad...]', kind='floats')
-    odom_rate_hz: float = setting(20.0, 'fiducial pose estimate rate (RCARS-like)', 'Hz',
-                                  0.0, 10000.0, lo_open=True)
+    pose_rate_hz: float = setting(20.0, 'fiducial pose estimate rate (RCARS-like, map frame)',
+                                  'Hz', 0.0, 10000.0, lo_open=True)
+    odom_rate_hz: float = setting(50.0, 'wheel odometry rate (the drive encoders integrated, '
+                                  'odom frame)', 'Hz', 0.0, 10000.0, lo_open=True)
     joint_state_rate_hz: float = setting(250.0, 'joint encoder rate', 'Hz', 0.0, 10000.0,
                                          lo_open=True)
     ground_truth_rate_hz: float = setting(100.0, 'ground-truth (Total-Station-like) rate',
@@ -117,7 +120,7 @@ class SimConfig:
         return 1.0 / self.physics_rate_hz
 
     def decimation(self, rate_name: str) -> int:
-        """Physics steps per sample of the sensor ``rate_name`` (e.g. 'odom_rate_hz')."""
+        """Physics steps per sample of the sensor ``rate_name`` (e.g. 'pose_rate_hz')."""
         rate = float(getattr(self, rate_name))
         n = self.physics_rate_hz / rate if rate > 0 else 0.0
         if rate <= 0 or n < 1.0 - 1e-9 or abs(n - round(n)) > 1e-6:

@@ -13,17 +13,21 @@ from slq_mpc.models.if1 import If1Params
 from slq_mpc.models.robot import MobileManipulator
 from slq_mpc.sim.config import SimConfig
 from slq_mpc.sim.noise import FiducialPoseNoise, PoseNoiseParams
+from slq_mpc.sim.slip import BodyTwist, se2_step
 from slq_mpc.sim.world import If1World, RobotWorld
 
 
 @dataclass(frozen=True)
 class StepEvents:
-    """Which sensor samples are due after a step (the node publishes these)."""
+    """Which sensor samples are due after a step (the node publishes these): the fiducial
+    pose (map frame), the joint states, ground truth, /clock and the wheel odometry (odom
+    frame)."""
 
-    odom: bool
+    pose: bool
     joint_states: bool
     ground_truth: bool
     clock: bool = True
+    odom: bool = False
 
 
 class Simulation:
@@ -43,35 +47,49 @@ class Simulation:
         self.world = world(params, config, rng_slip, urdf_path)
         noise = config.noise if config.noise_enabled else PoseNoiseParams.off()
         self.noise = FiducialPoseNoise(noise, rng_noise)
+        self.n_pose = config.decimation('pose_rate_hz')
         self.n_odom = config.decimation('odom_rate_hz')
         self.n_joints = config.decimation('joint_state_rate_hz')
         self.n_truth = config.decimation('ground_truth_rate_hz')
         self.n_clock = config.decimation('clock_rate_hz')
         self.last_estimate: np.ndarray | None = None
+        base = params.base if isinstance(params, MobileManipulator) else params.base_model()
+        self._encoder_velocity = base.base_velocity    # body twist of the drive encoders
+        self.odom_pose = np.zeros(3)       #: wheel odometry [x, y, yaw] in the odom frame
+        self.odom_twist = BodyTwist(0.0, 0.0, 0.0)     #: its body twist (the encoders')
 
     @property
     def t(self) -> float:
         return self.world.t
 
     def step(self) -> StepEvents:
-        """One physics step; draws the pose estimate when it is due (``last_estimate``,
-        None during a dropout)."""
+        """One physics step; integrates the wheel odometry and draws the pose estimate when
+        it is due (``last_estimate``, None during a dropout)."""
         self.world.step()
+        self._integrate_odometry()
         k = self.world.step_count
-        odom = k % self.n_odom == 0
-        if odom:
+        pose = k % self.n_pose == 0
+        if pose:
             self.last_estimate = self.noise.measure(self.world.t, self.world.pose)
-            odom = self.last_estimate is not None
+            pose = self.last_estimate is not None
         joints, truth = k % self.n_joints == 0, k % self.n_truth == 0
+        odom = k % self.n_odom == 0
         # /clock also goes out with every sensor sample (never behind a message's stamp)
-        due = k % self.n_clock == 0 or joints or truth or k % self.n_odom == 0
-        return StepEvents(odom, joints, truth, due)
+        due = k % self.n_clock == 0 or joints or truth or odom or k % self.n_pose == 0
+        return StepEvents(pose, joints, truth, due, odom)
+
+    def _integrate_odometry(self) -> None:
+        """Dead-reckon the odom frame from the drive encoders over the last step (what the
+        robot's own odometry would report: the drives' lag shows, ground slip does not)."""
+        v = self._encoder_velocity(0.0, *self.world.drive_states()[1])   # body = world at 0
+        self.odom_twist = BodyTwist(float(v[0]), float(v[1]), float(v[2]))
+        self.odom_pose = se2_step(self.odom_pose, self.odom_twist, self.world.dt)
 
     def run(self, duration_s: float) -> list[tuple[float, np.ndarray]]:
         """Step for ``duration_s`` [s]; returns the pose estimates ``(t, (3,))`` produced."""
         out = []
         for _ in range(int(round(duration_s / self.world.dt))):
-            if self.step().odom:
+            if self.step().pose:
                 out.append((self.world.t, self.last_estimate))
         return out
 
