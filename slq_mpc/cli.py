@@ -26,6 +26,8 @@ SUBCOMMANDS = {
                'generate or check config/slq_mpc.yaml and docs/parameters.md'),
     'soak': ('slq_mpc.experiments.soak',
              'long closed-loop run of the nodes: memory, deaths, deadlines'),
+    'report': ('slq_mpc.bench.report',
+               'regenerate (or --check) the results tables of README.md and docs/'),
 }
 
 

@@ -37,4 +37,6 @@ def test_demo_experiment_B_settles_with_valid_bag(tmp_path):
     # (the < 20 mm target over 10 runs is a measurement, README "Results", not a unit test)
     assert run['ee_max_deviation_mm'] < 100.0
     assert (tmp_path / 'B_seed0' / 'overhead.png').stat().st_size > 10_000
-    assert os.path.exists(summary['ee_stats_png'])
+    assert (out.parent / summary['ee_stats_png']).is_file()   # relative to the JSON
+    assert summary['runs'][0]['overhead_png'] == os.path.join('B_seed0', 'overhead.png')
+    assert summary['meta']['settings']['options']['json'] == str(out)

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -74,11 +75,15 @@ def test_ros_cli_console_scripts_in_environment_bin():
         assert os.path.exists(os.path.join(sys.prefix, 'bin', exe)), exe
 
 
-def test_ros_cli_demo_json_required_except_for_reference_bags(capsys):
-    """``slq-mpc demo`` without --json is a usage error, as the README documents
-    ``slq-mpc demo --reference-bags bags`` without one (argument parsing only)."""
+def test_ros_cli_demo_writes_to_docs_results_unless_told(tmp_path):
+    """``slq-mpc demo`` without --json writes docs/results/demo_<experiment>.json and runs
+    under out/demo; with --json next to it; --out wins (argument parsing only)."""
+    from slq_mpc.bench.results import results_dir
     from slq_mpc.experiments import demo
-    with pytest.raises(SystemExit) as exc:
-        demo.main(['--experiment', 'B'])
-    assert exc.value.code == 2
-    assert '--json' in capsys.readouterr().err
+    ap = demo._parser()
+    assert demo.summary_paths(ap.parse_args(['--experiment', 'A'])) == (
+        results_dir() / 'demo_A.json', Path('out') / 'demo')
+    given = tmp_path / 'x' / 'B.json'
+    assert demo.summary_paths(ap.parse_args(['--json', str(given)])) == (given, given.parent)
+    assert demo.summary_paths(ap.parse_args(['--json', str(given), '--out', 'o'])) == (
+        given, Path('o'))

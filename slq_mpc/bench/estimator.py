@@ -21,7 +21,6 @@ later than the estimator sees it (a late start, as when the simulator is starved
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -30,6 +29,8 @@ import numpy as np
 
 from slq_mpc.bags.bagfile import BagReader
 from slq_mpc.bags.errors import BagError
+from slq_mpc.bench.common import write_json
+from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.errors import ConfigError
 from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
 from slq_mpc.mpc.estimation import BaseEstimator, EstimatorSettings
@@ -198,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
                     help='with --resimulate: the robot applies each command S seconds late')
     ap.add_argument('--no-encoders', action='store_true',
                     help='dead-reckon from the commands even where track encoder speeds exist')
-    ap.add_argument('--json', type=Path, help='write the rows as JSON')
+    ap.add_argument('--json', type=Path, default=None, help=json_help('estimator'))
     a = ap.parse_args(argv)
     try:
         settings = _settings(a.set)
@@ -225,10 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     if rows:
         xy = [max(r['minmax'][:2]) for r in rows]
         print(f'{len(rows)} runs: worst x/y min-max {max(xy):.1f} mm, mean {np.mean(xy):.1f} mm')
-    if a.json:
-        a.json.parent.mkdir(parents=True, exist_ok=True)
-        a.json.write_text(json.dumps({'settings': to_flat(settings), 'runs': rows},
-                                     indent=1))
+    flat = to_flat(settings)
+    write_json(json_path(a.json, 'estimator'), {'settings': flat, 'runs': rows},
+               dict(options=vars(a), estimator=flat))
     return 0
 
 

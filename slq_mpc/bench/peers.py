@@ -29,6 +29,7 @@ import casadi as ca
 
 from slq_mpc.bench import common, peers_report, precision
 from slq_mpc.bench.common import PeerConfig, peer_config
+from slq_mpc.bench.results import json_path
 from slq_mpc.bench.crocoddyl_peer import CrocoddylPeer, crocoddyl_available
 from slq_mpc.errors import ConfigError
 from slq_mpc.models.tasks import (SCALING_HORIZONS_S, Task, if1_hold_task, peer_tasks,
@@ -152,7 +153,9 @@ def bench_problem(task: Task, runs: int, modes: tuple[str, ...], tol: float,
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='slq-mpc bench peers', description=__doc__.split('\n')[0])
-    ap.add_argument('--json', type=Path, required=True, help='output JSON path')
+    ap.add_argument('--json', type=Path, default=None,
+                    help='output JSON path (default: docs/results/peers.json, with '
+                    '--precision docs/results/peers_precision.json)')
     ap.add_argument('--runs', type=int, default=5, help='timed solves per solver (median)')
     ap.add_argument('--png', type=Path, default=None, help='log-log scaling plot (PNG)')
     ap.add_argument('--quick', action='store_true',
@@ -231,7 +234,7 @@ def main(argv: list[str] | None = None, tasks: list[Task] | None = None,
                                             horizon_s=T, crocoddyl=croc,
                                             croc_penalty=args.croc_penalty))
     scaled = [scale_task] if horizons else []
-    common.write_json(args.json, out, _settings(args, tasks + scaled))
+    common.write_json(json_path(args.json, 'peers'), out, _settings(args, tasks + scaled))
     if args.md:
         args.md.write_text(peers_report.markdown_tables(out), encoding='utf-8')
     if args.png and out['scaling']:
@@ -248,7 +251,7 @@ def _main_precision(args: argparse.Namespace, tasks: list[Task], mode: str) -> i
         cost_tol=precision.COST_TOL, casadi=ca.__version__))
     for e in entries:
         print(peers_report.precision_markdown([e]), flush=True)
-    common.write_json(args.json, out, _settings(args, tasks))
+    common.write_json(json_path(args.json, 'peers_precision'), out, _settings(args, tasks))
     if args.md:
         args.md.write_text(peers_report.precision_markdown(entries), encoding='utf-8')
     if args.png:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from slq_mpc.bench.common import command_settings, write_json
+from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.core.slq import SlqSettings, SlqSolver
 from slq_mpc.models.tasks import if1_hold_case
 
@@ -58,7 +59,7 @@ def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog='slq-mpc bench replan', description=__doc__)
-    ap.add_argument('--json', type=Path, required=True)
+    ap.add_argument('--json', type=Path, default=None, help=json_help('replan'))
     ap.add_argument('--replans', type=int, default=300)
     ap.add_argument('--seed', type=int, default=0)
     args = ap.parse_args(argv)
@@ -69,7 +70,7 @@ def main(argv: list[str]) -> int:
           f'p95 {r["replan_wall_p95_s"] * 1e3:.2f} ms -> {r["replan_rate_hz_median"]:.0f} Hz '
           f'median, {r["replan_rate_hz_p5"]:.0f} Hz at p95; iterations median '
           f'{r["iterations_median"]:.0f}, max {r["iterations_max"]}; {r["status_counts"]}')
-    write_json(args.json, r, command_settings(args, ('receding_horizon',)))
+    write_json(json_path(args.json, 'replan'), r, command_settings(args, ('receding_horizon',)))
     return 0
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from slq_mpc.bench.common import command_settings, write_json
+from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.core.slq import SlqSettings, SlqSolver
 from slq_mpc.models.tasks import SCALING_HORIZONS_S, if1_hold_case
 
@@ -78,7 +79,7 @@ def plot(result: dict, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     """CLI entry: JSON (and optional PNG) of the scaling runs."""
     ap = argparse.ArgumentParser(prog='slq-mpc bench scaling', description=__doc__)
-    ap.add_argument('--json', type=Path, required=True, help='output JSON path')
+    ap.add_argument('--json', type=Path, default=None, help=json_help('scaling'))
     ap.add_argument('--png', type=Path, help='optional log-log plot')
     ap.add_argument('--runs', type=int, default=3)
     args = ap.parse_args(argv)
@@ -90,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{h:12.1f} {n:7d} {t * 1e3:9.3f} {k:6d}')
     print(f'log-log slope of time per iteration: {res["loglog_slope"]:.3f} '
           f'(nodes: {res["nodes_loglog_slope"]:.3f})')
-    write_json(args.json, res, command_settings(args, solvers={SECTION: scaling_settings()}))
+    write_json(json_path(args.json, 'scaling'), res,
+               command_settings(args, solvers={SECTION: scaling_settings()}))
     if args.png:
         plot(res, args.png)
     return 0

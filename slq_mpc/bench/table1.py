@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from slq_mpc.bench.common import command_settings, result_ise, write_json
+from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.core.slq import SlqSettings, SlqSolver, SolveResult
 from slq_mpc.errors import ConfigError
 from slq_mpc.models import if1, if2
@@ -202,7 +203,7 @@ def plot_singularity(task: Task, res: SolveResult, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     """CLI entry: solve the tasks, print the table, write JSON (and snapshot PNGs)."""
     ap = argparse.ArgumentParser(prog='slq-mpc bench table1', description=__doc__.split('\n')[0])
-    ap.add_argument('--json', type=Path, required=True, help='output JSON path')
+    ap.add_argument('--json', type=Path, default=None, help=json_help('table1'))
     ap.add_argument('--runs', type=int, default=20, help='solves per task (CPU time is the mean)')
     ap.add_argument('--png-dir', type=Path, default=None, help='write snapshot PNGs here')
     ap.add_argument('--tasks', nargs='*', default=None, help='subset of task names')
@@ -227,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
                 plot_if1(task, res, args.png_dir / f'{stem}_top.png')
                 plot_singularity(task, res, args.png_dir / f'{stem}_singularity.png')
     print(format_table(rows))
-    write_json(args.json, {'tasks': rows},
+    write_json(json_path(args.json, 'table1'), {'tasks': rows},
                command_settings(args, [t.solver_section for t in tasks]))
     return 0
 

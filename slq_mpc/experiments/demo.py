@@ -1,19 +1,21 @@
 """``slq-mpc demo``: the paper's IF1 experiments A, B, C in closed loop with the real nodes.
 
-``slq-mpc demo --experiment A|B|C [--runs N] [--seed S] --json PATH [--out DIR] [--rtf R]``
+``slq-mpc demo --experiment A|B|C [--runs N] [--seed S] [--json PATH] [--out DIR] [--rtf R]``
 
 For every run: start the simulator, controller and planner as ROS 2 nodes in separate
 processes (DDS on loopback, ``use_sim_time``), plus a bag recorder process; send the
 experiment's goal (``goal_pose``, or ``goal_path`` for C); watch ground truth until the base
 has settled at the goal or the run times out; stop everything, validate the bag, and compute
 the summary from the simulator's ground-truth topics. Prints progress while it runs; writes
-the JSON summary and PNG plots (overhead paths like Fig. 5, end-effector statistics like
-Fig. 6) next to the JSON.
+the JSON summary (with a ``meta`` block: commit, command, settings, date, machine; default
+docs/results/demo_<experiment>.json) and the end-effector statistics plot (like Fig. 6) next
+to it, and each run's directory (logs, bag, overhead plot like Fig. 5) under ``--out``
+(default: next to ``--json`` when given, else ``out/demo``). Paths in the summary are
+relative to the JSON's directory.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import sys
@@ -25,6 +27,8 @@ import numpy as np
 
 from slq_mpc.bags.regress import run_regression
 from slq_mpc.bags.validate import validate_bag
+from slq_mpc.bench.common import write_json
+from slq_mpc.bench.results import json_path
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.experiments.launcher import NodeProcesses, node_command, system_env
 from slq_mpc.experiments.metrics import settled, summarize
@@ -236,9 +240,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--runs', type=int, default=1)
     ap.add_argument('--seed', type=int, default=0, help='seed of the first run (+1 per run)')
     ap.add_argument('--json', type=Path, default=None,
-                    help='summary JSON path (required unless --reference-bags)')
+                    help='summary JSON path (default: docs/results/demo_<experiment>.json)')
     ap.add_argument('--out', type=Path, default=None,
-                    help='run directories (logs, bags); default: next to the JSON')
+                    help='run directories (logs, bags); default: next to --json when given, '
+                    'else out/demo')
     ap.add_argument('--rtf', type=float, default=1.0, help='simulator real-time factor')
     ap.add_argument('--domain-id', type=int,
                     default=int(os.environ.get('ROS_DOMAIN_ID', '0') or 0))
@@ -252,11 +257,22 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def summary_paths(args: argparse.Namespace) -> tuple[Path, Path]:
+    """(summary JSON, directory of the run directories) of parsed demo options."""
+    summary = json_path(args.json, f'demo_{args.experiment}')
+    if args.out is not None:
+        return summary, args.out
+    return summary, args.json.parent if args.json is not None else Path('out') / 'demo'
+
+
+def _relative(path: str | Path, base: Path) -> str:
+    """``path`` relative to the directory ``base`` (both resolved)."""
+    return os.path.relpath(Path(path).resolve(), base.resolve())
+
+
 def main(argv: list[str]) -> int:
     ap = _parser()
     args = ap.parse_args(argv)
-    if args.json is None and args.reference_bags is None:
-        ap.error('the following arguments are required: --json')
     apply_ros_env_defaults()
     if args.foxglove is not None:
         try:
@@ -266,8 +282,9 @@ def main(argv: list[str]) -> int:
             return 2
     if args.reference_bags is not None:
         return reference_bags(args.reference_bags, args.rtf, args.domain_id)
-    out = args.out or args.json.parent
+    summary_json, out = summary_paths(args)
     out.mkdir(parents=True, exist_ok=True)
+    summary_json.parent.mkdir(parents=True, exist_ok=True)
     _prebuild()
     rows = []
     for i in range(args.runs):
@@ -283,16 +300,18 @@ def main(argv: list[str]) -> int:
         print(f'  -> {row["status"]}: final error {1e3 * row["final_position_error_m"]:.1f} mm, '
               f'EE min-max {np.round(row["ee_minmax_mm"], 1).tolist()} mm, bag '
               f'{"valid" if row["bag_valid"] else "INVALID"}', flush=True)
-    ee_png = args.json.with_name(args.json.stem + '_ee_stats.png')
+    ee_png = summary_json.with_name(summary_json.stem + '_ee_stats.png')
     plot_ee_stats(rows, ee_png)
     _print_summary(rows)
-    clean = [{k: v for k, v in r.items() if not k.startswith('_')} for r in rows]
+    base = summary_json.parent
+    clean = [{k: (_relative(v, base) if k in ('bag', 'overhead_png') else v)
+              for k, v in r.items() if not k.startswith('_')} for r in rows]
     summary = {'experiment': args.experiment, 'runs': clean, 'aggregate': aggregate(clean),
-               'ee_stats_png': str(ee_png),
+               'ee_stats_png': _relative(ee_png, base),
                'targets': {'final_position_error_m': TARGET_POSITION_M,
                            'ee_minmax_mm': TARGET_EE_MINMAX_MM}}
-    args.json.write_text(json.dumps(summary, indent=2))
-    print(f'\nsummary: {args.json}\naggregate: {summary["aggregate"]}')
+    write_json(summary_json, summary, dict(options=vars(args)))
+    print(f'\nsummary: {summary_json}\naggregate: {summary["aggregate"]}')
     ok = ('settled', 'time_limit') if args.max_duration is not None else ('settled',)
     return 0 if all(r['status'] in ok and r['bag_valid'] for r in clean) else 1
 

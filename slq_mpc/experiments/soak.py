@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.experiments.launcher import NodeProcesses, node_command, system_env
 from slq_mpc.experiments.monitor import SystemMonitor
 from slq_mpc.ros.controller_node import ControllerNodeSettings
@@ -257,19 +258,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--domain', type=int, default=d.domain)
     p.add_argument('--max-growth', type=float, default=0.10)
     p.add_argument('--out', type=Path, default=None, help='directory for the node logs')
-    p.add_argument('--json', type=Path, default=None)
+    p.add_argument('--json', type=Path, default=None, help=json_help('soak'))
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the soak from the command line; prints and optionally writes the JSON summary."""
+    """Run the soak from the command line; prints the summary and writes it as JSON (with
+    a ``meta`` block) to ``--json`` or docs/results/soak.json."""
+    from slq_mpc.bench.common import write_json
     a = _parser().parse_args(argv)
     s = SoakSettings(**{k: getattr(a, k) for k in SoakSettings.__dataclass_fields__})
     summary = run(s, a.out)
-    text = json.dumps(summary, indent=2)
-    print(text)
-    if a.json:
-        a.json.write_text(text)
+    print(json.dumps(summary, indent=2))
+    write_json(json_path(a.json, 'soak'), summary, dict(options=vars(a)))
     ok = not summary['deaths'] and all(g < a.max_growth for g in summary['rss_growth'].values())
     return 0 if ok else 1
 
