@@ -1,4 +1,4 @@
-"""Test session setup: DDS on loopback for every test process (unless the user chose)."""
+"""Test run setup: DDS on loopback for every test process (unless the user chose)."""
 import os
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

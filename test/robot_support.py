@@ -1,4 +1,4 @@
-"""Shared test helpers: the IF1 model and a controller built as the node builds it."""
+"""Shared test support: the IF1 model and a controller built as the node builds it."""
 from __future__ import annotations
 
 from slq_mpc.models.base import DifferentialBase

@@ -1,4 +1,4 @@
-"""Test helpers for the ROS tests (test_ros_*, test_control_*, test_planning_*): one isolated
+"""Test support for the ROS tests (test_ros_*, test_control_*, test_planning_*): one isolated
 rclpy context per test on its own ROS_DOMAIN_ID, bounded spinning, a /clock driver."""
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ def ros_context(domain_id: int, args: list[str] | None = None):
 
 
 class Spinner:
-    """A SingleThreadedExecutor on ``ctx`` with bounded spin helpers."""
+    """A SingleThreadedExecutor on ``ctx`` with bounded spin functions."""
 
     def __init__(self, ctx, *nodes):
         self.executor = SingleThreadedExecutor(context=ctx)

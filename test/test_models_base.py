@@ -1,4 +1,4 @@
-"""Mobile-base kinematics (slq_mpc.models.base) and planar helpers (slq_mpc.models.planar),
+"""Mobile-base kinematics (slq_mpc.models.base) and planar functions (slq_mpc.models.planar),
 against hand-built ICR / body-frame constructions."""
 import math
 

@@ -1,4 +1,4 @@
-"""Fault injection with the real planner and controller nodes running (issue 9).
+"""Fault injection with the real planner and controller nodes running.
 
 Both nodes run in this process with ``use_sim_time`` (the planner killed mid-run is a child
 process); a harness node plays the robot: it drives /clock, integrates the track and arm

@@ -1,4 +1,4 @@
-"""Fuzzing the message decoders of slq_mpc.ros.conversions (issue 9): >= 10 000 seeded random
+"""Fuzzing the message decoders of slq_mpc.ros.conversions: >= 10 000 seeded random
 and mutated inputs. Every input is either decoded into values that match an independent
 reading of the message, or rejected with PolicyError / ValueError naming the field; nothing
 else may escape (no IndexError, TypeError, OverflowError, ...)."""

@@ -1,4 +1,4 @@
-"""Planar (SE(2)) helpers shared by the models, the runtime and the tools: angles and frames.
+"""Planar (SE(2)) functions shared by the models, the runtime and the tools: angles and frames.
 
 Headings are about the world z axis [rad]; a body frame has x forward, y left.
 """

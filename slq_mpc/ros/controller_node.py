@@ -182,7 +182,7 @@ class ControllerNode(Node):
             self.answer_pub = self.create_publisher(Header, ls.CONTROLLER_TOPIC,
                                                     ls.LOCKSTEP_QOS)
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ internals
     def now_s(self) -> float:
         """Node clock time [s] (sim time when ``use_sim_time``)."""
         return self.get_clock().now().nanoseconds * 1e-9

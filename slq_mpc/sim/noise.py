@@ -15,7 +15,7 @@ sample. Error components, each switchable (zero = off), all in the world frame:
 * dropouts: a Poisson process of rate ``dropout_rate_hz`` (only while updates flow) starts a
   gap of U(dropout_min_s, dropout_max_s) during which no sample is produced.
 
-Proposed magnitudes: /work/shared/reference/if1-model.md (all [P], no published figures).
+Magnitudes: the IF1 proposal of docs/simulator.md (proposed values, no published figures).
 """
 from __future__ import annotations
 
