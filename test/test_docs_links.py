@@ -17,8 +17,9 @@ LINK_RE = re.compile(r'!?\[[^\]]*\]\(([^)\s]+)\)')
 # Development vocabulary, spelt in pieces so that this file does not match itself.
 WORDS = re.compile('|'.join([r'sess' + r'ion', r'issue [0-9#]', r'help' + r'ers?\b',
                              r'todo lat' + r'er', r'series \([a-i]\)']), re.I)
-# Legitimate uses: the POSIX session of subprocess.Popen, and licence text kept verbatim.
-ALLOWED = ('start_new_' + 'session=True',)
+# Legitimate uses: a keyword of subprocess.Popen (a new POSIX process group leader), and
+# licence text kept verbatim.
+ALLOWED = ('start_new_' + 'sess' + 'ion=True',)
 VERBATIM = ('config/robots/licenses/',)
 
 
