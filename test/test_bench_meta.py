@@ -85,3 +85,36 @@ def test_bench_replan_cli_writes_meta(tmp_path):
     assert data['replans'] == 2 and data['problem'] == 'if1_hold_velocity'
     assert data['meta']['settings']['options'] == {'json': str(path), 'replans': 2, 'seed': 0}
     assert 'receding_horizon' in data['meta']['settings']['solver']
+
+
+def test_results_default_path_and_its_override(tmp_path, monkeypatch):
+    from slq_mpc.bench import results
+    monkeypatch.delenv(results.RESULTS_ENV, raising=False)
+    assert results.results_dir() == ROOT / 'docs' / 'results'
+    assert results.json_path(None, 'replan') == ROOT / 'docs' / 'results' / 'replan.json'
+    assert results.json_path(tmp_path / 'x.json', 'replan') == tmp_path / 'x.json'
+    monkeypatch.setenv(results.RESULTS_ENV, str(tmp_path))
+    assert results.json_path(None, 'soak') == tmp_path / 'soak.json'
+
+
+def test_bench_estimator_and_soak_write_meta_to_the_results_dir(tmp_path, monkeypatch):
+    """Without --json both write <results>/<name>.json with a meta block (their runs are
+    replaced by stand-ins: only the writing is checked)."""
+    from slq_mpc.bench import estimator
+    from slq_mpc.bench.results import RESULTS_ENV
+    from slq_mpc.experiments import soak
+    monkeypatch.setenv(RESULTS_ENV, str(tmp_path))
+    monkeypatch.setattr(estimator, 'load_run', lambda bag: ())
+    monkeypatch.setattr(estimator, '_row', lambda name, run, s, enc: dict(
+        bag=name, minmax=[1.0, 2.0, 0.5]))
+    assert estimator.main(['some/bag']) == 0
+    data = json.loads((tmp_path / 'estimator.json').read_text())
+    assert data['runs'] == [{'bag': 'some/bag', 'minmax': [1.0, 2.0, 0.5]}]
+    assert data['meta']['settings']['options']['json'] is None
+    assert data['meta']['settings']['estimator'] == data['settings']
+    monkeypatch.setattr(soak, 'run', lambda s, out: {'deaths': {}, 'rss_growth': {'a': 0.01},
+                                                     'sim_minutes': s.sim_minutes})
+    assert soak.main(['--sim-minutes', '2']) == 0
+    data = json.loads((tmp_path / 'soak.json').read_text())
+    assert data['sim_minutes'] == 2.0 and data['meta']['settings']['options']['sim_minutes'] == 2
+    assert data['meta']['git']['commit'] == _git_head()
