@@ -188,3 +188,48 @@ def test_report_repository_results_all_have_meta_and_a_marker():
         assert path.stem in names, f'{path.name} is published nowhere'
     for name in names:
         assert name in report.TABLES or (results / f'{name}.json').is_file(), name
+
+
+DEMO_RUN = dict(seed=3, status='settled', final_position_error_m=0.0042,
+                final_heading_error_rad=0.003, ee_minmax_mm=[12.0, 7.5, 0.6],
+                ee_std_mm=[3.0, 2.0, 0.1], replan_hz_median=71.6, replan_hz_p5=30.2,
+                controller_period_p99_ms=17.25)
+FIXTURES = {
+    'table1': dict(tasks=[dict(name='IF1-inf', horizon_s=5.0, iterations=6,
+                               constraint_ise=1.9e-6, converged=True, cpu_time_s=0.0201,
+                               runs=20, paper=dict(iterations=8, ise_bound=1e-4,
+                                                   cpu_time_s=0.091),
+                               original_rule=dict(iterations=4, cpu_time_s=0.013))]),
+    'peers_precision': dict(setup=dict(cost_tol=0.005), precision=[dict(name='IF2-A', summary=[
+        dict(solver='fatrop-foh-jit', min_matched_speedup=15.5, at_intervals=60,
+             min_interpolated_speedup=23.4, unmatched_intervals=[])])]),
+    'demo_B': dict(runs=[DEMO_RUN], targets=dict(final_position_error_m=0.01, ee_minmax_mm=20.0),
+                   aggregate=dict(runs=1, all_settled=True, all_bags_valid=True,
+                                  max_final_position_error_m=0.0042, target_position_met=True,
+                                  max_ee_minmax_mm=[12.0, 7.5, 0.6], target_ee_minmax_met=True)),
+    'soak': dict(settings=dict(rtf=5.25), sim_minutes=30.0, wall_minutes=5.7,
+                 real_time_factor_achieved=5.25, deaths={}, rss_growth={'planner': 0.0074},
+                 goals_sent=60, goals_reached=14, controller_period_p99_ms_median=6.8,
+                 controller_period_p99_ms_max=23.4, controller_missed_deadlines_total=2499,
+                 command_gaps_over_2_periods_sim=10, track_commands_received=100,
+                 planner_solves=5983, planner_overruns=446, planner_rejected_solves=0),
+    'estimator': dict(runs=[dict(bag='out/demo/B_seed0/bag', minmax=[9.0, 5.0, 2.0],
+                                 rms=[3.0, 1.5, 0.6], worst_position_mm=9.5, worst_t_s=12.25,
+                                 poses_gated=3, offsets_absorbed=0)]),
+}
+EXPECTED_ROW = {
+    'table1': '| IF1-inf | 5 | 6 (8) | 1.9e-06 (< 1e-04) | yes | 0.020 (0.09) | 4, 0.013 |',
+    'peers_precision': '| IF2-A | fatrop-foh-jit | **15.50x** | 60 intervals | 23.40 | none |',
+    'demo_B': '| 3 | settled | 4.2 | 3.0 | 12.0 / 7.5 / 0.6 | 3.0 / 2.0 / 0.1 | 72 / 30 | 17.2 |',
+    'soak': '| memory (RSS) growth after the warm-up | planner 0.74 % |',
+    'estimator': '| out/demo/B_seed0/bag | 9.0 / 5.0 / 2.0 | 3.0 / 1.5 / 0.6 | 9.5 at 12.25 '
+                 '| 3 | 0 |',
+}
+
+
+@pytest.mark.parametrize('name', sorted(FIXTURES))
+def test_report_renders_each_table_from_its_fields(name, tmp_path):
+    _write(tmp_path, name, FIXTURES[name])
+    lines = report.render_block(name, tmp_path).splitlines()
+    assert EXPECTED_ROW[name] in lines
+    assert lines[-1].startswith('command: `slq-mpc bench replan --replans 4`; commit ')
