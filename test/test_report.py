@@ -73,6 +73,9 @@ def test_report_provenance_marks_a_modified_tree_and_python_m_commands():
     line = report.provenance(meta)
     assert line.startswith('command: `slq-mpc bench scaling --runs 1`; commit `abcdef1234` '
                            'with uncommitted changes;')
+    # a console script as the interpreter runs it (sys.orig_argv)
+    script = report.provenance(dict(META, command='/v/bin/python3 /v/bin/slq-mpc demo --runs 3'))
+    assert script.startswith('command: `slq-mpc demo --runs 3`;')
 
 
 def test_report_scaling_ratios_to_the_shortest_horizon(tmp_path):

@@ -60,6 +60,8 @@ def display_command(command: str) -> str:
         return command
     if len(words) >= 3 and words[1] == '-m' and words[2] == 'slq_mpc.cli':
         words = ['slq-mpc', *words[3:]]
+    elif len(words) >= 2 and os.path.basename(words[1]) == 'slq-mpc':   # python script ...
+        words = ['slq-mpc', *words[2:]]
     elif words and os.path.basename(words[0]) == 'slq-mpc':
         words = ['slq-mpc', *words[1:]]
     root = source_root()
