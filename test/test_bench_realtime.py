@@ -9,6 +9,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from slq_mpc.bench import realtime  # noqa: E402
+from slq_mpc.bench.report_tables import render_realtime  # noqa: E402
 
 
 def _run(**kw):
@@ -61,9 +62,8 @@ def test_markdown_has_one_row_per_series_and_every_target():
     agg = realtime.aggregate(runs)
     series = [dict(series=n, busy_processes=0, runs=runs, aggregate=agg,
                    targets=realtime.check_targets(agg, 120.0)) for n in realtime.SERIES]
-    md = realtime.markdown({'solo_replan': {'replan_rate_hz_median': 120.0,
-                                            'replan_wall_median_s': 1 / 120.0},
-                            'series': series})
+    solo = {'replan_rate_hz_median': 120.0, 'replan_wall_median_s': 1 / 120.0}
+    md = '\n'.join(render_realtime({'solo_replan': solo, 'series': series}))
     assert md.count('| idle |') == 1 + len(series[0]['targets'])
     assert '| 0.75 |' in md          # replanning in the loop over the solo rate: 90 / 120
 

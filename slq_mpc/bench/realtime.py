@@ -37,6 +37,8 @@ from std_srvs.srv import Trigger
 from slq_mpc.bench import replan
 from slq_mpc.bench.common import command_settings, write_json
 from slq_mpc.bench.profile import ProcessProfiles, py_spy
+from slq_mpc.bench.report_tables import render_realtime, rt_ms as _ms, rt_pct as _pct
+from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.experiments import demo
 from slq_mpc.experiments.scenarios import experiment
@@ -220,71 +222,6 @@ def _print_run(r: dict) -> None:
           + f' (sum {r["cpu_total_percent"]:.0f} %)', flush=True)
 
 
-def _ms(v) -> str:
-    return '-' if v is None else f'{v:.2f}'
-
-
-def _pct(v) -> str:
-    return '-' if v is None else f'{100.0 * v:.2f} %'
-
-
-def markdown(result: dict) -> str:
-    """The result as Markdown tables: one row per series, then the targets."""
-    solo = result['solo_replan']
-    lines = [f'Planner alone (`bench replan`, same run): {solo["replan_rate_hz_median"]:.0f} Hz '
-             f'median ({1e3 * solo["replan_wall_median_s"]:.2f} ms per replan).', '',
-             '| series | runs | lateness p50 / p99 / max [ms] | fresh commands | replan median '
-             '/ p5 [Hz] | replan median / solo | plan age p99 [ms] | CPU sim / ctrl / plan / '
-             'rec / mon [%] | CPU sum [%] |',
-             '|---|---|---|---|---|---|---|---|---|']
-    for s in result['series']:
-        a = s['aggregate']
-        cpu = a['cpu_percent_mean']
-        lines.append(
-            f'| {s["series"]} | {a["runs"]} | {_ms(a["lateness_p50_ms_max"])} / '
-            f'{_ms(a["lateness_p99_ms_max"])} / {_ms(a["lateness_max_ms"])} | '
-            f'{_pct(a["fresh_command_fraction_min"])} | {a["replan_hz_median_min"]:.0f} / '
-            f'{a["replan_hz_p5_min"]:.0f} | '
-            f'{a["replan_hz_median_min"] / solo["replan_rate_hz_median"]:.2f} | '
-            f'{_ms(a["plan_age_p99_ms_max"])} | '
-            + ' / '.join(f'{cpu.get(n, float("nan")):.0f}' for n in PROCESSES)
-            + f' | {a["cpu_total_percent_max"]:.0f} |')
-    lines += ['', 'Worst case over the runs of a series; CPU in % of one core (2 cores: 200 %).',
-              '', '| series | target | measured | bound | met |', '|---|---|---|---|---|']
-    for s in result['series']:
-        for k, t in s['targets'].items():
-            v = t['value']
-            lines.append(f'| {s["series"]} | {k} | {"-" if v is None else f"{v:.4g}"} | '
-                         f'{t["bound"]:.4g} | {"yes" if t["met"] else "no"} |')
-    if 'profile' in result:
-        lines += profile_markdown(result['profile'])
-    return '\n'.join(lines) + '\n'
-
-
-def profile_markdown(profile: dict, top: int = 8) -> list[str]:
-    """Per process: its CPU share and the functions with the most self time."""
-    lines = ['', f'Profile (py-spy, {profile["duration_s"]:g} s of one run, seed '
-             f'{profile["seed"]}): functions by share of the process\'s CPU samples.', '']
-    for name, p in profile['processes'].items():
-        cpu = profile['cpu_percent'].get(name)
-        lines.append(f'**{name}** ({"-" if cpu is None else f"{cpu:.0f}"} % of a core)')
-        if 'error' in p:
-            lines += ['', f'not profiled: {p["error"]}', '']
-            continue
-        lines += ['', '| self | function | inclusive | function (slq_mpc) |', '|---|---|---|---|']
-        rows = max(len(p['top_self'][:top]), len(p['top_inclusive'][:top]))
-        for i in range(rows):
-            a = p['top_self'][i] if i < len(p['top_self']) else ('', None)
-            b = p['top_inclusive'][i] if i < len(p['top_inclusive']) else ('', None)
-            lines.append(f'| {_share(a[1])} | `{a[0]}` | {_share(b[1])} | `{b[0]}` |')
-        lines.append('')
-    return lines
-
-
-def _share(v) -> str:
-    return '' if v is None else f'{100.0 * v:.1f} %'
-
-
 def profile_run(seed: int, out: Path, domain_id: int, profile_s: float) -> dict:
     """One more run of B with py-spy on every node (not part of the timing series: the
     sampler takes CPU of its own); the profiles and the run's CPU shares."""
@@ -319,7 +256,7 @@ def run(runs: int = 3, seed: int = 0, series=SERIES, out: Path | None = None,
 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog='slq-mpc bench realtime', description=__doc__)
-    ap.add_argument('--json', type=Path, default=Path('docs/results/realtime.json'))
+    ap.add_argument('--json', type=Path, default=None, help=json_help('realtime'))
     ap.add_argument('--markdown', type=Path, default=None,
                     help='Markdown tables (default: the JSON path with .md)')
     ap.add_argument('--runs', type=int, default=3)
@@ -344,9 +281,10 @@ def main(argv: list[str]) -> int:
     demo.prebuild()
     result = run(args.runs, args.seed, series, args.out, args.domain_id,
                  profile_s=args.profile_s)
-    write_json(args.json, result, command_settings(args, ('receding_horizon',)))
-    md = markdown(result)
-    (args.markdown or args.json.with_suffix('.md')).write_text(md)
+    path = json_path(args.json, 'realtime')
+    write_json(path, result, command_settings(args, ('receding_horizon',)))
+    md = '\n'.join(render_realtime(result)) + '\n'
+    (args.markdown or path.with_suffix('.md')).write_text(md)
     print('\n' + md)
     return 0 if all(t['met'] for s in result['series'] for t in s['targets'].values()) else 1
 

@@ -269,7 +269,7 @@ class ControllerNode(LifecycleNode):
         self._active = False
         return TransitionCallbackReturn.SUCCESS
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ internals
     def now_s(self) -> float:
         """Node clock time [s] (sim time when ``use_sim_time``)."""
         return self.get_clock().now().nanoseconds * 1e-9
