@@ -42,7 +42,6 @@ import re
 import sys
 import threading
 import time
-from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
@@ -54,112 +53,29 @@ from std_srvs.srv import Trigger
 
 from slq_mpc.config import config_path
 from slq_mpc.core.errors import PolicyError
-from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
-from slq_mpc.mpc.control import Controller, ControllerSettings
-from slq_mpc.mpc.gates import ClockWatch, GateSettings, InputGate
-from slq_mpc.mpc.scheduling import LatencyHistogram, make_realtime
+from slq_mpc.models.if1 import If1Params
+from slq_mpc.mpc.control import Controller
+from slq_mpc.mpc.gates import ClockWatch, InputGate
+from slq_mpc.mpc.scheduling import make_realtime
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import lockstep as ls
 from slq_mpc.ros.control_loop import Tick, TickClock
-from slq_mpc.ros.node_main import EXECUTORS, node_main
+from slq_mpc.ros.controller_lockstep import ControllerLockstep
+from slq_mpc.ros.controller_settings import ESTIMATE_TWIST_VARIANCE, ControllerNodeSettings
+from slq_mpc.ros.node_main import node_main
 from slq_mpc.ros.params import current_values, declare_settings, settings_validator
 from slq_mpc.ros.plan_message import plan_from_msg
 from slq_mpc.ros.qos import COMMAND_QOS, PLAN_QOS, SENSOR_QOS
-from slq_mpc.settings import from_flat, section, setting, validate
+from slq_mpc.ros.tick_stats import TickStats
+
+__all__ = ['ControllerNode', 'ControllerNodeSettings', 'main']
+from slq_mpc.settings import from_flat
 
 NODE_NAME = 'controller'
-BASE_OUTPUTS = ('track_commands', 'cmd_vel', 'both')
-#: the estimate's body-twist variances (v_x, v_y, omega): the estimator tracks the pose,
-#: its rate is the dead-reckoning input with the slip it estimates; this is the spread of
-#: that input (a few percent of the speeds) [m^2/s^2, m^2/s^2, rad^2/s^2]
-ESTIMATE_TWIST_VARIANCE = (0.01 ** 2, 0.01 ** 2, 0.02 ** 2)
 SWITCH_INTERVAL_S = 1e-4   #: sys.setswitchinterval: the control thread gets the GIL fast
 
 
-@dataclass(frozen=True)
-class ControllerNodeSettings:
-    """Parameters of the controller node: its own, the controller's and the input gates'."""
-
-    control_rate_hz: float = setting(250.0, 'control loop rate', 'Hz', 1.0, 2000.0,
-                                     read_only=True)
-    realtime_priority: int = setting(80, 'SCHED_FIFO priority of the control loop thread '
-                                     '(0: normal scheduling); refused without an rtprio '
-                                     'limit, with a warning', '', 0, 99, read_only=True)
-    cpu_affinity: tuple = setting((), 'CPUs the control loop thread may run on (empty: all)',
-                                  lo=0, hi=1023, kind='ints', read_only=True)
-    lock_memory: bool = setting(False, 'mlockall the process (no page faults in the loop)',
-                                read_only=True)
-    estimate_rate_hz: float = setting(50.0, 'base estimate publication rate (a divisor of '
-                                      'control_rate_hz is exact; 0 = off)', 'Hz', 0.0, 2000.0)
-    log_throttle_s: float = setting(1.0, 'minimum period of repeated zero-command logs', 's',
-                                    0.0, 60.0)
-    map_frame: str = setting('map', 'frame of the absolute pose and of the estimate (REP-105: '
-                             'poses in other frames are dropped with a logged reason)',
-                             read_only=True)
-    use_odometry: bool = setting(False, 'dead-reckon the base from the twist of the wheel '
-                                 'odometry on odom (nav_msgs/Odometry, as diff_drive_controller '
-                                 'publishes it) instead of the track encoders')
-    use_track_encoders: bool = setting(True, 'dead-reckon the base from the track encoder '
-                                       'speeds in joint_states (when present and fresh) '
-                                       'instead of the commands')
-    track_joint_names: tuple = setting(TRACK_JOINTS, 'names of the (left, right) track '
-                                       'encoders in joint_states (velocity = belt speed '
-                                       '[m/s])', length=2, read_only=True)
-    track_order: tuple = setting(('left', 'right'), 'order of the tracks in the track '
-                                 'command', length=2, read_only=True)
-    executor: str = setting('events', 'executor: events (EventsExecutor) or single '
-                            '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
-    autostart: bool = setting(True, 'configure and activate at start-up (false: wait for the '
-                              'lifecycle services, as a lifecycle manager drives them; '
-                              'zero commands until active)', read_only=True)
-    base_output: str = setting('track_commands', 'base commands published: track_commands '
-                               '(Float64MultiArray [v_left, v_right] on '
-                               'track_controller/commands), cmd_vel (geometry_msgs/'
-                               'TwistStamped, body frame, as diff_drive_controller takes) or '
-                               'both', choices=BASE_OUTPUTS, read_only=True)
-    base_frame: str = setting('base_link', 'frame of the robot base (cmd_vel, estimate '
-                              'child frame)', read_only=True)
-    controller: ControllerSettings = section(ControllerSettings, prefix='')
-    gates: GateSettings = section(GateSettings, 'input gates of the pose and joint streams')
-    sync: ls.SyncSettings = section(ls.SyncSettings, 'real time or lockstep')
-
-    def __post_init__(self):
-        validate(self)
-        if sorted(self.track_order) != ['left', 'right']:
-            raise PolicyError("track_order must contain 'left' and 'right'")
-
-
-class TickStats:
-    """What the control loop measured (written by the control thread only)."""
-
-    def __init__(self):
-        self.lateness = LatencyHistogram()        # [s] wall, see control_loop
-        self.duration = LatencyHistogram()        # tick's own work [s] wall
-        self.plan_age = LatencyHistogram(1e-4, 100.0)   # t - plan start when used [s]
-        self.ticks = self.skipped = self.lockstep_timeouts = 0
-        self.late_over_1ms = self.late_over_10ms = 0
-
-    def add_tick(self, lateness_s: float, skipped: int) -> None:
-        """Count one tick ``lateness_s`` [s, wall] after its schedule, ``skipped`` ticks
-        after the previous one."""
-        self.ticks += 1
-        self.skipped += skipped
-        self.lateness.add(lateness_s)
-        self.late_over_1ms += lateness_s > 1e-3
-        self.late_over_10ms += lateness_s > 1e-2
-
-    def values(self) -> dict:
-        out = {'ticks': self.ticks, 'ticks_skipped': self.skipped,
-               'ticks_late_over_1ms': self.late_over_1ms,
-               'ticks_late_over_10ms': self.late_over_10ms,
-               'lockstep_timeouts': self.lockstep_timeouts}
-        for name, h in (('lateness', self.lateness), ('tick_duration', self.duration),
-                        ('plan_age', self.plan_age)):
-            out.update({f'{name}_{k}_ms': v for k, v in h.summary().items() if k != 'count'})
-        return out
-
-
-class ControllerNode(LifecycleNode):
+class ControllerNode(ControllerLockstep, LifecycleNode):
     """Runs :class:`slq_mpc.mpc.control.Controller` in a real-time control thread; a
     managed (lifecycle) node: it commands only while active, zero otherwise."""
 
@@ -474,69 +390,6 @@ class ControllerNode(LifecycleNode):
         if cfg.estimate_rate_hz <= 0.0:
             return False
         return self.stats.ticks % max(1, round(cfg.control_rate_hz / cfg.estimate_rate_hz)) == 0
-
-    def _lockstep_inputs(self, t: float) -> bool:
-        """Wait until the step's manifest, the sensors it names and the planner's answer for
-        the newest instant a plan may come from (and that plan) are in; False after
-        ``timeout_s`` (logged)."""
-        s = self.cfg.sync
-        missing = self._wait_step(t, s.timeout_s)
-        if not missing and self._planner_answers.seen:
-            need = ls.latest_instant(t - s.plan_latency_s, s.replan_period_s)
-            if not self._planner_answers.wait_for(need, s.timeout_s, self._stop):
-                missing = f"the planner's answer for {need:.3f} s"
-            else:
-                seq = ls.parse_manifest(self._planner_answers.text_at(need)).get('plan')
-                if seq is not None and not self._wait_plan(seq, time.monotonic()
-                                                           + s.timeout_s):
-                    missing = f'plan {seq}'
-        if missing and not self._stop.is_set():
-            self.get_logger().error(f'lockstep: no {missing} for t = {t:.3f} s within '
-                                    f'{s.timeout_s} s; ticking without (the run is no longer '
-                                    'deterministic)', throttle_duration_sec=5.0)
-        return not missing
-
-    def _wait_step(self, t: float, timeout_s: float) -> str:
-        """Until the step's manifest and the sensor messages it names are in; '' or what
-        is missing."""
-        if not self._step_answers.wait_for(t, timeout_s, self._stop):
-            return 'step manifest'
-        want = ls.parse_manifest(self._step_answers.text_at(t))
-        end = time.monotonic() + timeout_s
-        with self._inputs:
-            while True:
-                late = [n for n, ns in want.items()
-                        if self._received.get(n, ns * 1e-9) < ns * 1e-9 - ls.STAMP_EPS_S]
-                if not late:
-                    return ''
-                if time.monotonic() > end or self._stop.is_set():
-                    return ', '.join(late)
-                self._inputs.wait(0.1)
-
-    def _wait_plan(self, seq: int, end: float) -> bool:
-        """Until the plan ``seq`` (named by the planner's answer) has arrived."""
-        with self._inputs:
-            while self._newest_seq < seq:
-                if time.monotonic() > end or self._stop.is_set():
-                    return False
-                self._inputs.wait(0.1)
-        return True
-
-    def _activate_plans(self, t: float) -> None:
-        """Lockstep: the newest plan that started at least ``plan_latency_s`` ago becomes the
-        controller's (call under the lock)."""
-        due = [pm for pm in self._pending_plans
-               if pm.policy.t_start + self.cfg.sync.plan_latency_s <= t + ls.STAMP_EPS_S]
-        if not due:
-            return
-        self._pending_plans = [pm for pm in self._pending_plans if pm not in due]
-        pm = max(due, key=lambda p: p.policy.t_start)
-        try:
-            self.controller.set_plan(pm.policy)
-            self.plan_seq = pm.seq
-        except PolicyError as e:
-            self.rejected_plans += 1
-            self.get_logger().error(f'rejected plan: {e}')
 
     def _on_reset_statistics(self, request, response):
         """``~/reset_statistics``: the timing histograms and counters start again at the

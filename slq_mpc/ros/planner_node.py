@@ -35,7 +35,6 @@ import re
 import sys
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -48,56 +47,27 @@ from visualization_msgs.msg import MarkerArray
 
 from slq_mpc.config import config_path
 from slq_mpc.models.if1 import If1Params, if1_robot
-from slq_mpc.mpc.gates import ClockWatch, GateSettings, InputGate
-from slq_mpc.mpc.planning import GoalError, Planner, PlannerSettings, robot_defaults
+from slq_mpc.mpc.gates import ClockWatch, InputGate
+from slq_mpc.mpc.planning import GoalError, Planner, robot_defaults
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import markers as mk
-from slq_mpc.ros.node_main import EXECUTORS, node_main
+from slq_mpc.ros.node_main import node_main
 from slq_mpc.ros.params import current_values, declare_settings, settings_validator
 from slq_mpc.ros import lockstep as ls
-from slq_mpc.ros.control_loop import TickClock
 from slq_mpc.ros.plan_message import plan_to_msg
+from slq_mpc.ros.planner_lockstep import PlannerLockstep
+from slq_mpc.ros.planner_settings import PlannerNodeSettings
 from slq_mpc.ros.polled_topic import PolledTopic, input_node
 from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS, SENSOR_QOS
-from slq_mpc.settings import from_flat, section, setting, validate
+from slq_mpc.settings import from_flat
+
+__all__ = ['PlannerNode', 'PlannerNodeSettings', 'main']
 
 NODE_NAME = 'planner'
-
-
 GIL_SWITCH_INTERVAL_S = 5e-4   #: sys.setswitchinterval of the planner process [s]
 
 
-@dataclass(frozen=True)
-class PlannerNodeSettings:
-    """Parameters of the planner node: its own, the planner's and the input gates'."""
-
-    replan_rate_hz: float = setting(100.0, 'upper bound of the replanning rate (real time)',
-                                    'Hz', 0.1, 1000.0)
-    plan_window_s: float = setting(2.0, 'the published plan covers its first this many '
-                                   "seconds (the controller's plan_timeout_s and some "
-                                   'margin; the planner keeps the whole horizon for its warm '
-                                   'start); 0: the whole horizon (e.g. to record plans for '
-                                   '`slq-mpc regress`, which warm-starts from them)', 's',
-                                   0.0, 1000.0)
-    map_frame: str = setting('map', 'frame of goals, base estimates, the planned path and the '
-                             'markers (REP-105)', read_only=True)
-    planned_path_max_poses: int = setting(200, 'poses in the planned path', '', 2, 100000)
-    markers_rate_hz: float = setting(5.0, 'plan markers (end-effector path, footprint, hold '
-                                     'point) on plan_markers at most this often, wall clock '
-                                     '(0: off); goal markers with every accepted goal', 'Hz',
-                                     0.0, 100.0)
-    diagnostics_rate_hz: float = setting(2.0, 'rate of /diagnostics', 'Hz', 0.1, 100.0)
-    executor: str = setting('events', 'executor: events (EventsExecutor) or single '
-                            '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
-    planner: PlannerSettings = section(PlannerSettings, prefix='')
-    gates: GateSettings = section(GateSettings, 'input gates of the pose and joint streams')
-    sync: ls.SyncSettings = section(ls.SyncSettings, 'real time or lockstep')
-
-    def __post_init__(self):
-        validate(self)
-
-
-class PlannerNode(Node):
+class PlannerNode(PlannerLockstep, Node):
     """Runs :class:`slq_mpc.mpc.planning.Planner` on a worker thread."""
 
     def __init__(self, model: If1Params | None = None, start_worker: bool = True, **kwargs):
@@ -377,65 +347,6 @@ class PlannerNode(Node):
                 self._wake.clear()
                 continue
             self._publish_result(res)
-
-    def _run_lockstep(self) -> None:
-        """Replan at every multiple of ``sync.replan_period_s`` of sim time, from the
-        estimate and joint state of that instant; answer each instant (slq_mpc.ros.lockstep).
-        Instants are taken in order once the clock has reached them, also when the clock
-        has run past several of them."""
-        s = self.cfg.sync
-        ticks = TickClock(self, s.replan_period_s)
-        t_next = None
-        try:
-            while not self._stop.is_set():
-                tick = ticks.wait(self._stop)
-                if tick is None:
-                    return
-                if t_next is None:
-                    t_next = ls.latest_instant(tick.t, s.replan_period_s)
-                    if t_next < tick.t - ls.STAMP_EPS_S:
-                        t_next += s.replan_period_s
-                while t_next <= tick.t + ls.STAMP_EPS_S and not self._stop.is_set():
-                    self._lockstep_instant(t_next)
-                    t_next = round((t_next + s.replan_period_s) * 1e9) * 1e-9
-        finally:
-            ticks.close()
-
-    def _lockstep_instant(self, t: float) -> None:
-        """Replan at instant ``t`` (lockstep) and answer it."""
-        if not self._wait_lockstep_state(t):
-            self.get_logger().error(
-                f'lockstep: no estimate and joint state stamped {t:.3f} s within '
-                f'{self.cfg.sync.timeout_s} s; planning from what there is (the run is no '
-                'longer deterministic)', throttle_duration_sec=5.0)
-        res = self._solve(t)
-        text = ''
-        if res is not None:
-            self._publish_result(res)
-            text = f'plan@{self.seq}' if self.planner.plan is res.policy else ''
-        self.answer_pub.publish(ls.header(t, text))
-
-    def _wait_lockstep_state(self, t: float) -> bool:
-        """Until the controller has answered instant ``t`` and the estimate it names and the
-        joint state stamped ``t`` are in (lockstep)."""
-        timeout = self.cfg.sync.timeout_s
-        if not self._controller_answers.wait_for(t, timeout, self._stop):
-            return False
-        want = ls.parse_manifest(self._controller_answers.text_at(t))
-        end = time.monotonic() + timeout
-        while not self._stop.is_set():
-            with self._lock:
-                pose = self._pose
-            have_pose = 'base_estimate' not in want or (
-                pose is not None
-                and abs(pose[1].t - want['base_estimate'] * 1e-9) < ls.STAMP_EPS_S)
-            if have_pose and self._joint_states.at(t) is not None:
-                return True
-            if time.monotonic() > end:
-                return False
-            self._wake.wait(0.002)
-            self._wake.clear()
-        return False
 
     def _publish_result(self, res) -> None:
         """Publish an accepted plan and its path; update the counters and statistics."""
