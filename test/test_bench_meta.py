@@ -113,6 +113,7 @@ def test_bench_estimator_and_soak_write_meta_to_the_results_dir(tmp_path, monkey
     assert data['meta']['settings']['options']['json'] is None
     assert data['meta']['settings']['estimator'] == data['settings']
     monkeypatch.setattr(soak, 'run', lambda s, out: {'deaths': {}, 'rss_growth': {'a': 0.01},
+                                                     'goals_missed': 0,
                                                      'sim_minutes': s.sim_minutes})
     assert soak.main(['--sim-minutes', '2']) == 0
     data = json.loads((tmp_path / 'soak.json').read_text())

@@ -37,6 +37,6 @@ def test_lockstep_runs_repeat_bit_for_bit(tmp_path):
     common = sorted(set(a) & set(b))
     goal_ns = int(demo.LOCKSTEP_GOAL_TIME_S * 1e9)
     moving = [t for t in common if t > goal_ns]
-    assert len(moving) > 400             # 100 Hz ground truth over the 6 s after the goal
+    assert len(moving) > 250             # 50 Hz ground truth over the 6 s after the goal
     assert a[moving[-1]][0] > 0.05       # the base moved
     assert [a[t] for t in common] == [b[t] for t in common]

@@ -43,7 +43,8 @@ def test_sim_node_publishes_and_obeys_commands():
     proc = subprocess.Popen(
         [sys.executable, '-m', 'slq_mpc.cli', 'simulator', '--ros-args',
          '-p', 'noise_enabled:=false', '-p', 'slip.longitudinal:=0.1',
-         '-p', 'track.time_constant_s:=0.0', '-p', 'command_timeout_s:=0.5'],
+         '-p', 'track.time_constant_s:=0.0', '-p', 'command_timeout_s:=0.5',
+         '-p', 'ground_truth_rate_hz:=100.0'],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=int(DOMAIN))

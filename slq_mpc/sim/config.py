@@ -88,7 +88,8 @@ class SimConfig:
                                   'odom frame)', 'Hz', 0.0, 10000.0, lo_open=True)
     joint_state_rate_hz: float = setting(250.0, 'joint encoder rate', 'Hz', 0.0, 10000.0,
                                          lo_open=True)
-    ground_truth_rate_hz: float = setting(100.0, 'ground-truth (Total-Station-like) rate',
+    ground_truth_rate_hz: float = setting(50.0, 'ground-truth (Total-Station-like) rate (a '
+                                          'divisor of clock_rate_hz adds no /clock messages)',
                                           'Hz', 0.0, 10000.0, lo_open=True)
     noise_enabled: bool = setting(True, 'add the pose-estimate errors of noise.* (false: the '
                                   'exact pose, no dropouts)')
