@@ -167,6 +167,10 @@ simulator:
     executor: events
     # SCHED_FIFO priority of the stepping thread (0: normal scheduling; above 0 its DDS threads, at normal priority, can fall behind it and drop samples to slow readers); in [0, 99]; start-up only
     realtime_priority: 0
+    # namespaces of the robots this simulator hosts in one world and one /clock, e.g. [robot1, robot2] (their topics under <ns>/...; empty: one robot, topics at the node namespace); start-up only
+    robots: []
+    # start pose (x, y, yaw) of each hosted robot, flattened (empty: initial_state for all) [[m, m, rad]]; start-up only
+    robot_start_poses: []
     # seed of the one numpy Generator (slip sticking, pose noise); in [0, 2.14748e+09]
     seed: 0
     # PyBullet GUI instead of headless DIRECT; start-up only
@@ -191,8 +195,8 @@ simulator:
     odom_rate_hz: 50.0
     # joint encoder rate [Hz]; in (0, 10000]
     joint_state_rate_hz: 250.0
-    # ground-truth (Total-Station-like) rate [Hz]; in (0, 10000]
-    ground_truth_rate_hz: 100.0
+    # ground-truth (Total-Station-like) rate (a divisor of clock_rate_hz adds no /clock messages) [Hz]; in (0, 10000]
+    ground_truth_rate_hz: 50.0
     # add the pose-estimate errors of noise.* (false: the exact pose, no dropouts)
     noise_enabled: true
     # first-order lag of the belt speed behind the command (0 = none) [s]; in [0, 10]

@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip('rclpy')
 
 from slq_mpc.bench import realtime  # noqa: E402
-from slq_mpc.bench.report_tables import render_realtime  # noqa: E402
+from slq_mpc.bench.report_realtime import render_realtime  # noqa: E402
 
 
 def _run(**kw):
@@ -91,3 +91,12 @@ def test_collapsed_stacks_reduce_to_self_and_inclusive_shares():
     assert incl['main (slq_mpc/ros/node_main.py)'] == 1.0
     assert incl['_tick (slq_mpc/ros/controller_node.py)'] == pytest.approx(0.7)
     assert 'wait (executors.py)' not in incl
+
+
+def test_node_parameters_from_the_command_line():
+    assert realtime.parse_node_params(['simulator.realtime_priority=70',
+                                       'planner.replan_rate_hz=50.5']) == {
+        'simulator': {'realtime_priority': 70}, 'planner': {'replan_rate_hz': 50.5}}
+    for bad in ('simulator=3', 'robot.x=1', 'planner.rate'):
+        with pytest.raises(ValueError, match='NODE.PARAM=VALUE'):
+            realtime.parse_node_params([bad])

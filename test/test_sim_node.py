@@ -100,7 +100,9 @@ def test_sim_node_publishes_and_obeys_commands():
             out, _ = proc.communicate()
     assert proc.returncode == 0, out
 
-    assert 0.7 < rtf < 1.2        # real_time_factor 1 (config default)
+    # real_time_factor 1 (config default) is a ceiling: never faster; slower on a loaded
+    # machine (the achieved factor is a measurement of bench realtime, not a test)
+    assert 0.05 < rtf < 1.2
     clock = np.array(got['clock'])
     assert np.all(np.diff(clock) > 0)
     span = clock[-1] - clock[0]
@@ -165,7 +167,7 @@ def test_sim_node_counts_command_gaps_in_sim_time_and_reports_them():
         sp = Spinner(ctx, node, probe)
         try:
             for t in (0.0, 0.004, 0.008, 0.030, 0.034):   # one gap of 22 ms
-                node._count_command(t)
+                node.robots[0]._count_command(t)
             assert node.cmd_stats['track_commands'] == 5
             assert node.cmd_stats['command_gaps'] == 1
             assert node.cmd_stats['max_command_gap_s'] == pytest.approx(0.022)

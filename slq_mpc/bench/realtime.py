@@ -32,12 +32,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 from std_srvs.srv import Trigger
 
 from slq_mpc.bench import replan
 from slq_mpc.bench.common import command_settings, write_json
 from slq_mpc.bench.profile import ProcessProfiles, py_spy
-from slq_mpc.bench.report_tables import render_realtime, rt_ms as _ms, rt_pct as _pct
+from slq_mpc.bench.report_realtime import render_realtime, rt_ms as _ms, rt_pct as _pct
 from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.experiments import demo
@@ -126,13 +127,29 @@ def _reset_statistics(mon) -> bool:
     return bool(res is not None and res.success)
 
 
+def parse_node_params(items: list[str]) -> dict:
+    """``['simulator.realtime_priority=70', ...]`` -> ``{'simulator': {...}}`` (values as
+    YAML scalars); ValueError naming a malformed item."""
+    out: dict = {}
+    for item in items:
+        key, eq, value = item.partition('=')
+        node, dot, param = key.partition('.')
+        if not (eq and dot and param) or node not in ('simulator', 'controller', 'planner'):
+            raise ValueError(f'--set {item!r}: expected NODE.PARAM=VALUE with NODE one of '
+                             'simulator, controller, planner')
+        out.setdefault(node, {})[param] = yaml.safe_load(value)
+    return out
+
+
 def busy_processes(n: int) -> list[subprocess.Popen]:
     """``n`` processes spinning on the CPU (normal priority) until killed."""
     return [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(n)]
 
 
-def run_series(name: str, seeds: list[int], out: Path, domain_id: int) -> dict:
-    """The runs of one series (``idle`` or ``busy``) and their aggregate."""
+def run_series(name: str, seeds: list[int], out: Path, domain_id: int,
+               node_params: dict | None = None) -> dict:
+    """The runs of one series (``idle`` or ``busy``) and their aggregate; ``node_params``
+    ({node: {parameter: value}}) on top of the demo's."""
     hogs = busy_processes(os.cpu_count() or 1) if name == 'busy' else []
     runs = []
     try:
@@ -141,7 +158,7 @@ def run_series(name: str, seeds: list[int], out: Path, domain_id: int) -> dict:
             print(f'== {name}: experiment B, seed {seed} ==', flush=True)
             probe = RealtimeProbe()
             row = demo.run_once(exp, out / f'{name}_B_seed{seed}', 1.0, domain_id,
-                                probe=probe)
+                                probe=probe, node_params=node_params)
             runs.append(_run_row(row))
             _print_run(runs[-1])
     finally:
@@ -222,20 +239,22 @@ def _print_run(r: dict) -> None:
           + f' (sum {r["cpu_total_percent"]:.0f} %)', flush=True)
 
 
-def profile_run(seed: int, out: Path, domain_id: int, profile_s: float) -> dict:
+def profile_run(seed: int, out: Path, domain_id: int, profile_s: float,
+                node_params: dict | None = None) -> dict:
     """One more run of B with py-spy on every node (not part of the timing series: the
     sampler takes CPU of its own); the profiles and the run's CPU shares."""
     print(f'== profile: experiment B, seed {seed}, {profile_s:g} s of py-spy ==', flush=True)
     probe = RealtimeProbe(profile_s, out / 'profiles')
     row = demo.run_once(experiment('B', seed), out / f'profile_B_seed{seed}', 1.0, domain_id,
-                        probe=probe)
+                        probe=probe, node_params=node_params)
     p = row['probe']
     return {'seed': seed, 'duration_s': profile_s, 'cpu_percent': p['cpu_percent'],
             'processes': p.get('profile', {})}
 
 
 def run(runs: int = 3, seed: int = 0, series=SERIES, out: Path | None = None,
-        domain_id: int = 0, solo_replans: int = 300, profile_s: float | None = None) -> dict:
+        domain_id: int = 0, solo_replans: int = 300, profile_s: float | None = None,
+        node_params: dict | None = None) -> dict:
     """The solo baseline, then each series, then the profile run when ``profile_s``;
     returns the result dict."""
     out = Path(out or tempfile.mkdtemp(prefix='slq_realtime_'))
@@ -244,13 +263,13 @@ def run(runs: int = 3, seed: int = 0, series=SERIES, out: Path | None = None,
     print(f'  {solo["replan_rate_hz_median"]:.0f} Hz median', flush=True)
     seeds = list(range(seed, seed + runs))
     result = {'experiment': 'B', 'seeds': seeds, 'targets': TARGETS, 'solo_replan': solo,
-              'series': []}
+              'node_params': node_params or {}, 'series': []}
     for name in series:
-        s = run_series(name, seeds, out, domain_id)
+        s = run_series(name, seeds, out, domain_id, node_params)
         s['targets'] = check_targets(s['aggregate'], solo['replan_rate_hz_median'])
         result['series'].append(s)
     if profile_s:
-        result['profile'] = profile_run(seed, out, domain_id, profile_s)
+        result['profile'] = profile_run(seed, out, domain_id, profile_s, node_params)
     return result
 
 
@@ -268,6 +287,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument('--profile-s', type=float, default=None, metavar='S',
                     help='also one profiled run: py-spy on every node for S s of wall time '
                     "(needs the profile extra: pip install -e '.[profile]')")
+    ap.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                    help='a node parameter on top of the demo\'s, e.g. '
+                    'simulator.realtime_priority=70 (repeatable)')
     ap.add_argument('--domain-id', type=int,
                     default=int(os.environ.get('ROS_DOMAIN_ID', '0') or 0))
     args = ap.parse_args(argv)
@@ -279,8 +301,12 @@ def main(argv: list[str]) -> int:
         ap.error("--profile-s needs py-spy: pip install -e '.[profile]'")
     apply_ros_env_defaults()
     demo.prebuild()
+    try:
+        node_params = parse_node_params(args.set)
+    except ValueError as exc:
+        ap.error(str(exc))
     result = run(args.runs, args.seed, series, args.out, args.domain_id,
-                 profile_s=args.profile_s)
+                 profile_s=args.profile_s, node_params=node_params)
     path = json_path(args.json, 'realtime')
     write_json(path, result, command_settings(args, ('receding_horizon',)))
     md = '\n'.join(render_realtime(result)) + '\n'

@@ -25,6 +25,11 @@ BASE_FRAME = 'base_link'
 ODOM_TWIST_VARIANCE = (0.01 ** 2, 0.01 ** 2, 0.02 ** 2)
 
 
+def robot_topic(prefix: str, name: str) -> str:
+    """``name`` under the robot namespace ``prefix`` (relative; '' leaves it as it is)."""
+    return f'{prefix.strip("/")}/{name}' if prefix.strip('/') else name
+
+
 def set_stamp(stamp, t_ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
 
@@ -48,15 +53,18 @@ class SensorPublishers:
     """Publishers of /clock, ``pose``, ``odom``, ``joint_states``, ``ground_truth/odom`` and
     ``ground_truth/ee_point`` on ``node``, for the robot of ``sim``."""
 
-    def __init__(self, node, sim: Simulation, joint_names: list[str]):
+    def __init__(self, node, sim: Simulation, joint_names: list[str], prefix: str = ''):
         self.sim = sim
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.clock = node.create_publisher(Clock, '/clock', rel)
-        self.pose = node.create_publisher(PoseWithCovarianceStamped, 'pose', rel)
-        self.odom = node.create_publisher(Odometry, 'odom', rel)
-        self.joints = node.create_publisher(JointState, 'joint_states', rel)
-        self.gt_odom = node.create_publisher(Odometry, 'ground_truth/odom', rel)
-        self.gt_ee = node.create_publisher(PointStamped, 'ground_truth/ee_point', rel)
+        self.pose = node.create_publisher(PoseWithCovarianceStamped, robot_topic(prefix, 'pose'),
+                                          rel)
+        self.odom = node.create_publisher(Odometry, robot_topic(prefix, 'odom'), rel)
+        self.joints = node.create_publisher(JointState, robot_topic(prefix, 'joint_states'), rel)
+        self.gt_odom = node.create_publisher(Odometry, robot_topic(prefix, 'ground_truth/odom'),
+                                             rel)
+        self.gt_ee = node.create_publisher(PointStamped,
+                                           robot_topic(prefix, 'ground_truth/ee_point'), rel)
         self._clock_msg = Clock()
         self._pose, self._odom, self._gt_odom = (PoseWithCovarianceStamped(), Odometry(),
                                                  Odometry())

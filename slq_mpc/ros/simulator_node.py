@@ -5,17 +5,22 @@ The physics runs on a dedicated stepping thread, paced against the wall clock by
 ``use_sim_time`` tick. Stamps are sim time. Parameters: :class:`SimulatorNodeSettings`
 (every field of :class:`slq_mpc.sim.config.SimConfig` under its dotted name, ``slip.chi``,
 ``noise.jump_rate_hz``, ..., and ``executor``; ``slq-mpc simulator --help``). Topic names
-other than /clock and /diagnostics are relative: ``-r __ns:=/robot1`` moves them.
+other than /clock and /diagnostics are relative: ``-r __ns:=/robot1`` moves them. With
+``robots: [robot1, robot2]`` one simulator hosts several robots in one simulated time (one
+/clock), each with the topics below under its namespace (``robot1/pose``, ...), as Gazebo
+hosts several robots in one world.
 
 Publishers (reliable, depth 10):
   /clock (rosgraph_msgs/Clock): at clock_rate_hz
-  pose (nav_msgs/Odometry, world -> base_link): noisy fiducial-style pose at odom_rate_hz
-      (nothing during dropouts); twist = true body twist of base_link [m/s, rad/s]
+  pose (geometry_msgs/PoseWithCovarianceStamped, map): noisy fiducial-style pose of
+      base_link at pose_rate_hz (nothing during dropouts)
+  odom (nav_msgs/Odometry, odom -> base_link): wheel odometry at odom_rate_hz, the drive
+      encoders integrated (the drives' lag shows, ground slip does not)
   joint_states (sensor_msgs/JointState): arm encoders [rad, rad/s] and track encoders
       track_left, track_right: belt travel [m] and belt speed [m/s] (the drives' lag and
       clip show, ground slip does not)
   ground_truth/odom (nav_msgs/Odometry): true base pose and body twist
-  ground_truth/ee_point (geometry_msgs/PointStamped, world): true tool0 origin [m]
+  ground_truth/ee_point (geometry_msgs/PointStamped, map): true tool0 origin [m]
   /diagnostics (diagnostic_msgs/DiagnosticArray): once per wall second: sim_time_s,
       real_time_factor (last second), track_commands, command_gaps (track commands
       arriving more than 2 control periods of sim time after the previous one: missed
@@ -38,23 +43,18 @@ from dataclasses import dataclass
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray, Header, String
+from std_msgs.msg import Header
 
-from slq_mpc.models.if1 import TRACK_JOINTS, If1Params, if1_robot
+from slq_mpc.models.if1 import If1Params
 from slq_mpc.mpc.scheduling import make_realtime
-from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import lockstep as ls
-from slq_mpc.ros import markers as mk
 from slq_mpc.ros.node_main import EXECUTORS, node_main
 from slq_mpc.ros.params import declare_settings
-from slq_mpc.ros.sim_sensors import SensorPublishers
+from slq_mpc.ros.simulated_robot import SimulatedRobot, robot_configs
 from slq_mpc.settings import section, setting, validate
 from slq_mpc.sim.config import SimConfig
 from slq_mpc.sim.errors import SimConfigError
-from slq_mpc.sim.simulation import Simulation
 
 
 @dataclass(frozen=True)
@@ -68,11 +68,21 @@ class SimulatorNodeSettings:
                                      'normal scheduling; above 0 its DDS threads, at normal '
                                      'priority, can fall behind it and drop samples to slow '
                                      'readers)', '', 0, 99, read_only=True)
+    robots: tuple = setting((), 'namespaces of the robots this simulator hosts in one world '
+                            'and one /clock, e.g. [robot1, robot2] (their topics under '
+                            '<ns>/...; empty: one robot, topics at the node namespace)',
+                            kind='strs', read_only=True)
+    robot_start_poses: tuple = setting((), 'start pose (x, y, yaw) of each hosted robot, '
+                                       'flattened (empty: initial_state for all)',
+                                       '[m, m, rad]', kind='floats', read_only=True)
     sim: SimConfig = section(SimConfig, prefix='')
     sync: ls.SyncSettings = section(ls.SyncSettings, 'real time or lockstep')
 
     def __post_init__(self):
         validate(self, SimConfigError)
+        if self.sync.lockstep and len(self.robots) > 1:
+            raise SimConfigError('lockstep hosts one robot (robots has '
+                                 f'{len(self.robots)}); run one simulator per robot')
 
 
 class SimulatorNode(Node):
@@ -85,112 +95,55 @@ class SimulatorNode(Node):
         self.sync: ls.SyncSettings = node_cfg.sync
         self._priority = node_cfg.realtime_priority
         self.model = params or If1Params.from_config()
-        self.sim = Simulation(self.model, self.cfg)
         self._lock = threading.Lock()
         self._running = threading.Event()
         self.failed = False
-        self.sensors = SensorPublishers(self, self.sim,
-                                        list(self.model.arm.names) + list(TRACK_JOINTS))
-        reliable = self.sync.lockstep     # lockstep counts every command
-        cmd_qos = QoSProfile(depth=100 if reliable else 1, reliability=(
-            ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT))
-        self.create_subscription(Float64MultiArray, 'track_controller/commands',
-                                 self._on_track_cmd, cmd_qos)
-        self.create_subscription(TwistStamped, 'cmd_vel', self._on_cmd_vel, cmd_qos)
-        self.create_subscription(Float64MultiArray, 'arm_controller/commands',
-                                 self._on_arm_cmd, cmd_qos)
-        self._base = self.model.base_model()
-        self.pub_description = self.create_publisher(String, mk.ROBOT_DESCRIPTION_TOPIC,
-                                                     mk.ROBOT_DESCRIPTION_QOS)
-        self.pub_description.publish(mk.robot_description_msg(if1_robot(self.model)))
+        self.controller_answers = ls.Answers()
+        prefixes = tuple(node_cfg.robots) or ('',)
+        self.robots = [SimulatedRobot(self, self.model, c, prefix, self.sync.lockstep,
+                                      self.controller_answers.notify)
+                       for prefix, c in zip(prefixes, robot_configs(
+                           self.cfg, node_cfg.robots, tuple(node_cfg.robot_start_poses)))]
+        self.sim = self.robots[0].sim                 # the clock's (and lockstep's) robot
+        self.sensors = self.robots[0].sensors
+        self.cmd_stats = self.robots[0].cmd_stats
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.cmd_stats = {'track_commands': 0, 'arm_commands': 0, 'command_gaps': 0,
-                          'max_command_gap_s': 0.0, 'control_steps': 0, 'fresh_steps': 0,
-                          'lockstep_timeouts': 0}
-        self._last_cmd_t: float | None = None
-        self._counted_at_step = 0
         self._diag_prev = (time.monotonic(), 0.0)
         self.create_timer(1.0, self._publish_diagnostics)
-        self.controller_answers = ls.Answers()
         if self.sync.lockstep:
             self.pub_step = self.create_publisher(Header, ls.STEP_TOPIC, ls.LOCKSTEP_QOS)
             self.create_subscription(Header, ls.CONTROLLER_TOPIC,
                                      self.controller_answers.on_message, ls.LOCKSTEP_QOS)
-        self._n_control = self.cfg.decimation('command_rate_hz')
         self._thread = threading.Thread(target=self._run, name='sim_step', daemon=True)
         self.get_logger().info(
             f'IF1 simulator: {self.cfg.physics_rate_hz:g} Hz physics, real_time_factor '
             f'{self.cfg.real_time_factor:g}, seed {self.cfg.seed}, noise '
             f'{"on" if self.cfg.noise_enabled else "off"}, slip chi {self.cfg.slip.chi:g}, '
-            f'sync {self.sync.mode}')
-
-    # --- commands (executor thread)
-    def _on_track_cmd(self, msg: Float64MultiArray) -> None:
-        if len(msg.data) != 2:
-            self.get_logger().warning(
-                f'track_controller/commands needs 2 values, got {len(msg.data)}',
-                throttle_duration_sec=5.0)
-            return
-        # no lock: set_track_command swaps in a new array (atomic under the GIL), so the
-        # executor thread never waits for a physics step to finish
-        try:
-            self.sim.world.set_track_command(msg.data[0], msg.data[1])
-            self._count_command(self.sim.world.t)
-        except SimConfigError as exc:
-            self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
-
-    def _on_cmd_vel(self, msg: TwistStamped) -> None:
-        """A body twist (v_x, v_y, omega) for the base, converted to track speeds with
-        eq. (10) as a diff_drive_controller would."""
-        try:
-            _, twist = cv.twist_from_msg(msg)
-            v_left, v_right = self._base.wheel_speeds(0.0, twist)   # body = world at yaw 0
-            self.sim.world.set_track_command(v_left, v_right)
-            self._count_command(self.sim.world.t)
-        except (cv.MessageError, SimConfigError) as exc:
-            self.get_logger().warning(f'cmd_vel dropped: {exc}', throttle_duration_sec=5.0)
-
-    def _count_command(self, t: float) -> None:
-        st = self.cmd_stats
-        st['track_commands'] += 1
-        if self._last_cmd_t is not None and t > self._last_cmd_t:
-            gap = t - self._last_cmd_t
-            # beyond 2 controller periods (sim time): a deadline missed as the robot sees it
-            st['command_gaps'] += gap > 2.0 / self.cfg.command_rate_hz + 1e-9
-            st['max_command_gap_s'] = max(st['max_command_gap_s'], gap)
-        self._last_cmd_t = t
-        self.controller_answers.notify()
+            f'sync {self.sync.mode}'
+            + (f', robots {", ".join(node_cfg.robots)}' if node_cfg.robots else ''))
 
     def _publish_diagnostics(self) -> None:
+        """Once per wall second: sim time, the achieved real-time factor and each robot's
+        command statistics (one status per robot, named after the node and its namespace)."""
         now = time.monotonic()
         with self._lock:
             t_sim = self.sim.world.t
-            stats = dict(self.cmd_stats)
+            stats = [dict(r.cmd_stats) for r in self.robots]
         w0, t0 = self._diag_prev
         self._diag_prev = (now, t_sim)
-        st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id='pybullet',
-                              level=DiagnosticStatus.OK, message='running')
-        vals = dict(sim_time_s=t_sim, real_time_factor=(t_sim - t0) / max(1e-9, now - w0),
-                    **stats)
-        st.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float) else str(v))
-                     for k, v in vals.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [st]
+        for robot, st in zip(self.robots, stats):
+            name = self.get_fully_qualified_name() + (f'/{robot.prefix}' if robot.prefix
+                                                      else '')
+            status = DiagnosticStatus(name=name, hardware_id='pybullet',
+                                      level=DiagnosticStatus.OK, message='running')
+            vals = dict(sim_time_s=t_sim,
+                        real_time_factor=(t_sim - t0) / max(1e-9, now - w0), **st)
+            status.values = [KeyValue(key=k, value=f'{v:.6g}' if isinstance(v, float)
+                                      else str(v)) for k, v in vals.items()]
+            arr.status.append(status)
         self.pub_diag.publish(arr)
-
-    def _on_arm_cmd(self, msg: Float64MultiArray) -> None:
-        if len(msg.data) != 6:
-            self.get_logger().warning(
-                f'arm_controller/commands needs 6 values, got {len(msg.data)}',
-                throttle_duration_sec=5.0)
-            return
-        try:
-            self.sim.world.set_arm_command(msg.data)   # atomic swap, as the track command
-            self.cmd_stats['arm_commands'] += 1
-            self.controller_answers.notify()
-        except SimConfigError as exc:
-            self.get_logger().warning(str(exc), throttle_duration_sec=5.0)
 
     # --- stepping thread
     def start(self) -> None:
@@ -224,20 +177,16 @@ class SimulatorNode(Node):
         return self._running.is_set() and rclpy.ok(context=self.context)
 
     def _step(self) -> list[str]:
-        """One physics step and its sensor messages; the sensor topics published."""
+        """One physics step of every robot, their sensor messages and /clock (one clock for
+        all: they share the step schedule); the first robot's sensor messages published."""
         with self._lock:
-            ev = self.sim.step()
-            out = self.sensors.publish(ev)
-            if self.sim.world.step_count % self._n_control == 0:
-                self._count_step()
+            out = None
+            for robot in self.robots:
+                ev, published = robot.step()
+                out = published if out is None else out
+            if ev.clock:
+                self.sensors.publish_clock()
             return out
-
-    def _count_step(self) -> None:
-        """A control step ended: was there a new track command during it?"""
-        st = self.cmd_stats
-        st['control_steps'] += 1
-        st['fresh_steps'] += st['track_commands'] > self._counted_at_step
-        self._counted_at_step = st['track_commands']
 
     def _loop_realtime(self) -> None:
         rtf, max_catch_up = self.cfg.real_time_factor, self.cfg.max_catch_up_s
@@ -255,7 +204,7 @@ class SimulatorNode(Node):
     def _loop_lockstep(self) -> None:
         """Each control step: physics, sensors, the step's manifest and /clock, then wait
         for the controller's answer and both of its commands (slq_mpc.ros.lockstep)."""
-        world, n = self.sim.world, self._n_control
+        world, n = self.sim.world, self.cfg.decimation('command_rate_hz')
         self._wait_for_peers()
         while self._alive():
             published = []
@@ -307,7 +256,8 @@ class SimulatorNode(Node):
 
     def destroy_node(self) -> None:
         self.stop()
-        self.sim.close()
+        for robot in self.robots:
+            robot.close()
         super().destroy_node()
 
 
