@@ -102,6 +102,21 @@ class PlannerNode(PlannerLockstep, Node):
         self.rejected_solves = 0
         self.overruns = 0
 
+        self._make_interfaces()
+        self._diag_timer = self.create_timer(1.0 / cfg.diagnostics_rate_hz,
+                                             self._publish_diagnostics)
+        self._worker = threading.Thread(target=self._run, name='slq_planner', daemon=True)
+        if start_worker:
+            self._worker.start()
+        self.get_logger().info(f'robot from {config_path("if1")}')
+        self.get_logger().info(
+            f'planner ready: horizon {cfg.planner.horizon_s} s, ee_mode '
+            f'{cfg.planner.ee_mode}, up to {cfg.replan_rate_hz} Hz, plan on '
+            f'{self.resolve_topic_name("plan")}')
+
+    def _make_interfaces(self) -> None:
+        """Publishers and subscriptions (topic names relative)."""
+        cfg = self.cfg
         self.plan_pub = self.create_publisher(Float64MultiArray, 'plan', PLAN_QOS)
         self.path_pub = self.create_publisher(Path, 'planned_path', PLAN_QOS)
         self.plan_markers_pub = self.create_publisher(MarkerArray, mk.PLAN_MARKERS_TOPIC,
@@ -125,16 +140,6 @@ class PlannerNode(PlannerLockstep, Node):
                                      self._controller_answers.on_message, ls.LOCKSTEP_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, GOAL_QOS)
         self.create_subscription(Path, 'goal_path', self._on_goal_path, GOAL_QOS)
-        self._diag_timer = self.create_timer(1.0 / cfg.diagnostics_rate_hz,
-                                             self._publish_diagnostics)
-        self._worker = threading.Thread(target=self._run, name='slq_planner', daemon=True)
-        if start_worker:
-            self._worker.start()
-        self.get_logger().info(f'robot from {config_path("if1")}')
-        self.get_logger().info(
-            f'planner ready: horizon {cfg.planner.horizon_s} s, ee_mode '
-            f'{cfg.planner.ee_mode}, up to {cfg.replan_rate_hz} Hz, plan on '
-            f'{self.resolve_topic_name("plan")}')
 
     def now_s(self) -> float:
         """Node clock time [s] (sim time when ``use_sim_time``)."""

@@ -53,10 +53,11 @@ class SensorPublishers:
     """Publishers of /clock, ``pose``, ``odom``, ``joint_states``, ``ground_truth/odom`` and
     ``ground_truth/ee_point`` on ``node``, for the robot of ``sim``."""
 
-    def __init__(self, node, sim: Simulation, joint_names: list[str], prefix: str = ''):
+    def __init__(self, node, sim: Simulation, joint_names: list[str], prefix: str = '',
+                 clock: bool = True):
         self.sim = sim
         rel = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.clock = node.create_publisher(Clock, '/clock', rel)
+        self.clock = node.create_publisher(Clock, '/clock', rel) if clock else None
         self.pose = node.create_publisher(PoseWithCovarianceStamped, robot_topic(prefix, 'pose'),
                                           rel)
         self.odom = node.create_publisher(Odometry, robot_topic(prefix, 'odom'), rel)

@@ -29,15 +29,17 @@ def command_qos(lockstep: bool) -> QoSProfile:
 
 class SimulatedRobot:
     """The simulation of one robot on ``node`` (topics under ``prefix``); ``on_command``
-    is called after every accepted command (the lockstep wait wakes on it)."""
+    is called after every accepted command (the lockstep wait wakes on it); the robot with
+    ``clock`` publishes /clock for all."""
 
     def __init__(self, node, model: If1Params, cfg: SimConfig, prefix: str = '',
-                 lockstep: bool = False, on_command=lambda: None):
+                 lockstep: bool = False, on_command=lambda: None, clock: bool = True):
         self.node, self.model, self.prefix = node, model, prefix
         self.cfg = cfg
         self.sim = Simulation(model, cfg)
         self.sensors = SensorPublishers(node, self.sim,
-                                        list(model.arm.names) + list(TRACK_JOINTS), prefix)
+                                        list(model.arm.names) + list(TRACK_JOINTS), prefix,
+                                        clock)
         self._base = model.base_model()
         self._on_command = on_command
         qos = command_qos(lockstep)

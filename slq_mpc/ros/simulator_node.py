@@ -100,10 +100,10 @@ class SimulatorNode(Node):
         self.failed = False
         self.controller_answers = ls.Answers()
         prefixes = tuple(node_cfg.robots) or ('',)
+        configs = robot_configs(self.cfg, node_cfg.robots, tuple(node_cfg.robot_start_poses))
         self.robots = [SimulatedRobot(self, self.model, c, prefix, self.sync.lockstep,
-                                      self.controller_answers.notify)
-                       for prefix, c in zip(prefixes, robot_configs(
-                           self.cfg, node_cfg.robots, tuple(node_cfg.robot_start_poses)))]
+                                      self.controller_answers.notify, clock=i == 0)
+                       for i, (prefix, c) in enumerate(zip(prefixes, configs))]
         self.sim = self.robots[0].sim                 # the clock's (and lockstep's) robot
         self.sensors = self.robots[0].sensors
         self.cmd_stats = self.robots[0].cmd_stats
