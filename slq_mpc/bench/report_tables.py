@@ -333,6 +333,7 @@ TABLES: dict[str, TableSpec] = {
     'demo_A': TableSpec('slq-mpc demo --experiment A --runs 3', render_demo),
     'demo_B': TableSpec('slq-mpc demo --experiment B --runs 10', render_demo),
     'demo_C': TableSpec('slq-mpc demo --experiment C --runs 3', render_demo),
+    'demo_R': TableSpec('slq-mpc demo --experiment R --runs 10', render_demo),
     'soak': TableSpec('slq-mpc soak --sim-minutes 30', render_soak),
     'estimator': TableSpec('slq-mpc bench estimator out/demo/B_seed*/bag', render_estimator),
     'realtime': TableSpec('slq-mpc bench realtime --runs 3 --profile-s 20', render_realtime),
