@@ -43,7 +43,7 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
-from slq_mpc.bags.bagfile import BagReader
+from slq_mpc.bags.bagfile import BagMessage, BagReader
 from slq_mpc.bags.errors import BagError
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.models.if1 import If1Params
@@ -51,7 +51,7 @@ from slq_mpc.errors import ConfigError
 from slq_mpc.mpc.planning import GoalError, Planner, PlannerSettings, robot_defaults
 from slq_mpc.ros.conversions import (MessageError, goal_path_from_msg, goal_pose_from_msg,
                                      joint_positions_from_msg, odometry_from_msg, time_to_sec)
-from slq_mpc.ros.plan_message import plan_from_msg
+from slq_mpc.ros.plan_message import PlanMessage, plan_from_msg
 from slq_mpc.settings import from_flat
 
 #: plan topic, first one found (bags recorded before the names became relative used
@@ -193,12 +193,30 @@ def default_planner_factory(overrides: dict | None = None) -> Callable[[], Plann
     return make
 
 
-def run_regression(bag: str | Path, planner_factory: Callable[[], Planner] | None = None,
-                   tol: Tolerances = Tolerances(), plan_topic: str | None = None,
-                   joint_names: list[str] | None = None) -> RegressionReport:
-    """Re-plan every recorded plan of ``bag`` and compare (see module doc)."""
-    planner = (planner_factory or default_planner_factory())()
-    names = joint_names or list(planner.params.arm.names)
+@dataclass(frozen=True)
+class _RecordedPlan:
+    """A recorded plan: its bag message (log time) and the decoded plan."""
+
+    message: BagMessage
+    plan: PlanMessage
+
+
+@dataclass(frozen=True)
+class _RecordedRun:
+    """What a bag holds for the regression: the topics read, the recorded plans and the
+    planner's inputs ((BagMessage, message) pairs) in log-time order, and whether the log
+    times are on the planner's clock (module doc, step 2)."""
+
+    plan_topic: str
+    pose_topic: str
+    plans: tuple[_RecordedPlan, ...]
+    inputs: tuple[tuple[BagMessage, Any], ...]
+    same_clock: bool
+
+
+def _read_run(bag: str | Path, plan_topic: str | None) -> _RecordedRun:
+    """Read and decode the plans and planner inputs of ``bag`` (plan topic: the given one or
+    the first of :data:`PLAN_TOPICS` in the bag)."""
     with BagReader(bag) as reader:
         if plan_topic is None:
             plan_topic = next((t for t in PLAN_TOPICS if t in reader.topics), PLAN_TOPICS[0])
@@ -215,61 +233,95 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Planner] | Non
                 pm = plan_from_msg(msg)
             except PolicyError as exc:
                 raise BagError(f'bag {bag}: {plan_topic} at {bm.log_time} ns: {exc}') from None
-            plans.append((bm, pm))
+            plans.append(_RecordedPlan(bm, pm))
     same_clock = bool(plans) and all(
-        abs(bm.log_time * 1e-9 - pm.policy.t_start) < SAME_CLOCK_S for bm, pm in plans)
-    inputs = [(bm, msg) for bm, msg in events if bm.topic != plan_topic]
+        abs(p.message.log_time * 1e-9 - p.plan.policy.t_start) < SAME_CLOCK_S for p in plans)
+    inputs = tuple((bm, msg) for bm, msg in events if bm.topic != plan_topic)
+    return _RecordedRun(plan_topic, pose_topic, tuple(plans), inputs, same_clock)
+
+
+_GOAL_READERS = {'/goal_pose': goal_pose_from_msg, '/goal_path': goal_path_from_msg}
+
+
+class _InputReplay:
+    """Gives ``planner`` the recorded inputs of ``run`` in log-time order (module doc,
+    step 1): base pose and joint states -> ``set_state``, goals -> ``set_goal_path``."""
+
+    def __init__(self, bag: str | Path, planner: Planner, joint_names: list[str],
+                 run: _RecordedRun) -> None:
+        self._bag, self._planner, self._names, self._run = bag, planner, joint_names, run
+        self._next = 0
+        self._pose = None      # the last base pose read
+        self._t_pose = None    # its log time on the planner's clock, if the bag has that
+        self._joints = None
+
+    def apply_until(self, cut: float) -> None:
+        """Apply every input not yet applied that reached the planner by ``cut`` [s]."""
+        inputs = self._run.inputs
+        while self._next < len(inputs) and _effective_time(*inputs[self._next]) <= cut:
+            bm, msg = inputs[self._next]
+            self._next += 1
+            self._apply(bm, msg)
+
+    def _apply(self, bm: BagMessage, msg: Any) -> None:
+        t_msg = bm.log_time * 1e-9 if self._run.same_clock else None
+        try:
+            if bm.topic == self._run.pose_topic:
+                self._pose, self._t_pose = odometry_from_msg(msg), t_msg
+            elif bm.topic == '/joint_states':
+                self._joints = joint_positions_from_msg(msg, self._names)
+            elif bm.topic in _GOAL_READERS:
+                g = _GOAL_READERS[bm.topic](msg)
+                self._planner.set_goal_path(t_msg if t_msg is not None
+                                            else time_to_sec(msg.header.stamp), g.waypoints)
+        except (MessageError, GoalError) as exc:
+            raise BagError(f'bag {self._bag}: {bm.topic} at {bm.log_time} ns: {exc}') from None
+        if bm.topic in (self._run.pose_topic, '/joint_states') and self._pose is not None \
+                and self._joints is not None:
+            pose = self._pose
+            t_state = self._t_pose if self._t_pose is not None else pose.t
+            self._planner.set_state(t_state, np.concatenate([[pose.x, pose.y, pose.yaw],
+                                                             self._joints]))
+
+
+def _replay_plan(planner: Planner, index: int, pm: PlanMessage, pred: Any, cold: bool,
+                 tol: Tolerances) -> PlanComparison:
+    """Re-plan the recorded plan ``pm`` (cold, or warm from its predecessor policy ``pred``)
+    from its first nominal state and compare."""
+    t_plan = pm.policy.t_start
+    if not cold:
+        if pred is None:
+            return PlanComparison(index, pm.seq, t_plan, skipped=True,
+                                  note=f'predecessor plan {pm.seq - 1} not recorded')
+        planner.plan, planner._cold = pred, False   # the node's own warm start
+    planner.set_state(t_plan, pm.policy.x_nom[0])   # the state the node solved from
+    res = planner.replan(t_plan)
+    if res is None:
+        return PlanComparison(index, pm.seq, t_plan,
+                              note=f'planner did not plan: {planner.skip_reason}')
+    return compare_policies(res.policy, pm.policy, tol, index, pm.seq)
+
+
+def run_regression(bag: str | Path, planner_factory: Callable[[], Planner] | None = None,
+                   tol: Tolerances = Tolerances(), plan_topic: str | None = None,
+                   joint_names: list[str] | None = None) -> RegressionReport:
+    """Re-plan every recorded plan of ``bag`` and compare (see module doc)."""
+    planner = (planner_factory or default_planner_factory())()
+    names = joint_names or list(planner.params.arm.names)
+    run = _read_run(bag, plan_topic)
+    replay = _InputReplay(bag, planner, names, run)
+    by_seq = {p.plan.seq: p.plan.policy for p in run.plans}
     comps = []
-    k_in = 0
-    odom = joints = None
-    by_seq = {pm.seq: pm.policy for _, pm in plans}
     last_seq = None
-    for index, (pbm, pm) in enumerate(plans):
-        t_plan = pm.policy.t_start
-        cut = t_plan if same_clock else pbm.log_time * 1e-9
-        while k_in < len(inputs) and _effective_time(*inputs[k_in]) <= cut:
-            bm, msg = inputs[k_in]
-            k_in += 1
-            t_msg = bm.log_time * 1e-9 if same_clock else None
-            try:
-                if bm.topic == pose_topic:
-                    odom = (odometry_from_msg(msg), t_msg)
-                elif bm.topic == '/joint_states':
-                    joints = joint_positions_from_msg(msg, names)
-                elif bm.topic == '/goal_pose':
-                    g = goal_pose_from_msg(msg)
-                    planner.set_goal_path(t_msg if t_msg is not None
-                                          else time_to_sec(msg.header.stamp), g.waypoints)
-                elif bm.topic == '/goal_path':
-                    g = goal_path_from_msg(msg)
-                    planner.set_goal_path(t_msg if t_msg is not None
-                                          else time_to_sec(msg.header.stamp), g.waypoints)
-            except (MessageError, GoalError) as exc:
-                raise BagError(f'bag {bag}: {bm.topic} at {bm.log_time} ns: {exc}') from None
-            if bm.topic in (pose_topic, '/joint_states') and odom is not None \
-                    and joints is not None:
-                pose, t_o = odom
-                t_state = t_o if t_o is not None else pose.t
-                planner.set_state(t_state, np.concatenate([[pose.x, pose.y, pose.yaw],
-                                                           joints]))
-        pred = by_seq.get(pm.seq - 1)
+    for index, recorded in enumerate(run.plans):
+        pm = recorded.plan
+        replay.apply_until(pm.policy.t_start if run.same_clock
+                           else recorded.message.log_time * 1e-9)
         # a goal arrived since the last replayed plan and no plan went unrecorded since:
         # this is the node's cold start after that goal
         cold = planner._cold and (last_seq == pm.seq - 1 or (last_seq is None and pm.seq <= 1))
         last_seq = pm.seq
-        if not cold:
-            if pred is None:
-                comps.append(PlanComparison(index, pm.seq, t_plan, skipped=True,
-                                            note=f'predecessor plan {pm.seq - 1} not recorded'))
-                continue
-            planner.plan, planner._cold = pred, False   # the node's own warm start
-        planner.set_state(t_plan, pm.policy.x_nom[0])   # the state the node solved from
-        res = planner.replan(t_plan)
-        if res is None:
-            comps.append(PlanComparison(index, pm.seq, t_plan,
-                                        note=f'planner did not plan: {planner.skip_reason}'))
-        else:
-            comps.append(compare_policies(res.policy, pm.policy, tol, index, pm.seq))
+        comps.append(_replay_plan(planner, index, pm, by_seq.get(pm.seq - 1), cold, tol))
     return RegressionReport(str(bag), tol, tuple(comps))
 
 
