@@ -81,8 +81,24 @@ def plan_to_msg(policy: Policy, seq: int = 0, window_s: float = 0.0) -> Float64M
     return msg
 
 
-def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
-    """Decode and validate a plan message; raise :class:`PolicyError` naming the bad field."""
+@dataclass(frozen=True)
+class _PlanShape:
+    """The shape entries of a plan message: nodes N, state size nx, input size nu."""
+
+    n: int
+    nx: int
+    nu: int
+
+    def block_sizes(self) -> dict[str, int]:
+        """Number of doubles of each block, by label."""
+        n, nx, nu = self.n, self.nx, self.nu
+        return dict(plan_start=1, seq=1, times=n, x_nom=n * nx, u_nom=n * nu, u_ff=n * nu,
+                    K=n * nu * nx)
+
+
+def _check_layout(msg: Float64MultiArray) -> list:
+    """The layout's entries: count, labels, data_offset, integer sizes and strides, shape
+    strides 0; returns ``layout.dim`` as a list."""
     dims = list(msg.layout.dim)
     want = len(PLAN_SHAPE_LABELS) + len(PLAN_BLOCK_LABELS)
     if len(dims) != want:
@@ -105,12 +121,22 @@ def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
         if d.stride != 0:
             raise PolicyError(f'plan layout.dim[{i}] ({d.label!r}) is a shape entry: stride '
                               f'must be 0, got {d.stride}')
+    return dims
+
+
+def _plan_shape(dims: list) -> _PlanShape:
+    """The shape entries as sizes: nodes >= 2, nx >= 1, nu >= 1."""
     n, nx, nu = (int(d.size) for d in dims[:3])
     if n < 2 or nx < 1 or nu < 1:
         raise PolicyError(f'plan shape nodes={n}, nx={nx}, nu={nu} is invalid '
                           '(need nodes >= 2, nx >= 1, nu >= 1)')
-    expect = dict(plan_start=1, seq=1, times=n, x_nom=n * nx, u_nom=n * nu, u_ff=n * nu,
-                  K=n * nu * nx)
+    return _PlanShape(n, nx, nu)
+
+
+def _split_blocks(msg: Float64MultiArray, dims: list, shape: _PlanShape) -> dict:
+    """``data`` cut into the blocks (flat float64 arrays by label), sizes, offsets and
+    finiteness checked."""
+    expect = shape.block_sizes()
     try:
         data = np.asarray(msg.data, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError) as exc:
@@ -130,6 +156,12 @@ def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
     for label, v in vals.items():
         if not np.all(np.isfinite(v)):
             raise PolicyError(f'plan block {label!r} contains NaN/Inf')
+    return vals
+
+
+def _check_times_and_seq(vals: dict) -> None:
+    """plan_start >= 0, relative times from 0 and strictly increasing (also once made
+    absolute), seq a non-negative integer."""
     if vals['plan_start'][0] < 0:
         raise PolicyError(f'plan block \'plan_start\' must be >= 0, got {vals["plan_start"][0]}')
     rel = vals['times']
@@ -143,9 +175,18 @@ def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
     if np.any(np.diff(vals['plan_start'][0] + rel) <= 0):
         raise PolicyError('plan blocks \'plan_start\' + \'times\' are not strictly increasing '
                           f'in float64 (plan_start {vals["plan_start"][0]:.6g} s too large)')
-    policy = Policy(vals['plan_start'][0] + rel,
+
+
+def plan_from_msg(msg: Float64MultiArray) -> PlanMessage:
+    """Decode and validate a plan message; raise :class:`PolicyError` naming the bad field."""
+    dims = _check_layout(msg)
+    shape = _plan_shape(dims)
+    vals = _split_blocks(msg, dims, shape)
+    _check_times_and_seq(vals)
+    n, nx, nu = shape.n, shape.nx, shape.nu
+    policy = Policy(vals['plan_start'][0] + vals['times'],
                     vals['x_nom'].reshape(n, nx).copy(),
                     vals['u_nom'].reshape(n, nu).copy(),
                     vals['u_ff'].reshape(n, nu).copy(),
                     vals['K'].reshape(n, nu, nx).copy())
-    return PlanMessage(policy=policy, seq=int(seq))
+    return PlanMessage(policy=policy, seq=int(vals['seq'][0]))
