@@ -269,7 +269,14 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         if self._pose_gate.note:
             self.get_logger().warning(f'base pose: {self._pose_gate.note}')
         with self._lock:
-            self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw, stamp=pose.t)
+            self.controller.on_base_pose(self._input_time(t, pose.t), pose.x, pose.y, pose.yaw,
+                                         stamp=pose.t)
+
+    def _input_time(self, t_receipt: float, stamp: float) -> float:
+        """When an input counts for the controller [s]: its receipt on the node clock; in
+        lockstep its stamp (the step's sim time), so that when it arrived within the step
+        does not change the run."""
+        return stamp if self.cfg.sync.lockstep else t_receipt
 
     def _on_joints(self, msg: JointState) -> None:
         try:
@@ -283,9 +290,10 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         if why:
             self._reject_input('joint state', why)
         else:
+            t_in = self._input_time(t, stamp)
             with self._lock:
-                self.controller.on_joints(t, q)
-            self._on_track_encoders(t, msg)
+                self.controller.on_joints(t_in, q)
+            self._on_track_encoders(t_in, msg)
         self._mark_received('joint_states', stamp)
 
     def _on_odometry(self, msg: Odometry) -> None:
@@ -300,8 +308,9 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
             self._reject_input('odometry', str(e))
             return
         b = self.model.b
+        t_in = self._input_time(self._clock_now(), stamp)
         with self._lock:
-            self.controller.on_wheels(self._clock_now(), v - b * w, v + b * w)
+            self.controller.on_wheels(t_in, v - b * w, v + b * w)
         self._mark_received('odom', stamp)
 
     def _on_track_encoders(self, t: float, msg: JointState) -> None:

@@ -208,7 +208,8 @@ class PlannerNode(PlannerLockstep, Node):
             t = self._clock_now()
             why = self._pose_gate.check(t, pose.t, (pose.x, pose.y, pose.yaw))
             if not why:
-                self._pose = (t, pose)
+                # lockstep: inputs count at their stamps (the run does not depend on arrival)
+                self._pose = (pose.t if self.cfg.sync.lockstep else t, pose)
             note = self._pose_gate.note
         if why:
             self._reject_input('base pose', why)
@@ -235,7 +236,7 @@ class PlannerNode(PlannerLockstep, Node):
             t = self._clock_now()
             why = self._js_gate.check(t, stamp)
             if not why:
-                self._q = (t, q, stamp)
+                self._q = (stamp if self.cfg.sync.lockstep else t, q, stamp)
         if why:
             self._reject_input('joint state', why)
 
