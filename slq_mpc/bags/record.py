@@ -63,7 +63,11 @@ class BagRecorder:
         self._skipped: set[str] = set()
         self._closed = False
         self.poll_graph()
-        self._timer = node.create_timer(poll_period, self.poll_graph)
+        # the graph is polled on the steady clock: with use_sim_time a recorder that starts
+        # before the simulator still finds its topics (sim time stands still until then)
+        from rclpy.clock import Clock, ClockType
+        self._timer = node.create_timer(poll_period, self.poll_graph,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     @property
     def subscribed(self) -> list[str]:

@@ -96,9 +96,14 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
     if run_dir.exists():
         shutil.rmtree(run_dir)
     bag = run_dir / 'bag'
+    lockstep = sync == 'lockstep'
+    commands = _node_commands(exp, rtf, sync, node_params)
+    # lockstep: the simulator starts last, once the goal (stamped in sim time) is with the
+    # planner, so that when it arrived cannot change the run
+    first = [n for n in commands if not (lockstep and n == 'simulator')]
     with NodeProcesses(run_dir, system_env(domain_id)) as kids:
-        for name, args in _node_commands(exp, rtf, sync, node_params).items():
-            kids.start(name, args)
+        for name in first:
+            kids.start(name, commands[name])
         kids.start('recorder', _recorder_command(bag, topics, every))
         if foxglove_port is not None:
             kids.start('live_view', ['live-view', '--port', str(foxglove_port)], nice=10)
@@ -106,13 +111,15 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
                   f'{foxglove_port}', flush=True)
         with SystemMonitor(domain_id) as mon:
             listeners = 2 if foxglove_port is None else 3    # planner, recorder, live view
-            lockstep = sync == 'lockstep'
             _wait_ready(mon, kids, ready_timeout_s, goal_listeners=listeners,
                         inputs_only=lockstep)
             mon.activate_controller()
             t_goal = mon.send_goal(exp.waypoints, stamp=goal_time_s if lockstep else None)
             print(f'[{exp.name}/seed {exp.seed}] goal sent, stamped t = {t_goal:.2f} s: '
                   f'{exp.description}', flush=True)
+            if lockstep:
+                mon.spin(1.0)                    # delivered (reliable) before time starts
+                kids.start('simulator', commands['simulator'])
             if probe is not None:
                 probe.started(kids, mon)
             status, settled_at = _monitor(exp, mon, kids, t_goal, max_duration_s)
@@ -131,8 +138,9 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
                 settle_s: float = 2.0, goal_listeners: int = 2, inputs_only: bool = False) -> None:
     """Until the clock runs, the planner has a state and ``goal_listeners`` listen for goals
     (planner, recorder and a live view), the controller commands and the recorder is
-    subscribed; then ``settle_s`` more (start-up load). ``inputs_only`` (lockstep): only
-    until the goal's listeners and the recorder are subscribed."""
+    subscribed; then ``settle_s`` more (start-up load). ``inputs_only`` (lockstep, before
+    the simulator starts): only until the goal's listeners are there and the recorder has
+    subscribed to the plan and the estimate."""
     t_end = time.monotonic() + timeout_s
     last_msg = 0.0
     while time.monotonic() < t_end:
@@ -150,8 +158,10 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
             'planner state': 'planner' in mon.log.status
             and 'no state' not in mon.log.status['planner'],
         }
-        if inputs_only:
-            checks = {k: checks[k] for k in ('goal subscribers', 'recorder')}
+        if inputs_only:     # no simulator yet: the recorder cannot know its topics' types
+            checks = {'goal subscribers': checks['goal subscribers'],
+                      'recorder': mon.count_subscribers('plan') >= 2
+                      and mon.count_subscribers('base_estimate') >= 2}
         if all(checks.values()):
             mon.spin(0.0 if inputs_only else settle_s)
             return
