@@ -79,12 +79,19 @@ class NodeProcesses:
     def __exit__(self, *exc) -> None:
         self.stop()
 
-    def start(self, name: str, args: list[str], nice: int | None = None) -> None:
-        """Start ``slq-mpc ARGS`` as ``name`` (niceness :data:`NICENESS` unless given)."""
+    def start(self, name: str, args: list[str], nice: int | None = None,
+              prefix: list[str] | None = None, env: dict | None = None) -> None:
+        """Start ``slq-mpc ARGS`` as ``name`` (niceness :data:`NICENESS` unless given).
+
+        ``prefix``: a command that execs the node, e.g. ``['ip', 'netns', 'exec', NS]``
+        (another network namespace, docs/two_hosts.md); ``env``: variables set on top of
+        the run's environment for this process only.
+        """
         inc = NICENESS.get(name.split('/')[-1], 0) if nice is None else nice
         log = open(self.run_dir / f'{name.replace("/", "_")}.log', 'w')
         popen = subprocess.Popen(
-            [sys.executable, '-u', '-m', 'slq_mpc.cli', *args], env=self.env, stdout=log,
+            [*(prefix or ()), sys.executable, '-u', '-m', 'slq_mpc.cli', *args],
+            env=dict(self.env, **env) if env else self.env, stdout=log,
             stderr=subprocess.STDOUT, start_new_session=True,
             preexec_fn=(lambda: os.nice(inc)) if inc else None)
         self._children[name] = _Child(popen, log)
