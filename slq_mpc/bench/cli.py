@@ -10,6 +10,7 @@ BENCHES = {
     'peers': 'slq_mpc.bench.peers',
     'replan': 'slq_mpc.bench.replan',
     'estimator': 'slq_mpc.bench.estimator',
+    'network': 'slq_mpc.bench.network',
 }
 
 

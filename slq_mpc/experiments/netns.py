@@ -10,9 +10,11 @@ tested without privileges; :class:`TwoHosts` runs them.
 """
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -123,22 +125,54 @@ class Side:
         return ['ip', 'netns', 'exec', self.namespace]
 
 
-class TwoHosts:
-    """Namespaces ``slq<tag>-robot`` and ``slq<tag>-planner`` joined by a veth pair
-    (10.<tag>.0.1 and .2 /24 by default: ``tag`` 0-255), ``lo`` up in both, a multicast
-    route on the veth (discovery with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET) and a netem
-    qdisc on both ends. Use as a context manager: everything is deleted on exit, also after
-    an error; a leftover of a killed run with the same tag is removed first."""
+BACKENDS = ('auto', 'veth', 'tun')
 
-    def __init__(self, tag: int = 77, subnet: str | None = None):
+
+def netem_available() -> bool:
+    """Whether this kernel has ``sch_netem`` (tried on ``lo`` of a scratch namespace)."""
+    name = f'slqnetem{os.getpid()}'
+    if subprocess.run(['ip', 'netns', 'add', name], capture_output=True).returncode != 0:
+        return False
+    try:
+        res = subprocess.run(['ip', 'netns', 'exec', name, 'tc', 'qdisc', 'add', 'dev', 'lo',
+                              'root', 'netem', 'delay', '1ms'], capture_output=True)
+        return res.returncode == 0
+    finally:
+        subprocess.run(['ip', 'netns', 'del', name], capture_output=True)
+
+
+class TwoHosts:
+    """Namespaces ``slq<tag>-robot`` and ``slq<tag>-planner`` joined by a link (10.<tag>.0.1
+    and .2 /24 by default: ``tag`` 0-255), ``lo`` up in both and a multicast route on the
+    link (discovery with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET).
+
+    The link (``backend``): ``veth``, a veth pair with a ``tc netem`` qdisc on both ends;
+    ``tun``, a TUN device in each namespace and the user-space emulator
+    :mod:`slq_mpc.experiments.linkemu` forwarding between them (for kernels without
+    sch_netem); ``auto``: veth where netem exists, else tun. ``mtu`` [bytes] of the link.
+
+    Use as a context manager: everything is deleted on exit, also after an error; a leftover
+    of a killed run with the same tag is removed first. ``work_dir`` holds the emulator's
+    control and counter files (tun).
+    """
+
+    def __init__(self, tag: int = 77, backend: str = 'auto', work_dir: Path | None = None,
+                 mtu: int = 1500):
         tag = int(tag)
         if not 0 <= tag <= 255:
             raise ValueError(f'tag must be 0-255, got {tag}')
-        net = subnet or f'10.{tag}.0'
+        if backend not in BACKENDS:
+            raise ValueError(f'backend must be one of {BACKENDS}, got {backend!r}')
+        net = f'10.{tag}.0'
+        self.tag, self.mtu = tag, int(mtu)
         self.robot = Side(f'slq{tag}-robot', f'slq{tag}r', f'{net}.1')
         self.planner = Side(f'slq{tag}-planner', f'slq{tag}p', f'{net}.2')
+        self.requested_backend = backend
+        self.backend = backend
+        self.work_dir = Path(work_dir or f'/tmp/slq-two-hosts-{tag}')
+        self.control = self.work_dir / 'impairment.json'
         self.impairment = Impairment()
-        self._up = False
+        self._relay = None
 
     @property
     def sides(self) -> tuple[Side, Side]:
@@ -154,30 +188,56 @@ class TwoHosts:
     # ------------------------------------------------------------------ life cycle
     def setup(self) -> None:
         self.teardown()
-        self._up = True
+        if self.requested_backend == 'auto':
+            self.backend = 'veth' if netem_available() else 'tun'
         try:
             for s in self.sides:
                 _run(['ip', 'netns', 'add', s.namespace])
-            r, p = self.robot, self.planner
-            _run(['ip', 'link', 'add', r.device, 'netns', r.namespace, 'type', 'veth',
-                  'peer', 'name', p.device, 'netns', p.namespace])
+            if self.backend == 'veth':
+                r, p = self.robot, self.planner
+                _run(['ip', 'link', 'add', r.device, 'netns', r.namespace, 'type', 'veth',
+                      'peer', 'name', p.device, 'netns', p.namespace])
+            else:
+                self._start_relay()
             for s in self.sides:
                 ex = s.prefix()
                 _run([*ex, 'ip', 'link', 'set', 'lo', 'up'])
                 _run([*ex, 'ip', 'addr', 'add', f'{s.address}/24', 'dev', s.device])
-                _run([*ex, 'ip', 'link', 'set', s.device, 'up'])
-                _run([*ex, 'ip', 'link', 'set', s.device, 'multicast', 'on'])
+                _run([*ex, 'ip', 'link', 'set', s.device, 'mtu', str(self.mtu), 'multicast',
+                      'on', 'up'])
                 _run([*ex, 'ip', 'route', 'add', '224.0.0.0/4', 'dev', s.device])
             self.impair(Impairment())
         except BaseException:
             self.teardown()
             raise
 
+    def _start_relay(self) -> None:
+        self.work_dir.mkdir(parents=True, exist_ok=True)
+        self._write_control(Impairment())
+        r, p = self.robot, self.planner
+        self._relay = subprocess.Popen(
+            [sys.executable, '-m', 'slq_mpc.experiments.linkemu', r.namespace, r.device,
+             p.namespace, p.device, str(self.control)], stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+        line = self._relay.stdout.readline()
+        if line.strip() != 'ready':
+            err = self._relay.stderr.read() if self._relay.poll() is not None else ''
+            raise RuntimeError(f'link emulator did not start: {line} {err}')
+
     def teardown(self) -> None:
-        """Delete both namespaces (the veth pair goes with them); no error if absent."""
+        """Stop the emulator and delete both namespaces (the devices go with them); no error
+        if absent."""
+        if self._relay is not None:
+            if self._relay.poll() is None:
+                self._relay.terminate()
+                try:
+                    self._relay.wait(5)
+                except subprocess.TimeoutExpired:
+                    self._relay.kill()
+                    self._relay.wait(5)
+            self._relay = None
         for s in self.sides:
             subprocess.run(['ip', 'netns', 'del', s.namespace], capture_output=True)
-        self._up = False
 
     def exists(self) -> bool:
         out = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
@@ -187,12 +247,22 @@ class TwoHosts:
     # ------------------------------------------------------------------ impairments
     def impair(self, imp: Impairment) -> None:
         """Apply ``imp`` to both directions of the link."""
-        for s in self.sides:
-            _run(netem_command(s.namespace, s.device, imp))
+        if self.backend == 'veth':
+            for s in self.sides:
+                _run(netem_command(s.namespace, s.device, imp))
+        else:
+            self._write_control(imp)
         self.impairment = imp
 
+    def _write_control(self, imp: Impairment) -> None:
+        self.control.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.control.with_name(self.control.name + '.tmp')
+        tmp.write_text(json.dumps({'delay_ms': imp.delay_ms, 'jitter_ms': imp.jitter_ms,
+                                   'loss_pct': imp.loss_pct}))
+        os.replace(tmp, self.control)
+
     def partition(self) -> None:
-        """Drop every packet both ways (netem loss 100 %); :meth:`heal` restores."""
+        """Drop every packet both ways (loss 100 %); :meth:`heal` restores."""
         self._before_partition = self.impairment
         self.impair(PARTITION)
 
@@ -201,20 +271,14 @@ class TwoHosts:
 
     # ------------------------------------------------------------------ measurements
     def counters(self, side: Side) -> dict:
-        """Bytes and packets sent and received by ``side``'s veth end (kernel counters)."""
+        """Bytes and packets sent and received by ``side``'s end of the link (kernel
+        counters of its device)."""
         out = {}
-        for key in ('tx_bytes', 'rx_bytes', 'tx_packets', 'rx_packets', 'tx_dropped'):
+        for key in ('tx_bytes', 'rx_bytes', 'tx_packets', 'rx_packets'):
             res = _run([*side.prefix(), 'cat', f'/sys/class/net/{side.device}/statistics/'
                         f'{key}'])
             out[key] = int(res.stdout.strip())
         return out
-
-    def ping_ms(self, count: int = 3) -> float | None:
-        """Median round-trip time robot -> planner [ms] (None if no answer)."""
-        res = subprocess.run([*self.robot.prefix(), 'ping', '-c', str(count), '-i', '0.2',
-                              '-W', '2', self.planner.address], capture_output=True, text=True)
-        rtts = [float(w.split('=')[1]) for w in res.stdout.split() if w.startswith('time=')]
-        return sorted(rtts)[len(rtts) // 2] if rtts else None
 
 
 def _run(cmd: list[str]) -> subprocess.CompletedProcess:
