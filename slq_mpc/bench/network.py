@@ -89,7 +89,7 @@ def zero_intervals(t: np.ndarray, zero: np.ndarray) -> list[tuple[float, float]]
 
 
 def partition_response(t: np.ndarray, zero: np.ndarray, t0: float, t1: float) -> dict:
-    """How the commands answered a partition from ``t0`` to ``t1`` (wall times [s]): the
+    """How the commands answered a partition from ``t0`` to ``t1`` (times [s]): the
     delay of the first all-zero command after ``t0``, whether every command from then
     until ``t1`` was zero, and the delay of the first non-zero command after ``t1``."""
     t, zero = np.asarray(t, float), np.asarray(zero, bool)
@@ -291,9 +291,14 @@ def run_condition(spec: dict) -> dict:
     et, ee = np.array(log.ee_t), np.array(log.ee)
     kb, ke = bt >= t_goal, et >= t_goal
     m = summarize(exp.waypoints[-1], bt[kb], bp[kb], et[ke], ee[ke], exp.ee_hold)
-    # sim -> wall offset of this run (real time): ground truth stamps against their arrival
-    offset = float(np.median(np.array(log.truth_wall) - bt)) if len(bt) else 0.0
-    ages = [1e3 * (w - (start + offset)) for _, w, start, _ in plans]
+    # sim time of a wall time: interpolated between the ground-truth samples (their stamps
+    # against their arrival here); the controller's timeouts count sim time
+    tw = np.array(log.truth_wall)
+
+    def to_sim(w):
+        return np.interp(w, tw, bt) if len(tw) > 1 else np.asarray(w, float)
+    ages = [1e3 * (float(to_sim(w)) - start) for _, w, start, _ in plans]
+    rtf = (float(bt[-1] - bt[0]) / float(tw[-1] - tw[0])) if len(tw) > 1 else None
     rates = rates_hz([p[1] for p in plans])
     dt = max(w1 - w0, 1e-9)
     ct = np.array(rec['cmd_t'])
@@ -304,7 +309,7 @@ def run_condition(spec: dict) -> dict:
     sent_after = {s for s, t in sent.items() if t >= w_goal}
     result.update({
         'status': status, 'seed': exp.seed, 'description': exp.description,
-        'reached_2cm_after_s': reach_t,
+        'reached_2cm_after_s': reach_t, 'real_time_factor': rtf,
         **m.as_dict(),
         'replans_received': len(plans), 'plans_published': len(sent_after),
         'plans_not_received': len(sent_after - seqs_recv),
@@ -327,8 +332,12 @@ def run_condition(spec: dict) -> dict:
         'rss_kib_before': rss0, 'rss_kib_after': rss1, 'exit_codes': codes,
     })
     if 't0' in part:
-        result['partition'] = dict(partition_response(ct, cz, part['t0'], part['t1']),
+        wall = partition_response(ct, cz, part['t0'], part['t1'])
+        sim = partition_response(to_sim(ct), cz, float(to_sim(part['t0'])),
+                                 float(to_sim(part['t1'])))
+        result['partition'] = dict(sim, **{f'{k}_wall': v for k, v in wall.items()},
                                    wall_s=part['t1'] - part['t0'],
+                                   sim_s=float(to_sim(part['t1']) - to_sim(part['t0'])),
                                    plan_timeout_s=_plan_timeout_s())
     return result
 
