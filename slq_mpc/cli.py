@@ -20,6 +20,8 @@ SUBCOMMANDS = {
                   'the running system in the Foxglove app (WebSocket on 127.0.0.1)'),
     'bench': ('slq_mpc.bench.cli',
               'benchmarks: scaling, table1, peers, replan, estimator, network'),
+    'plan-bridge': ('slq_mpc.ros.plan_bridge',
+                    'carry plans between two hosts packed (float32): encode / decode'),
     'record': ('slq_mpc.bags.record', 'record topics to a rosbag2 MCAP bag'),
     'replay': ('slq_mpc.bags.replay', 'replay a bag with its original timing'),
     'regress': ('slq_mpc.bags.regress', 'replay a bag through the planner and compare plans'),

@@ -270,3 +270,42 @@ def test_partition_across_two_hosts_stops_then_resumes(tmp_path):
     for name, before in run['rss_kib_before'].items():
         assert run['rss_kib_after'][name] < 1.2 * before, (name, before,
                                                            run['rss_kib_after'][name])
+
+
+# ----------------------------------------------------------------------------- plan bridge
+def _policy(t0=1.8e9, n=21, nx=9, nu=9, seed=0):
+    from slq_mpc.core.policy import Policy
+    rng = np.random.default_rng(seed)
+    times = t0 + np.cumsum(np.r_[0.0, rng.uniform(0.05, 0.15, n - 1)])
+    return Policy(times, rng.normal(size=(n, nx)), rng.normal(size=(n, nu)),
+                  rng.normal(size=(n, nu)), rng.normal(size=(n, nu, nx)))
+
+
+def test_plan_bridge_round_trip_float64_exact_float32_close():
+    from slq_mpc.ros.plan_bridge import pack_plan, unpack_plan
+    from slq_mpc.ros.plan_message import plan_from_msg, plan_to_msg
+    pol = _policy()
+    ref = plan_from_msg(plan_to_msg(pol, 7))          # what the controller decodes directly
+    p64, s64 = unpack_plan(pack_plan(pol, 7, 'float64'))
+    assert s64 == 7
+    back = plan_from_msg(plan_to_msg(p64, s64))       # the decoder re-publishes it
+    for f in ('times', 'x_nom', 'u_nom', 'u_ff', 'K'):
+        np.testing.assert_array_equal(getattr(back.policy, f), getattr(ref.policy, f))
+    packed32 = pack_plan(pol, 7, 'float32')
+    p32, _ = unpack_plan(packed32)
+    assert p32.times[0] == pol.times[0]               # plan_start stays float64 (wall clock)
+    np.testing.assert_allclose(p32.times - pol.times[0], pol.times - pol.times[0], atol=2e-6)
+    for f in ('x_nom', 'u_nom', 'u_ff', 'K'):
+        np.testing.assert_allclose(getattr(p32, f), getattr(pol, f), rtol=1e-6, atol=1e-6)
+    full = len(pack_plan(pol, 7, 'float64'))
+    assert len(packed32) < 0.51 * full
+
+
+@pytest.mark.parametrize('mutate, match', [
+    (lambda b: b[:20], 'header'), (lambda b: b'XXXX' + b[4:], 'magic'),
+    (lambda b: b[:-4], 'bytes'), (lambda b: b[:5] + b'\x03' + b[6:], 'element size')])
+def test_plan_bridge_rejects_malformed_packets_naming_the_field(mutate, match):
+    from slq_mpc.core.errors import PolicyError
+    from slq_mpc.ros.plan_bridge import pack_plan, unpack_plan
+    with pytest.raises(PolicyError, match=match):
+        unpack_plan(mutate(pack_plan(_policy(), 1, 'float32')))

@@ -157,6 +157,7 @@ def probe_main(argv: list[str]) -> int:
     ``seq monotonic`` per plan as it arrives there (plan read raw, seq decoded)."""
     ap = argparse.ArgumentParser(prog='slq-mpc bench network probe')
     ap.add_argument('--out', type=Path, required=True)
+    ap.add_argument('--topic', default='plan')
     args, _ = ap.parse_known_args(argv)
     from std_msgs.msg import Float64MultiArray
 
@@ -170,7 +171,7 @@ def probe_main(argv: list[str]) -> int:
         t = time.monotonic()
         m = deserialize_message(data, Float64MultiArray)
         out.write(f'{int(m.data[m.layout.dim[4].stride])} {t:.6f}\n')
-    graph.node.create_subscription(Float64MultiArray, 'plan', on_plan, PLAN_QOS,
+    graph.node.create_subscription(Float64MultiArray, args.topic, on_plan, PLAN_QOS,
                                    raw=True)
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:
@@ -217,9 +218,17 @@ def run_condition(spec: dict) -> dict:
     with NodeProcesses(run_dir, env) as kids:
         kids.start('simulator', node_command('simulator', sim))
         kids.start('controller', node_command('controller'))
-        kids.start('planner', node_command('planner', spec['planner_params']),
-                   prefix=link.planner.prefix(), env=planner_env)
-        kids.start('plan_probe', ['bench', 'network', 'probe', '--out', str(probe_file)],
+        bridge = spec.get('plan_encoding', 'direct') != 'direct'
+        planner_args = node_command('planner', spec['planner_params'])
+        if bridge:       # the plan crosses the link packed (slq_mpc.ros.plan_bridge)
+            planner_args += ['-r', 'plan:=plan_out']
+            kids.start('bridge_encode', ['plan-bridge', 'encode', '--encoding',
+                                         spec['plan_encoding']],
+                       prefix=link.planner.prefix(), env=planner_env)
+            kids.start('bridge_decode', ['plan-bridge', 'decode'])
+        kids.start('planner', planner_args, prefix=link.planner.prefix(), env=planner_env)
+        kids.start('plan_probe', ['bench', 'network', 'probe', '--out', str(probe_file),
+                                  '--topic', 'plan_out' if bridge else 'plan'],
                    nice=10, prefix=link.planner.prefix(), env=planner_env)
         with SystemMonitor(domain, paths=False) as mon:
             def on_plan(data: bytes) -> None:
@@ -228,6 +237,7 @@ def run_condition(spec: dict) -> dict:
                 d = m.layout.dim
                 rec['plans'].append((int(m.data[d[4].stride]), w, float(m.data[d[3].stride]),
                                      len(data)))
+                rec['raw'] = data
 
             def on_cmd(m) -> None:
                 rec['cmd_t'].append(time.monotonic())
@@ -236,7 +246,7 @@ def run_condition(spec: dict) -> dict:
                                          raw=True)
             mon.node.create_subscription(Float64MultiArray, 'track_controller/commands',
                                          on_cmd, 10)
-            _ready(mon, kids)
+            _ready(mon, kids, bridge)
             rss0 = {n: kids.rss_kib(n) for n in ('simulator', 'controller', 'planner')}
             c0, w0 = link.counters(link.robot), time.monotonic()
             mon.send_goal(exp.waypoints)
@@ -319,7 +329,9 @@ def run_condition(spec: dict) -> dict:
         'plan_age_ms': percentiles(ages),
         'plan_bytes': float(np.median([p[3] for p in plans])) if plans else 0.0,
         'plan_kBps_per_reader': (sum(p[3] for p in plans) / 1e3 / dt),
-        'plan_readers_across_link': 2,
+        'plan_readers_across_link': 1 if bridge else 2,
+        'plan_encoding': spec.get('plan_encoding', 'direct'),
+        'packed_plan_bytes': _packed_bytes(rec.get('raw'), spec.get('plan_encoding', 'direct')),
         'link': {'planner_to_robot_kBps': (c1['rx_bytes'] - c0['rx_bytes']) / 1e3 / dt,
                  'robot_to_planner_kBps': (c1['tx_bytes'] - c0['tx_bytes']) / 1e3 / dt,
                  'planner_to_robot_pps': (c1['rx_packets'] - c0['rx_packets']) / dt,
@@ -342,6 +354,20 @@ def run_condition(spec: dict) -> dict:
     return result
 
 
+def _packed_bytes(raw: bytes | None, encoding: str) -> int | None:
+    """Size [bytes] of the plan ``raw`` (a serialised plan message) packed as
+    ``encoding`` by slq_mpc.ros.plan_bridge."""
+    if raw is None or encoding == 'direct':
+        return None
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from slq_mpc.ros.plan_bridge import pack_plan
+    from slq_mpc.ros.plan_message import plan_from_msg
+    pm = plan_from_msg(deserialize_message(raw, Float64MultiArray))
+    return len(pack_plan(pm.policy, pm.seq, encoding))
+
+
 def _plan_timeout_s() -> float:
     """The controller's ``plan_timeout_s`` as the nodes load it (config/slq_mpc.yaml)."""
     import yaml
@@ -355,9 +381,10 @@ def _plan_timeout_s() -> float:
         return float(ControllerSettings().plan_timeout_s)
 
 
-def _ready(mon, kids, timeout_s: float = 180.0, settle_s: float = 2.0) -> None:
+def _ready(mon, kids, bridge: bool, timeout_s: float = 180.0, settle_s: float = 2.0) -> None:
     """Until the clock runs, the planner listens for goals and has a state, the controller
-    commands and the three plan readers (controller, monitor, probe) are matched."""
+    commands and the plan readers are matched: controller, monitor and the planner host's
+    probe, or with the bridge controller and monitor, and the decoder."""
     t_end, last = time.monotonic() + timeout_s, 0.0
     while time.monotonic() < t_end:
         mon.spin(0.05)
@@ -368,7 +395,9 @@ def _ready(mon, kids, timeout_s: float = 180.0, settle_s: float = 2.0) -> None:
             'clock': bool(mon.log.truth_t),
             'planner subscribed to goals': mon.count_subscribers('goal_pose') >= 1,
             'controller': mon.count_publishers('track_controller/commands') >= 1,
-            'plan readers': mon.count_subscribers('plan') >= 3,
+            'plan readers': (mon.count_subscribers('plan') >= 2
+                             and mon.count_subscribers('plan_packed') >= 1) if bridge
+            else mon.count_subscribers('plan') >= 3,
             'planner state': 'planner' in mon.log.status
             and 'no state' not in mon.log.status['planner'],
         }
@@ -401,7 +430,7 @@ def _spec(cond: Condition, link: TwoHosts, args, run_dir: Path) -> dict:
             'run_dir': str(run_dir), 'seed': args.seed, 'domain_id': args.domain_id,
             'discovery': args.discovery, 'max_duration_s': args.max_duration,
             'planner_params': _planner_params(args.planner_param),
-            'stop_when_reached': args.stop_when_reached}
+            'stop_when_reached': args.stop_when_reached, 'plan_encoding': args.plan_encoding}
 
 
 def _planner_params(items: list[str]) -> dict:
@@ -482,6 +511,10 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--stop-when-reached', action='store_true',
                     help=f'end a run once the base is within {REACHED_M * 1e3:.0f} mm of the '
                     'goal (and 2 s after a partition healed) instead of when it settled')
+    ap.add_argument('--plan-encoding', choices=('direct', 'float64', 'float32'),
+                    default='direct', help='direct: the plan topic crosses the link as it '
+                    'is; float64 / float32: packed by slq-mpc plan-bridge on the planner '
+                    'host, unpacked on the robot host (one copy on the link)')
     ap.add_argument('--interface', default='eth0', help='host interface watched for DDS')
     ap.add_argument('--nice', type=int, default=5, help='niceness of the runs')
     return ap
