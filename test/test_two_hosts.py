@@ -22,6 +22,7 @@ import pytest
 
 from slq_mpc.bench import network as bn
 from slq_mpc.experiments import netns
+from slq_mpc.experiments import network_metrics as nm
 from slq_mpc.experiments.linkemu import Relay, read_impairment
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -165,25 +166,25 @@ def test_link_emulator_loss_partition_and_live_control(tmp_path):
 def test_partition_response_from_a_command_stream():
     t = np.arange(0.0, 10.0, 0.004)                       # 250 Hz
     zero = (t >= 4.7) & (t < 7.3)                         # stops 0.7 s in, resumes 0.3 s after
-    r = bn.partition_response(t, zero, 4.0, 7.0)
+    r = nm.partition_response(t, zero, 4.0, 7.0)
     assert r['zero_after_s'] == pytest.approx(0.7, abs=0.005)
     assert r['zero_until_heal'] is True
     assert r['resumed_after_heal_s'] == pytest.approx(0.3, abs=0.005)
     zero[int(6.0 / 0.004)] = False                        # one moving command mid-partition
-    assert bn.partition_response(t, zero, 4.0, 7.0)['zero_until_heal'] is False
-    never = bn.partition_response(t, np.zeros_like(zero), 4.0, 7.0)
+    assert nm.partition_response(t, zero, 4.0, 7.0)['zero_until_heal'] is False
+    never = nm.partition_response(t, np.zeros_like(zero), 4.0, 7.0)
     assert never['zero_after_s'] is None and never['zero_until_heal'] is None
 
 
 def test_zero_intervals_and_latencies():
     t = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     z = np.array([False, True, True, False, True, True])
-    assert bn.zero_intervals(t, z) == [(1.0, 3.0), (4.0, 5.0)]
-    assert bn.plan_latencies_ms({1: 10.0, 2: 10.01}, [(1, 10.002), (2, 10.015), (3, 11.0)]) \
+    assert nm.zero_intervals(t, z) == [(1.0, 3.0), (4.0, 5.0)]
+    assert nm.plan_latencies_ms({1: 10.0, 2: 10.01}, [(1, 10.002), (2, 10.015), (3, 11.0)]) \
         == pytest.approx([2.0, 5.0])
-    p = bn.percentiles([1.0, 2.0, 3.0, None])
+    p = nm.percentiles([1.0, 2.0, 3.0, None])
     assert p['p50'] == 2.0 and p['p100'] == 3.0
-    assert bn.percentiles([])['p95'] is None
+    assert nm.percentiles([])['p95'] is None
 
 
 def test_safety_from_controller_log():
@@ -194,7 +195,7 @@ def test_safety_from_controller_log():
            '[WARN] [10.0] [controller]: zero commands: plan is 2.004 s old by the end of '
            'this step (> plan_timeout_s=1.0)\n'
            '[INFO] [12.0] [controller]: commands resumed\n')
-    s = bn.safety_from_log(log)
+    s = nm.safety_from_log(log)
     assert s['commands_resumed'] == 2
     assert s['zero_command_logs'] == {
         'no plan received': 1,
@@ -208,7 +209,7 @@ def test_markdown_has_one_row_per_condition():
                plan_age_ms=dict(p50=40.0, p95=90.0), plan_bytes=18532.0,
                link=dict(planner_to_robot_kBps=2300.0, robot_to_planner_kBps=210.0),
                zero_command_s=0.0, eth0_dds_packets=0)
-    md = bn.markdown({'conditions': [row, {'condition': 'loss5', 'error': 'x'}],
+    md = nm.markdown({'conditions': [row, {'condition': 'loss5', 'error': 'x'}],
                       'backend': 'tun', 'discovery': 'subnet', 'load': 'load 1'})
     lines = md.splitlines()
     assert lines[0].count('|') == lines[1].count('|') == lines[2].count('|')
