@@ -77,7 +77,7 @@ def run_series(args) -> dict:
             spec_path.write_text(json.dumps(_spec(cond, link, args, run_dir)))
             print(f'== {name}: {cond.impairment} partition {cond.partition_s} s ==',
                   flush=True)
-            t0 = time.monotonic()
+            t0, load0 = time.monotonic(), os.getloadavg()[0]
             with PacketWatch(run_dir / 'eth0.pcap', args.domain_id, args.interface) as watch:
                 subprocess.run([*link.robot.prefix(), 'nice', '-n', str(args.nice),
                                 sys.executable, '-m', 'slq_mpc.cli', 'bench', 'network',
@@ -89,6 +89,7 @@ def run_series(args) -> dict:
                    {'condition': name, 'error': 'no result'})
             res['eth0_dds_packets'] = packets
             res['wall_s'] = time.monotonic() - t0
+            res['load_average'] = [load0, os.getloadavg()[0]]
             (run_dir / f'{name}.json').write_text(json.dumps(res, indent=2))
             results.append(res)
             print(f'  -> {res.get("status", res.get("error"))}: '
@@ -118,7 +119,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--backend', choices=BACKENDS, default='auto',
                     help='link: veth + tc netem, tun + user-space emulator, auto')
     ap.add_argument('--seed', type=int, default=0)
-    ap.add_argument('--max-duration', type=float, default=90.0,
+    ap.add_argument('--max-duration', type=float, default=120.0,
                     help='end a run this many simulated seconds after the goal')
     ap.add_argument('--planner-param', action='append', default=[], metavar='NAME:=VALUE',
                     help='planner parameter for every run (e.g. plan_window_s:=1.5)')

@@ -68,7 +68,8 @@ def markdown(result: dict) -> str:
     head = ('| condition | status | final pos err [mm] | EE max dev [mm] | EE min-max x/y/z '
             '[mm] | replan at robot [Hz] med/p5 | plan latency [ms] p50/p95/max | plan age '
             '[ms] p50/p95 | plan [kB] | link planner->robot / robot->planner [kB/s] | zero '
-            'commands [s] | partition: zero after / resumed after [s] | eth0 DDS packets |')
+            'commands [s] | partition: zero after / resumed after [s] | eth0 DDS packets | '
+            'real-time factor | load |')
     rows = [head, '|' + '---|' * (head.count('|') - 1)]
     for c in result['conditions']:
         if 'error' in c:
@@ -79,16 +80,19 @@ def markdown(result: dict) -> str:
         part = c.get('partition')
         ptxt = (f'{_f(part["zero_after_s"], 2)} / {_f(part["resumed_after_heal_s"], 2)}'
                 if part else '-')
+        pb = c.get('packed_plan_bytes')
+        packed = f' (packed {pb / 1e3:.1f})' if pb else ''
         rows.append(
             f'| {c["condition"]} | {c["status"]} | {_f(1e3 * c["final_position_error_m"], 1)}'
             f' | {_f(c["ee_max_deviation_mm"], 1)} | '
             f'{"/".join(_f(v, 1) for v in c["ee_minmax_mm"])} | '
             f'{_f(c["replan_hz_median"], 1)}/{_f(c["replan_hz_p5"], 1)} | '
             f'{_f(lat["p50"], 1)}/{_f(lat["p95"], 1)}/{_f(lat["p100"], 1)} | '
-            f'{_f(age["p50"], 0)}/{_f(age["p95"], 0)} | {_f(c["plan_bytes"] / 1e3, 1)} | '
+            f'{_f(age["p50"], 0)}/{_f(age["p95"], 0)} | {_f(c["plan_bytes"] / 1e3, 1)}{packed} | '
             f'{_f(c["link"]["planner_to_robot_kBps"], 0)} / '
             f'{_f(c["link"]["robot_to_planner_kBps"], 0)} | {_f(c["zero_command_s"], 2)} | '
-            f'{ptxt} | {c.get("eth0_dds_packets", "-")} |')
+            f'{ptxt} | {c.get("eth0_dds_packets", "-")} | {_f(c.get("real_time_factor"), 2)} | '
+            f'{"-".join(_f(v, 1) for v in c.get("load_average", ())) or "-"} |')
     notes = [f'\nLoad: {result.get("load", "")}. Link backend: {result.get("backend")}; '
              f'discovery: {result.get("discovery")}.']
     return '\n'.join(rows + notes) + '\n'
