@@ -162,6 +162,76 @@ def test_link_emulator_loss_partition_and_live_control(tmp_path):
     assert read_impairment(tmp_path / 'missing.json')['loss_pct'] == 0.0
 
 
+_ECHO = """
+import socket, sys, time
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind((sys.argv[1], 47000))
+s.settimeout(float(sys.argv[2]))
+try:
+    while True:
+        data, peer = s.recvfrom(100)
+        s.sendto(data, peer)
+except socket.timeout:
+    pass
+"""
+_PING = """
+import socket, sys, time
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.settimeout(1.0)
+rtts = []
+for i in range(int(sys.argv[2])):
+    t = time.monotonic()
+    s.sendto(b'x', (sys.argv[1], 47000))
+    try:
+        s.recvfrom(100)
+        rtts.append(time.monotonic() - t)
+    except socket.timeout:
+        pass
+print(len(rtts), sorted(rtts)[len(rtts) // 2] if rtts else -1)
+"""
+
+
+def _udp_rtt(link, count=5):
+    """(answers, median round trip [s]) of UDP echoes robot -> planner over the link."""
+    echo = subprocess.Popen([*link.planner.prefix(), sys.executable, '-c', _ECHO,
+                             link.planner.address, '3'])
+    try:
+        time.sleep(0.5)
+        res = subprocess.run([*link.robot.prefix(), sys.executable, '-c', _PING,
+                              link.planner.address, str(count)], capture_output=True,
+                             text=True, timeout=30)
+    finally:
+        echo.kill()
+        echo.wait()
+    n, rtt = res.stdout.split()
+    return int(n), float(rtt)
+
+
+def test_two_hosts_link_delays_partitions_and_leaves_nothing(tmp_path):
+    """Real namespaces (root): UDP crosses the link, a 25 ms one-way delay shows in the round
+    trip, a partition drops everything, and teardown removes both namespaces."""
+    reason = netns.unavailable_reason()
+    if reason:
+        pytest.skip(reason)
+    with netns.TwoHosts(79, work_dir=tmp_path / 'link') as link:
+        assert link.exists()
+        n, rtt0 = _udp_rtt(link)
+        assert n == 5 and rtt0 < 0.02
+        link.impair(netns.Impairment(delay_ms=25.0))
+        time.sleep(0.1)
+        n, rtt = _udp_rtt(link)
+        assert n == 5 and 0.05 <= rtt < 0.2, rtt
+        link.partition()
+        time.sleep(0.1)
+        assert _udp_rtt(link, 2)[0] == 0
+        link.heal()
+        time.sleep(0.1)
+        assert _udp_rtt(link)[0] == 5
+        c = link.counters(link.robot)
+        assert c['tx_packets'] >= 17 and c['rx_packets'] >= 15
+    assert not netns.TwoHosts(79).exists()
+
+
 # ----------------------------------------------------------------------------- summaries
 def test_partition_response_from_a_command_stream():
     t = np.arange(0.0, 10.0, 0.004)                       # 250 Hz
