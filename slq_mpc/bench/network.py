@@ -44,7 +44,8 @@ def _spec(cond: Condition, link: TwoHosts, args, run_dir: Path) -> dict:
             'run_dir': str(run_dir), 'seed': args.seed, 'domain_id': args.domain_id,
             'discovery': args.discovery, 'max_duration_s': args.max_duration,
             'planner_params': _planner_params(args.planner_param),
-            'stop_when_reached': args.stop_when_reached, 'plan_encoding': args.plan_encoding}
+            'stop_when_reached': args.stop_when_reached, 'plan_encoding': args.plan_encoding,
+            'plan_link_qos': args.plan_link_qos}
 
 
 def _planner_params(items: list[str]) -> dict:
@@ -77,7 +78,7 @@ def run_series(args) -> dict:
             spec_path.write_text(json.dumps(_spec(cond, link, args, run_dir)))
             print(f'== {name}: {cond.impairment} partition {cond.partition_s} s ==',
                   flush=True)
-            t0, load0 = time.monotonic(), os.getloadavg()[0]
+            t0, load_c = time.monotonic(), os.getloadavg()[0]
             with PacketWatch(run_dir / 'eth0.pcap', args.domain_id, args.interface) as watch:
                 subprocess.run([*link.robot.prefix(), 'nice', '-n', str(args.nice),
                                 sys.executable, '-m', 'slq_mpc.cli', 'bench', 'network',
@@ -89,7 +90,7 @@ def run_series(args) -> dict:
                    {'condition': name, 'error': 'no result'})
             res['eth0_dds_packets'] = packets
             res['wall_s'] = time.monotonic() - t0
-            res['load_average'] = [load0, os.getloadavg()[0]]
+            res['load_average'] = [load_c, os.getloadavg()[0]]
             (run_dir / f'{name}.json').write_text(json.dumps(res, indent=2))
             results.append(res)
             print(f'  -> {res.get("status", res.get("error"))}: '
@@ -101,6 +102,24 @@ def run_series(args) -> dict:
             'namespaces_left': leftover and link.exists(),
             'load': f'load average {load0[0]:.2f} at the start, {load1[0]:.2f} at the end '
                     f'({os.cpu_count()} cores)'}
+
+
+def collect(args) -> dict:
+    """The series from the per-condition results already in ``args.out``
+    (``--summarize-only``: rewrite the JSON and Markdown without running)."""
+    results = []
+    for name in args.conditions:
+        path = args.out / name / f'{name}.json'
+        results.append(json.loads(path.read_text()) if path.exists() else
+                       {'condition': name, 'error': f'no result in {path}'})
+    loads = [c['load_average'] for c in results if 'load_average' in c]
+    specs = [args.out / n / 'spec.json' for n in args.conditions]
+    backend = next((json.loads(p.read_text())['backend'] for p in specs if p.exists()),
+                   args.backend)
+    return {'conditions': results, 'backend': backend, 'discovery': args.discovery,
+            'summarized_from': str(args.out),
+            'load': ('load average per condition ' + ', '.join(
+                f'{a:.1f}-{b:.1f}' for a, b in loads) + f' ({os.cpu_count()} cores)')}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -130,6 +149,12 @@ def _parser() -> argparse.ArgumentParser:
                     default='direct', help='direct: the plan topic crosses the link as it '
                     'is; float64 / float32: packed by slq-mpc plan-bridge on the planner '
                     'host, unpacked on the robot host (one copy on the link)')
+    ap.add_argument('--plan-link-qos', choices=('best_effort', 'reliable'),
+                    default='best_effort', help='QoS of the packed plan on the link '
+                    '(with --plan-encoding float64 / float32)')
+    ap.add_argument('--summarize-only', action='store_true',
+                    help='write the JSON and Markdown from the per-condition results already '
+                    'in the run directories, without running')
     ap.add_argument('--interface', default='eth0', help='host interface watched for DDS')
     ap.add_argument('--nice', type=int, default=5, help='niceness of the runs')
     return ap
@@ -140,17 +165,20 @@ def main(argv: list[str]) -> int:
         from slq_mpc.experiments import two_hosts
         return (two_hosts.run_main if argv[0] == 'inner' else two_hosts.probe_main)(argv[1:])
     args = _parser().parse_args(argv)
-    reason = unavailable_reason()
+    reason = None if args.summarize_only else unavailable_reason()
     if reason:
         print(f'slq-mpc bench network: {reason}', file=sys.stderr)
         return 2
     args.out = args.out or args.json.with_suffix('')
     from slq_mpc.bench.common import write_json
-    from slq_mpc.mpc.planning import Planner
-    t0 = time.perf_counter()
-    Planner.from_config()     # compile the problem once, before the nodes start
-    print(f'planner problem ready ({time.perf_counter() - t0:.1f} s)', flush=True)
-    result = run_series(args)
+    if args.summarize_only:
+        result = collect(args)
+    else:
+        from slq_mpc.mpc.planning import Planner
+        t0 = time.perf_counter()
+        Planner.from_config()     # compile the problem once, before the nodes start
+        print(f'planner problem ready ({time.perf_counter() - t0:.1f} s)', flush=True)
+        result = run_series(args)
     settings = {'options': {k: (str(v) if isinstance(v, Path) else v)
                             for k, v in vars(args).items()},
                 'conditions': {n: asdict(CONDITIONS[n]) for n in args.conditions}}

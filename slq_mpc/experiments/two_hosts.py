@@ -75,7 +75,9 @@ class TwoHostRun:
         if self.bridge:       # the plan crosses the link packed (slq_mpc.ros.plan_bridge)
             planner += ['-r', 'plan:=plan_out']
             kids.start('bridge_encode', ['plan-bridge', 'encode', '--encoding',
-                                         self.spec['plan_encoding']], prefix=ns, env=penv)
+                                         self.spec['plan_encoding'], '--link-qos',
+                                         self.spec.get('plan_link_qos', 'best_effort')],
+                       prefix=ns, env=penv)
             kids.start('bridge_decode', ['plan-bridge', 'decode'])
         kids.start('planner', planner, prefix=ns, env=penv)
         kids.start('plan_probe', ['bench', 'network', 'probe', '--out', str(self.probe_file),
@@ -252,6 +254,8 @@ class TwoHostRun:
             'plan_bytes': float(np.median([p[3] for p in plans])) if plans else 0.0,
             'plan_kBps_per_reader': sum(p[3] for p in plans) / 1e3 / dt,
             'plan_encoding': spec.get('plan_encoding', 'direct'),
+            'plan_link_qos': (spec.get('plan_link_qos', 'best_effort') if self.bridge
+                              else 'reliable'),
             'packed_plan_bytes': packed_bytes(rec['raw'], spec.get('plan_encoding', 'direct')),
             'plan_readers_across_link': 1 if self.bridge else 2,
             'link': link_rates(c0, c1, dt),

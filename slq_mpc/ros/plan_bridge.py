@@ -6,7 +6,14 @@ start the planner with ``-r plan:=plan_out``) and publishes it as one
 ``std_msgs/UInt8MultiArray`` (``--out``, default ``plan_packed``); on the robot host
 ``decode`` reads that and publishes the plan again as the standard ``Float64MultiArray``
 on ``plan`` for the controller, so neither node changes. Only the packed plan crosses
-the network, once per remote reader. All topics: reliable, transient local, depth 1.
+the network, once per remote reader. The plan topics on each host: reliable, transient
+local, depth 1 (PLAN_QOS). The packed topic on the link (``--link-qos``): ``best_effort``
+(default; volatile, depth 1) or ``reliable`` (PLAN_QOS). Every plan is whole and superseded
+by the next, so a lost one needs no repair; a reliable reader must deliver in order and
+holds newer plans back until a lost one is repaired or given up (driven by the writer's
+heartbeats), and at 5 % packet loss the direct reliable plan topic left the controller
+without a fresh plan for most of a run (docs/two_hosts.md). The decoder subscribes best
+effort, which matches either.
 
 Packed layout (little endian): ``b'SLQP'``, version (u8, 1), element size (u8: 4 =
 float32, 8 = float64), 2 pad bytes, nodes N, nx, nu (u32 each), seq (u64), plan_start
@@ -85,24 +92,30 @@ def main(argv: list[str]) -> int:
     ap.add_argument('mode', choices=('encode', 'decode'))
     ap.add_argument('--encoding', choices=tuple(DTYPES), default='float32',
                     help='element type of the packed plan (encode)')
+    ap.add_argument('--link-qos', choices=('best_effort', 'reliable'), default='best_effort',
+                    help='QoS of the packed plan on the link (encode)')
     ap.add_argument('--in', dest='topic_in', default=None,
                     help='input topic (default: plan_out for encode, plan_packed for decode)')
     ap.add_argument('--out', dest='topic_out', default=None,
                     help='output topic (default: plan_packed for encode, plan for decode)')
     args, ros_args = ap.parse_known_args(argv)
     import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import Float64MultiArray, UInt8MultiArray
 
     from slq_mpc.ros.plan_message import plan_from_msg, plan_to_msg
     from slq_mpc.ros.qos import PLAN_QOS
     enc = args.mode == 'encode'
+    best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                             durability=DurabilityPolicy.VOLATILE)
+    link_qos = PLAN_QOS if args.link_qos == 'reliable' else best_effort
     t_in = args.topic_in or ('plan_out' if enc else 'plan_packed')
     t_out = args.topic_out or ('plan_packed' if enc else 'plan')
     rclpy.init(args=['prog', *ros_args])
     node = rclpy.create_node(f'plan_bridge_{args.mode}')
     pub = node.create_publisher(UInt8MultiArray if enc else Float64MultiArray, t_out,
-                                PLAN_QOS)
+                                link_qos if enc else PLAN_QOS)
     log = node.get_logger()
 
     def on_plan(raw: bytes) -> None:
@@ -120,9 +133,10 @@ def main(argv: list[str]) -> int:
             return
         pub.publish(out)
     node.create_subscription(Float64MultiArray if enc else UInt8MultiArray, t_in, on_plan,
-                             PLAN_QOS, raw=True)
+                             PLAN_QOS if enc else best_effort, raw=True)
     log.info(f'plan bridge {args.mode}: {node.resolve_topic_name(t_in)} -> '
-             f'{node.resolve_topic_name(t_out)}' + (f' ({args.encoding})' if enc else ''))
+             f'{node.resolve_topic_name(t_out)}'
+             + (f' ({args.encoding}, {args.link_qos})' if enc else ''))
     from rclpy.executors import ExternalShutdownException
     try:
         rclpy.spin(node)
