@@ -380,3 +380,18 @@ def test_plan_bridge_rejects_malformed_packets_naming_the_field(mutate, match):
     from slq_mpc.ros.plan_bridge import pack_plan, unpack_plan
     with pytest.raises(PolicyError, match=match):
         unpack_plan(mutate(pack_plan(_policy(), 1, 'float32')))
+
+
+def test_fastdds_profile_limits_datagrams():
+    import xml.etree.ElementTree as ET
+    ns = {'d': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    root = ET.fromstring(netns.fastdds_profile(1400))
+    td = root.find('d:profiles/d:transport_descriptors/d:transport_descriptor', ns)
+    assert td.find('d:type', ns).text == 'UDPv4'
+    assert td.find('d:maxMessageSize', ns).text == '1400'
+    part = root.find('d:profiles/d:participant', ns)
+    assert part.get('is_default_profile') == 'true'
+    assert part.find('d:rtps/d:userTransports/d:transport_id', ns).text == \
+        td.find('d:transport_id', ns).text
+    with pytest.raises(ValueError, match='max_message_bytes'):
+        netns.fastdds_profile(100)

@@ -45,7 +45,7 @@ def _spec(cond: Condition, link: TwoHosts, args, run_dir: Path) -> dict:
             'discovery': args.discovery, 'max_duration_s': args.max_duration,
             'planner_params': _planner_params(args.planner_param),
             'stop_when_reached': args.stop_when_reached, 'plan_encoding': args.plan_encoding,
-            'plan_link_qos': args.plan_link_qos}
+            'plan_link_qos': args.plan_link_qos, 'dds_max_message': args.dds_max_message}
 
 
 def _planner_params(items: list[str]) -> dict:
@@ -152,6 +152,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument('--plan-link-qos', choices=('best_effort', 'reliable'),
                     default='best_effort', help='QoS of the packed plan on the link '
                     '(with --plan-encoding float64 / float32)')
+    ap.add_argument('--dds-max-message', type=int, default=None, metavar='BYTES',
+                    help='Fast DDS UDP datagrams of at most BYTES (e.g. 1400: RTPS fragments '
+                    'instead of IP fragments) for the namespaced processes')
     ap.add_argument('--summarize-only', action='store_true',
                     help='write the JSON and Markdown from the per-condition results already '
                     'in the run directories, without running')

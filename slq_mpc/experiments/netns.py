@@ -84,6 +84,37 @@ def discovery_env(mode: str, peer_address: str) -> dict:
     raise ValueError(f'discovery mode must be one of {DISCOVERY_MODES}, got {mode!r}')
 
 
+def fastdds_profile(max_message_bytes: int = 1400) -> str:
+    """A Fast DDS XML profile (for FASTRTPS_DEFAULT_PROFILES_FILE) whose only transport is
+    UDPv4 with datagrams of at most ``max_message_bytes``: larger samples travel as RTPS
+    fragments (DATA_FRAG) instead of IP fragments. Over a lossy link IP fragments of lost
+    datagrams fill the kernel's reassembly memory (net.ipv4.ipfrag_high_thresh, 4 MB) for
+    ipfrag_time (30 s), and then every fragmented datagram is dropped for seconds
+    (docs/two_hosts.md). The builtin transports (shared memory too) are replaced."""
+    n = int(max_message_bytes)
+    if not 576 <= n <= 65500:
+        raise ValueError(f'max_message_bytes must be 576-65500, got {n}')
+    return f"""<?xml version="1.0" encoding="UTF-8" ?>
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>udp_no_ip_fragments</transport_id>
+        <type>UDPv4</type>
+        <maxMessageSize>{n}</maxMessageSize>
+      </transport_descriptor>
+    </transport_descriptors>
+    <participant profile_name="slq_mpc_two_hosts" is_default_profile="true">
+      <rtps>
+        <userTransports><transport_id>udp_no_ip_fragments</transport_id></userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
+"""
+
+
 def unavailable_reason() -> str | None:
     """Why namespaces cannot be used here (None if they can): no ``ip`` / ``tc``, not root
     and no CAP_NET_ADMIN, or ``ip netns add`` failing."""
@@ -218,11 +249,15 @@ class TwoHosts:
         self._relay = subprocess.Popen(
             [sys.executable, '-m', 'slq_mpc.experiments.linkemu', r.namespace, r.device,
              p.namespace, p.device, str(self.control)], stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+            stderr=subprocess.PIPE, text=True, env=_env_with_package())
         line = self._relay.stdout.readline()
         if line.strip() != 'ready':
-            err = self._relay.stderr.read() if self._relay.poll() is not None else ''
-            raise RuntimeError(f'link emulator did not start: {line} {err}')
+            try:
+                self._relay.wait(2)
+                err = self._relay.stderr.read()
+            except subprocess.TimeoutExpired:
+                err = ''
+            raise RuntimeError(f'link emulator did not start: {line} {err}'.strip())
 
     def teardown(self) -> None:
         """Stop the emulator and delete both namespaces (the devices go with them); no error
@@ -279,6 +314,16 @@ class TwoHosts:
                         f'{key}'])
             out[key] = int(res.stdout.strip())
         return out
+
+
+def _env_with_package() -> dict:
+    """This environment with this package's directory first on PYTHONPATH (the emulator
+    runs as ``python -m``, also from a caller that found the package some other way)."""
+    root = str(Path(__file__).resolve().parents[2])
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([root] + [p for p in env.get('PYTHONPATH', '').split(
+        os.pathsep) if p])
+    return env
 
 
 def _run(cmd: list[str]) -> subprocess.CompletedProcess:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from slq_mpc.experiments import network_metrics as nm
-from slq_mpc.experiments.netns import Impairment, TwoHosts, discovery_env
+from slq_mpc.experiments.netns import Impairment, TwoHosts, discovery_env, fastdds_profile
 
 REACHED_M = 0.02         #: "reached": base within this of the goal (the paper's < 2 cm)
 NODES = ('simulator', 'controller', 'planner')
@@ -63,10 +63,21 @@ class TwoHostRun:
         self.part: dict = {}
 
     # ------------------------------------------------------------------ processes
+    def dds_env(self) -> dict:
+        """FASTRTPS_DEFAULT_PROFILES_FILE of a :func:`fastdds_profile` written into the run
+        directory when ``dds_max_message`` is set (all namespaced processes), else {}."""
+        n = self.spec.get('dds_max_message')
+        if not n:
+            return {}
+        path = self.run_dir / 'fastdds_profile.xml'
+        path.write_text(fastdds_profile(int(n)))
+        return {'FASTRTPS_DEFAULT_PROFILES_FILE': str(path)}
+
     def start(self, kids) -> None:
         from slq_mpc.experiments.launcher import node_command
         exp, ns = self.exp, self.link.planner.prefix()
-        penv = discovery_env(self.spec['discovery'], self.link.robot.address)
+        penv = dict(discovery_env(self.spec['discovery'], self.link.robot.address),
+                    **self.dds_env())
         sim = {'initial_state': [float(v) for v in exp.x0], 'seed': exp.seed,
                'real_time_factor': 1.0}
         kids.start('simulator', node_command('simulator', sim))
@@ -182,6 +193,7 @@ class TwoHostRun:
         from slq_mpc.experiments.monitor import SystemMonitor
         env = system_env(self.spec['domain_id'])
         env.update(discovery_env(self.spec['discovery'], self.link.planner.address))
+        env.update(self.dds_env())
         os.environ.update(env)        # this process's monitor is on the robot host too
         with NodeProcesses(self.run_dir, env) as kids:
             self.start(kids)
@@ -258,6 +270,7 @@ class TwoHostRun:
                               else 'reliable'),
             'packed_plan_bytes': packed_bytes(rec['raw'], spec.get('plan_encoding', 'direct')),
             'plan_readers_across_link': 1 if self.bridge else 2,
+            'dds_max_message': spec.get('dds_max_message'),
             'link': link_rates(c0, c1, dt),
             'zero_command_s': float(sum(b - a for a, b in zeros)),
             'zero_command_intervals': len(zeros),
