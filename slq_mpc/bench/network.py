@@ -37,6 +37,13 @@ from slq_mpc.experiments.two_hosts import CONDITIONS, REACHED_M, Condition
 
 
 # ----------------------------------------------------------------------------- series
+#: what a two-host run should show (measured against, never asserted by the benchmark)
+TARGETS = {'final_position_error_m': 0.01,        # the demo's target (README "Results")
+           'ee_minmax_mm': 20.0,                   # the demo's end-effector target
+           'partition_zero_after_s': 'plan_timeout_s (1.0 s)',
+           'eth0_dds_packets': 0}
+
+
 def _spec(cond: Condition, link: TwoHosts, args, run_dir: Path) -> dict:
     return {'condition': cond.name, 'impairment': asdict(cond.impairment),
             'partition_at_s': cond.partition_at_s, 'partition_s': cond.partition_s,
@@ -185,6 +192,7 @@ def main(argv: list[str]) -> int:
     settings = {'options': {k: (str(v) if isinstance(v, Path) else v)
                             for k, v in vars(args).items()},
                 'conditions': {n: asdict(CONDITIONS[n]) for n in args.conditions}}
+    result['targets'] = TARGETS
     write_json(args.json, result, settings)
     md = markdown(result)
     args.json.with_suffix('.md').write_text(md)
