@@ -9,10 +9,9 @@ on ``plan`` for the controller, so neither node changes. Only the packed plan cr
 the network, once per remote reader. The plan topics on each host: reliable, transient
 local, depth 1 (PLAN_QOS). The packed topic on the link (``--link-qos``): ``best_effort``
 (default; volatile, depth 1) or ``reliable`` (PLAN_QOS). Every plan is whole and superseded
-by the next, so a lost one needs no repair; a reliable reader must deliver in order and
-holds newer plans back until a lost one is repaired or given up (driven by the writer's
-heartbeats), and at 5 % packet loss the direct reliable plan topic left the controller
-without a fresh plan for most of a run (docs/two_hosts.md). The decoder subscribes best
+by the next, so a lost one needs no repair, and a best-effort reader never holds a newer plan
+back behind a lost one. Over a lossy link keep DDS from sending IP fragments as well
+(docs/two_hosts.md, "Settings"). The decoder subscribes best
 effort, which matches either.
 
 Packed layout (little endian): ``b'SLQP'``, version (u8, 1), element size (u8: 4 =
