@@ -111,6 +111,12 @@ def g1_expressions(prob: OcpProblem) -> ca.SX:
     return ca.vertcat(_rowmajor(g1), _rowmajor(D), Ruu)
 
 
+def g2_expressions(prob: OcpProblem) -> ca.SX:
+    """g2(x, t) (n2) for the multiplier term of the forward pass (one zero when n2 = 0)."""
+    g2 = prob.sym['g2']
+    return ca.densify(g2) if prob.n2 else ca.SX.zeros(1, 1)
+
+
 def terminal_expressions(prob: OcpProblem) -> ca.SX:
     """[Phi, dPhi/dx (nx), d2Phi/dx2 (nx x nx, row-major)] at the final state."""
     s = prob.sym
@@ -134,6 +140,7 @@ def problem_functions(prob: OcpProblem) -> list[ca.Function]:
         ca.Function('slq_ev', [x, u, t, p], [eval_expressions(prob)]),
         ca.Function('slq_g1', [x, u, t, p], [ca.densify(g1_expressions(prob))]),
         ca.Function('slq_phi', [x, p], [terminal_expressions(prob)]),
+        ca.Function('slq_g2', [x, t, p], [g2_expressions(prob)]),
     ]
 
 

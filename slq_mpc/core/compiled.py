@@ -40,6 +40,7 @@ class Trajectory:
     ise_g1: float = float('nan')        #: integral of |g1|^2 dt
     ise_g2: float = float('nan')        #: integral of |g2|^2 dt
     max_violation: float = 0.0          #: largest soft-limit violation at the nodes
+    multiplier_term: float = 0.0        #: integral of lambda' g2 dt (0 without multipliers)
 
 
 @dataclass(frozen=True)
@@ -88,8 +89,8 @@ class CompiledProblem:
         self.max_nodes = int(max_nodes)
         L = self._lib
         L.slq_rollout.restype = _i
-        L.slq_rollout.argtypes = [_i] * 5 + [_i, _dp, _dp, _dp, _dp, _d, _dp, _d, _d, _d, _d, _d,
-                                             _i, _i, _i, _dp, _dp, _dp, _dp]
+        L.slq_rollout.argtypes = [_i] * 5 + [_i, _dp, _dp, _dp, _dp, _dp, _d, _dp, _d, _d, _d,
+                                             _d, _d, _i, _i, _i, _dp, _dp, _dp, _dp]
         L.slq_lq_all.restype = _i
         L.slq_lq_all.argtypes = [_i] * 6 + [_dp] * 6
         L.slq_eval_all.restype = _i
@@ -110,11 +111,14 @@ class CompiledProblem:
     def rollout(self, times: np.ndarray, uff: np.ndarray, K: np.ndarray, p: np.ndarray,
                 t0: float, x0: np.ndarray, tf: float, rtol: float, atol: float, hmax: float,
                 hmin: float, project: bool = False, max_nodes: int | None = None,
-                max_interval_nodes: int = 0) -> Trajectory:
+                max_interval_nodes: int = 0,
+                multipliers: np.ndarray | None = None) -> Trajectory:
         """Closed-loop adaptive rollout under u = u_ff(t) + K(t) x (policy nodes ``times``
         (M,), ``uff`` (M, nu), ``K`` (M, nu, nx)) from ``x0`` at ``t0`` to ``tf`` [s]; with
         ``project`` the input is projected onto g1(x, u, t) = 0 at every evaluation (one
-        Newton step, kernels.c ``project_input``). NumericalError beyond ``max_nodes``
+        Newton step, kernels.c ``project_input``). With ``multipliers`` (M, n2) of g2 on the
+        policy nodes (linear between them) it also integrates int lambda' g2 dt
+        (``Trajectory.multiplier_term``). NumericalError beyond ``max_nodes``
         nodes (default and upper bound: the buffer size) or, if ``max_interval_nodes`` > 0,
         beyond that many nodes inside one interval of ``times``."""
         cap = self.max_nodes if max_nodes is None else max(2, min(int(max_nodes),
@@ -124,8 +128,15 @@ class CompiledProblem:
         K = np.ascontiguousarray(K, float)
         p = np.ascontiguousarray(p, float)
         x0 = np.ascontiguousarray(x0, float)
+        lam = None
+        if multipliers is not None and self.prob.n2 > 0:
+            lam = np.ascontiguousarray(multipliers, float)
+            if lam.shape != (len(times), self.prob.n2):
+                raise ProblemDefinitionError(f'multipliers have shape {lam.shape}, expected '
+                                             f'({len(times)}, {self.prob.n2})')
         n = self._lib.slq_rollout(*self.dims, len(times), _ptr(times), _ptr(uff), _ptr(K),
-                                  _ptr(p), t0, _ptr(x0), tf, rtol, atol, hmax, hmin,
+                                  None if lam is None else _ptr(lam), _ptr(p), t0,
+                                  _ptr(x0), tf, rtol, atol, hmax, hmin,
                                   int(bool(project) and self.prob.n1 > 0), cap,
                                   max(0, int(max_interval_nodes)), _ptr(self._tbuf),
                                   _ptr(self._xbuf), _ptr(self._ubuf), _ptr(self._info))
@@ -139,7 +150,7 @@ class CompiledProblem:
             raise NumericalError(f'NaN/Inf in the forward pass at t = {self._info[0]:.6g} s')
         i = self._info
         return Trajectory(self._tbuf[:n].copy(), self._xbuf[:n].copy(), self._ubuf[:n].copy(),
-                          float(i[1]), float(i[2]), float(i[3]), float(i[4]))
+                          float(i[1]), float(i[2]), float(i[3]), float(i[4]), float(i[5]))
 
     def lq(self, traj: Trajectory, p: np.ndarray) -> np.ndarray:
         """LQ blocks at every node, (N, lq_size) (layout ``lq_blocks``)."""

@@ -35,7 +35,24 @@ typedef struct {
     double *u; double viol2;
     int project; double *pw;   /* projection on/off, its workspace */
     int max_interval, cur_idx, in_idx;  /* node cap per policy interval (0: none), counter */
+    const double *lam; double *g2v;  /* g2 multipliers on the policy nodes (or 0), g2 buffer */
 } roll_ctx;
+
+/* lambda(t)' g2(x, t) with lambda linear between the policy nodes (the interval that
+ * policy_eval located for t). */
+static double multiplier_term(roll_ctx *c, double t, const double *x) {
+    int n2 = c->d.n2, i = c->pol.idx;
+    double w = (t - c->pol.t[i]) / (c->pol.t[i + 1] - c->pol.t[i]);
+    if (w < 0.0) w = 0.0;
+    if (w > 1.0) w = 1.0;
+    const double *arg[3] = {x, &t, c->p};
+    double *res[1] = {c->g2v};
+    slq_g2(arg, res, g_iw, g_w, 0);
+    const double *l0 = c->lam + (size_t)i * n2, *l1 = l0 + n2;
+    double s = 0.0;
+    for (int a = 0; a < n2; ++a) s += ((1 - w) * l0[a] + w * l1[a]) * c->g2v[a];
+    return s;
+}
 
 /*
  * Second-order correction of the forward pass: move u onto g1(x, u, t) = 0 by one Newton
@@ -66,8 +83,9 @@ static void project_input(roll_ctx *c, double t, const double *x, double *u) {
     }
 }
 
-/* Augmented closed-loop state y = [x, J_run, ISE(g1), ISE(g2)]: the running cost and the
- * constraint ISEs are integrated with the same error control as the state. */
+/* Augmented closed-loop state y = [x, J_run, ISE(g1), ISE(g2)] (and int lambda' g2 dt when
+ * multipliers are given): the running cost, the constraint ISEs and the multiplier term are
+ * integrated with the same error control as the state. */
 static void roll_rhs(void *vc, double t, const double *y, double *dy) {
     roll_ctx *c = (roll_ctx *)vc;
     int nx = c->d.nx;
@@ -81,6 +99,7 @@ static void roll_rhs(void *vc, double t, const double *y, double *dy) {
     double *res2[1] = {ev};
     slq_ev(arg2, res2, g_iw, g_w, 0);
     dy[nx] = ev[0]; dy[nx + 1] = ev[1]; dy[nx + 2] = ev[2];
+    if (c->lam) dy[nx + 3] = multiplier_term(c, t, y);
 }
 
 static int roll_cb(void *vc, double t, const double *x) {
@@ -110,11 +129,13 @@ static int roll_cb(void *vc, double t, const double *x) {
  * Accepted steps are the new nodes: tout (maxout), xout (maxout*nx), uout (maxout*nu).
  * max_interval > 0 stops with SLQ_E_DENSE once more than that many nodes fall into one
  * interval of the policy grid (a line-search candidate gone stiff or divergent).
+ * lam (npol*n2, or 0): multipliers of g2 on the policy nodes, linear between them; with
+ * them int lambda' g2 dt is integrated as one more error-controlled state (info[5]).
  * Returns the number of nodes or an error code; info[0] = failing time.
  */
 int slq_rollout(int nx, int nu, int n1, int n2, int np,
                 int npol, const double *pt, const double *puff, const double *pK,
-                const double *p, double t0, const double *x0, double tf,
+                const double *lam, const double *p, double t0, const double *x0, double tf,
                 double rtol, double atol, double hmax, double hmin, int project,
                 int maxout, int max_interval, double *tout, double *xout, double *uout,
                 double *info) {
@@ -127,12 +148,15 @@ int slq_rollout(int nx, int nu, int n1, int n2, int np,
     c.pol.n = npol; c.pol.t = pt; c.pol.uff = puff; c.pol.K = pK; c.pol.idx = 0;
     c.p = p; c.tout = tout; c.xout = xout; c.uout = uout; c.nout = 0; c.maxout = maxout;
     c.viol2 = 0.0;
-    int ny = nx + 3;
-    double *ws = malloc(sizeof(double) * (10 * ny + nu + 8));
+    c.lam = n2 > 0 ? lam : 0;
+    int ny = nx + (c.lam ? 4 : 3);
+    double *ws = malloc(sizeof(double) * (10 * ny + nu + n2 + 8));
     c.u = ws + 9 * ny;
     double *y = ws + 9 * ny + nu;
+    c.g2v = y + ny;
     memcpy(y, x0, sizeof(double) * nx);
     y[nx] = y[nx + 1] = y[nx + 2] = 0.0;
+    if (c.lam) y[nx + 3] = 0.0;
     double tfail = t0;
     int rc = roll_cb(&c, t0, y);
     double h = hmax;
@@ -142,6 +166,7 @@ int slq_rollout(int nx, int nu, int n1, int n2, int np,
                  &steps, ws);
     info[0] = tfail;
     info[1] = y[nx]; info[2] = y[nx + 1]; info[3] = y[nx + 2]; info[4] = sqrt(c.viol2);
+    info[5] = c.lam ? y[nx + 3] : 0.0;
     free(ws);
     if (rc < 0) return rc;
     return c.nout;

@@ -1,8 +1,8 @@
 """Filter line search over (alpha, alpha_e) along an LQ step (docs/algorithm.md).
 
 Each candidate is a full closed-loop rollout under u_ff(alpha, alpha_e) + L x; it is judged
-by its merit J + rho/2 ISE(g2) + mu/2 ISE(g1) and its violation ISE(g1) + ISE(g2) against a
-Fletcher-Leyffer filter of earlier iterates.
+by its merit J + int lambda' g2 dt + rho/2 ISE(g2) + mu/2 ISE(g1) and its violation
+ISE(g1) + ISE(g2) against a Fletcher-Leyffer filter of earlier iterates.
 """
 from __future__ import annotations
 
@@ -19,18 +19,21 @@ from slq_mpc.core.solver_settings import SlqSettings
 
 @dataclass(frozen=True)
 class Iterate:
-    """A rollout with its cost J (running + terminal), ISE(g1), ISE(g2) and largest
-    soft-limit violation ``viol``."""
+    """A rollout with its cost J (running + terminal), ISE(g1), ISE(g2), largest
+    soft-limit violation ``viol`` and the multiplier term int lambda' g2 dt (0 without
+    multipliers)."""
 
     traj: Trajectory
     cost: float
     ise1: float
     ise2: float
     viol: float
+    multiplier_term: float = 0.0
 
     def merit(self, rho: float, mu: float) -> float:
-        """J + rho/2 ISE(g2) + mu/2 ISE(g1)."""
-        return self.cost + 0.5 * rho * self.ise2 + 0.5 * mu * self.ise1
+        """J + int lambda' g2 dt + rho/2 ISE(g2) + mu/2 ISE(g1) (the augmented Lagrangian
+        of g2 with the multipliers of the rollout)."""
+        return self.cost + self.multiplier_term + 0.5 * rho * self.ise2 + 0.5 * mu * self.ise1
 
     @property
     def violation(self) -> float:
@@ -71,8 +74,8 @@ def line_search(cur: Iterate, step: LqStep, rollout: Rollout, settings: SlqSetti
     m <= m_i - gamma v_i - 1e-12 |m_i|: it must improve feasibility or the merit
     (Fletcher-Leyffer filter); a violation already below 1e-3 ise_tol cannot be improved
     (a projected forward pass leaves only round-off there). The first acceptable step wins
-    and the current point joins the filter ``filt`` (which the solver clears when rho
-    changes); None if no step size is acceptable.
+    and the current point joins the filter ``filt`` (which the solver clears when rho or
+    the multipliers change); None if no step size is acceptable.
     """
     s = settings
     mu, gam = s.merit_g1_weight, s.filter_gamma

@@ -19,8 +19,9 @@ from slq_mpc.core.solver_settings import SlqSettings
 
 @dataclass(frozen=True)
 class LqModel:
-    """The LQ approximation around ``nominal`` (N nodes) with g2 penalty ``rho``: the blocks
-    ``lq`` (N, lq_size), their projection ``coef`` (N, coef_size) and the terminal cost's
+    """The LQ approximation around ``nominal`` (N nodes) with g2 penalty ``rho`` (and the
+    multiplier term lambda' g2 in its state gradient, q + F' lambda): the blocks ``lq``
+    (N, lq_size), their projection ``coef`` (N, coef_size) and the terminal cost's
     gradient ``phi_x`` (nx,) and Hessian ``phi_xx`` (nx, nx) at the final state."""
 
     nominal: Trajectory
@@ -52,10 +53,17 @@ class LqStep:
 
 
 def lq_model(compiled: CompiledProblem, nominal: Trajectory, p: np.ndarray, rho: float,
-             rank_tol: float) -> LqModel:
-    """The LQ model around ``nominal``; RankDeficiencyError if D lost row rank or R is not
-    positive definite, NumericalError on NaN/Inf."""
-    lq = compiled.lq(nominal, p)
+             rank_tol: float, lq: np.ndarray | None = None,
+             multipliers: np.ndarray | None = None) -> LqModel:
+    """The LQ model around ``nominal`` from its blocks ``lq`` (computed if None), with the
+    g2 multipliers ``multipliers`` (N, n2) on its nodes if given; RankDeficiencyError if D
+    lost row rank or R is not positive definite, NumericalError on NaN/Inf."""
+    lq = compiled.lq(nominal, p) if lq is None else lq
+    if multipliers is not None:
+        lq = lq.copy()
+        F = block(lq, compiled.lq_blocks, 'F')
+        q = block(lq, compiled.lq_blocks, 'q')
+        set_block(lq, compiled.lq_blocks, 'q', q + np.einsum('kai,ka->ki', F, multipliers))
     coef = _projected(compiled, lq, nominal, rho, rank_tol)
     _, phi_x, phi_xx = compiled.terminal(nominal.x[-1], p)
     return LqModel(nominal, rho, lq, coef, phi_x, phi_xx)

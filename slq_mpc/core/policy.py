@@ -27,6 +27,8 @@ class Policy:
     times: (N,) strictly increasing node times [s] (absolute, same clock as the plan stamp)
     x_nom: (N, nx) nominal state;  u_nom: (N, nu) nominal input
     u_ff:  (N, nu) feedforward;    K: (N, nu, nx) feedback gain
+    multipliers: (N, n2) multipliers of the state-only constraints g2 on the nodes, linear
+    between them (None: the plan has none); a warm start continues from them
     """
 
     times: np.ndarray
@@ -34,6 +36,7 @@ class Policy:
     u_nom: np.ndarray
     u_ff: np.ndarray
     K: np.ndarray
+    multipliers: np.ndarray | None = None
 
     def __post_init__(self):
         t = np.asarray(self.times, float)
@@ -56,7 +59,13 @@ class Policy:
                 raise PolicyError(f'{name} contains NaN/Inf')
         if np.any(np.diff(t) <= 0):
             raise PolicyError('times must be strictly increasing')
-        for name, a in (('times', t), ('x_nom', x), ('u_nom', u), ('u_ff', uff), ('K', K)):
+        arrays = [('times', t), ('x_nom', x), ('u_nom', u), ('u_ff', uff), ('K', K)]
+        if self.multipliers is not None:
+            lam = np.asarray(self.multipliers, float)
+            if lam.ndim != 2 or lam.shape[0] != n or not np.all(np.isfinite(lam)):
+                raise PolicyError(f'multipliers must be finite (N={n}, n2), got {lam.shape}')
+            arrays.append(('multipliers', lam))
+        for name, a in arrays:
             a.setflags(write=False)
             object.__setattr__(self, name, a)
 
@@ -159,7 +168,9 @@ class Policy:
             wb = w.reshape((-1,) + (1,) * (a.ndim - 1))
             return (1 - wb) * a[idx] + wb * a[idx + 1]
 
-        return Policy(ts, lerp(self.x_nom), lerp(self.u_nom), lerp(self.u_ff), lerp(self.K))
+        lam = None if self.multipliers is None else lerp(self.multipliers)
+        return Policy(ts, lerp(self.x_nom), lerp(self.u_nom), lerp(self.u_ff), lerp(self.K),
+                      lam)
 
     @staticmethod
     def zero(t0: float, t_end: float, x0: np.ndarray, nu: int) -> 'Policy':

@@ -34,6 +34,7 @@ class IterationStats:
     riccati_steps: int     #: accepted steps of the backward sweep
     wall_s: float          #: wall time of this iteration [s]
     input_shift: float = 0.0  #: mu of R + mu I of a retried step (0: none was needed)
+    multiplier_max: float = 0.0  #: max |lambda| of the g2 multipliers used (0: none)
 
 
 @dataclass(frozen=True)

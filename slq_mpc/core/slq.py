@@ -1,9 +1,10 @@
 """Constrained SLQ (Sec. II, Algorithm 1), continuous time, ROS-free.
 
 Each iteration: adaptive closed-loop rollout -> LQ approximation at the nodes ->
-projection of the state-input constraints (R-weighted pseudo-inverse) and
-penalty of the state-only constraints -> adaptive backward Riccati sweep ->
-controller update -> line search over (alpha, alpha_e) on a merit function.
+multiplier update of the state-only constraints -> projection of the state-input
+constraints (R-weighted pseudo-inverse) with the state-only constraints in the cost
+(augmented Lagrangian) -> adaptive backward Riccati sweep -> controller update -> line
+search over (alpha, alpha_e) on a merit function.
 The equations, derived from the KKT conditions of the LQ subproblem, are in
 docs/algorithm.md. The hot path runs in compiled code (codegen.py, compiled.py).
 
@@ -14,10 +15,11 @@ The settings and result types are defined in their own modules and importable fr
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from slq_mpc.core.codegen import block
 from slq_mpc.core.compiled import CompiledProblem, Trajectory
 from slq_mpc.core.errors import NumericalError, ProblemDefinitionError, RankDeficiencyError
 from slq_mpc.core.line_search import FilterEntry, Iterate, LineSearchResult, line_search
@@ -49,7 +51,10 @@ class _Run:
     cur: Iterate          #: the current nominal
     policy: Policy        #: what the solve returns if it ends now
     rho: float            #: penalty of the state-only constraints
-    filt: list[FilterEntry] = field(default_factory=list)   #: reset when rho changes
+    #: multipliers of g2 (N, n2) on the nodes of ``cur`` (None: g2_method penalty or no g2);
+    #: after an LQ model they include rho g2 of its nominal
+    lam: np.ndarray | None = None
+    filt: list[FilterEntry] = field(default_factory=list)   #: reset when rho or lam change
     stats: list[IterationStats] = field(default_factory=list)
     lq_steps: int = 0     #: LQ steps done (SolveResult.lq_iterations)
 
@@ -83,12 +88,15 @@ class SlqSolver:
         p = self.problem.check_p(p)
         tf = t0 + horizon_s
         pol = self._initial_policy(x0, t0, tf, init_policy)
+        lam = self._initial_multipliers(pol)
         try:
-            cur = self._evaluate(self._rollout(pol.times, pol.u_ff, pol.K, p, t0, x0, tf), p)
+            cur = self._evaluate(self._rollout(pol.times, pol.u_ff, pol.K, p, t0, x0, tf,
+                                               multipliers=lam), p)
         except NumericalError as exc:
             return SolveResult(pol, Status.NUMERICAL_ERROR, f'initial rollout: {exc}', [],
                                wall_time_s=time.perf_counter() - wall0)
-        run = _Run(p, t0, x0, tf, cur, pol, self.settings.penalty_initial)
+        lam = None if lam is None else _interp_rows(cur.traj.t, pol.times, lam)
+        run = _Run(p, t0, x0, tf, cur, pol, self.settings.penalty_initial, lam)
         end = None
         for it in range(1, self.settings.max_iterations + 1):
             end = self._iteration(run, it)
@@ -126,6 +134,17 @@ class SlqSolver:
                 f'problem has ({pr.nx}, {pr.nu})')
         return init_policy.shifted(t0, tf)
 
+    def _initial_multipliers(self, pol: Policy) -> np.ndarray | None:
+        """The g2 multipliers (M, n2) on the nodes of the initial policy ``pol``: its own if
+        it has them (a warm start shifts them with the plan), else zero; None without
+        multipliers (no g2, or g2_method penalty)."""
+        n2 = self.problem.n2
+        if n2 == 0 or self.settings.g2_method != 'multipliers':
+            return None
+        if pol.multipliers is not None and pol.multipliers.shape[1] == n2:
+            return np.array(pol.multipliers)
+        return np.zeros((len(pol.times), n2))
+
     # ------------------------------------------------------------------ one iteration
     def _iteration(self, run: _Run, it: int) -> _End | None:
         """Iteration ``it`` around ``run.cur``: LQ step, convergence test, line search (and
@@ -133,7 +152,7 @@ class SlqSolver:
         solve ends here."""
         it0 = time.perf_counter()
         try:
-            model = self._lq_model(run.cur, run.p, run.rho)
+            model = self._lq_model(run)
             step = self._lq_step(model)
         except RankDeficiencyError as exc:
             run.lq_steps += 1
@@ -144,14 +163,14 @@ class SlqSolver:
         if self._converged(run.cur, step):
             # The LQ model predicts no further decrease: converged at the current nominal;
             # keep the feedback gains of this last LQ step.
-            run.policy = self._policy_at(run.cur, step)
+            run.policy = self._policy_at(run, step)
             return _End(Status.CONVERGED, 'predicted cost decrease below cost_tol')
         try:
             found = self._search(run, model, step)
         except NumericalError as exc:
             return _End(Status.NUMERICAL_ERROR, f'iteration {it}: {exc}')
         if found is None:
-            run.policy = self._policy_at(run.cur, step)
+            run.policy = self._policy_at(run, step)
             return _End(Status.LINE_SEARCH_FAILED, self._no_step_reason(run.cur, step, it))
         self._accept(run, it, found, it0)
         return None
@@ -175,14 +194,17 @@ class SlqSolver:
         """Move ``run`` to the accepted candidate; raise the penalty while ISE(g2) is above
         ise_tol. Convergence is decided by the next LQ step's predicted decrease: a step
         that changes J by little can be far from a stationary point (docs/algorithm.md)."""
-        s, new = self.settings, found.accepted
-        run.policy = self._policy(run.cur.traj, found.u_ff, found.step.L, new.traj)
+        s, new, grid = self.settings, found.accepted, run.cur.traj.t
+        run.policy = self._policy(run.cur.traj, found.u_ff, found.step.L, new.traj, run.lam)
         run.stats.append(IterationStats(
             it, new.cost, new.merit(run.rho, s.merit_g1_weight), new.ise1, new.ise2, new.viol,
-            found.alpha, found.alpha_e, run.rho, len(run.cur.traj.t), found.step.riccati_steps,
-            time.perf_counter() - it0, found.step.input_shift))
+            found.alpha, found.alpha_e, run.rho, len(grid), found.step.riccati_steps,
+            time.perf_counter() - it0, found.step.input_shift,
+            0.0 if run.lam is None else float(np.max(np.abs(run.lam)))))
         run.cur = new
-        if new.ise2 > s.ise_tol and run.rho < s.penalty_max:
+        if run.lam is not None:
+            run.lam = _interp_rows(new.traj.t, grid, run.lam)
+        elif new.ise2 > s.ise_tol and run.rho < s.penalty_max:
             run.rho = min(run.rho * s.penalty_growth, s.penalty_max)
             run.filt.clear()
 
@@ -208,36 +230,41 @@ class SlqSolver:
             return limit
         run.lq_steps += 1
         try:
-            step = self._lq_step(self._lq_model(run.cur, run.p, run.rho))
+            step = self._lq_step(self._lq_model(run))
         except (NumericalError, RankDeficiencyError):
             return limit
-        run.policy = self._policy_at(run.cur, step)
+        run.policy = self._policy_at(run, step)
         if self._converged(run.cur, step):
             return _End(Status.CONVERGED,
                         'predicted cost decrease below cost_tol after the last iteration')
         return limit
 
     def _policy(self, grid: Trajectory, u_ff: np.ndarray, K: np.ndarray,
-                nominal: Trajectory) -> Policy:
+                nominal: Trajectory, lam: np.ndarray | None) -> Policy:
         """Policy on the nodes of ``grid`` (the LQ grid) with the states of ``nominal``
-        interpolated there and u_nom = u_ff + K x_nom."""
+        interpolated there, u_nom = u_ff + K x_nom and the g2 multipliers ``lam`` (on the
+        nodes of ``grid``, or None)."""
         x_nom = _interp_rows(grid.t, nominal.t, nominal.x)
         u_nom = u_ff + np.einsum('kij,kj->ki', K, x_nom)
-        return Policy(grid.t, x_nom, u_nom, u_ff, K)
+        return Policy(grid.t, x_nom, u_nom, u_ff, K, lam)
 
-    def _policy_at(self, cur: Iterate, step: LqStep) -> Policy:
-        """The alpha = alpha_e = 0 policy of ``step`` around cur's nominal: u_ff = u_bar - L
-        x_bar on its nodes, so u_ff + L x_bar = u_bar there."""
-        return self._policy(cur.traj, step.feedforward(cur.traj, 0.0, 0.0), step.L, cur.traj)
+    def _policy_at(self, run: _Run, step: LqStep) -> Policy:
+        """The alpha = alpha_e = 0 policy of ``step`` around the current nominal: u_ff =
+        u_bar - L x_bar on its nodes, so u_ff + L x_bar = u_bar there."""
+        cur = run.cur
+        return self._policy(cur.traj, step.feedforward(cur.traj, 0.0, 0.0), step.L, cur.traj,
+                            run.lam)
 
     # ------------------------------------------------------------------ passes
     def _rollout(self, pol_t, uff, K, p, t0, x0, tf, max_nodes=None,
-                 max_interval_nodes=0) -> Trajectory:
-        """Closed-loop rollout of the policy (pol_t, uff, K) with the forward-pass settings."""
+                 max_interval_nodes=0, multipliers=None) -> Trajectory:
+        """Closed-loop rollout of the policy (pol_t, uff, K) with the forward-pass settings
+        (and int lambda' g2 dt for the multipliers (M, n2) on pol_t, if given)."""
         s = self.settings
         return self.compiled.rollout(pol_t, uff, K, p, t0, x0, tf, s.rtol_forward,
                                      s.atol_forward, s.max_step_s, s.min_step_s,
-                                     s.project_rollout, max_nodes, max_interval_nodes)
+                                     s.project_rollout, max_nodes, max_interval_nodes,
+                                     multipliers)
 
     def _evaluate(self, traj: Trajectory, p) -> Iterate:
         """``traj`` with its cost J = running + terminal; NumericalError if J is NaN/Inf."""
@@ -245,10 +272,22 @@ class SlqSolver:
         cost = traj.running_cost + phi
         if not np.isfinite(cost):
             raise NumericalError('NaN/Inf in the cost of the forward pass')
-        return Iterate(traj, cost, traj.ise_g1, traj.ise_g2, traj.max_violation)
+        return Iterate(traj, cost, traj.ise_g1, traj.ise_g2, traj.max_violation,
+                       traj.multiplier_term)
 
-    def _lq_model(self, cur: Iterate, p, rho: float) -> LqModel:
-        return lq_model(self.compiled, cur.traj, p, rho, self.settings.rank_tol)
+    def _lq_model(self, run: _Run) -> LqModel:
+        """The LQ model around ``run.cur``. With multipliers it first updates them by the
+        first-order rule of the augmented Lagrangian, lambda <- lambda + rho g2(x_bar, t) at
+        the nodes (docs/algorithm.md), and re-expresses the current point's merit with them:
+        int (rho g2)' g2 dt = rho ISE(g2) more; the filter is reset (a new merit)."""
+        cur, s = run.cur, self.settings
+        if run.lam is None:
+            return lq_model(self.compiled, cur.traj, run.p, run.rho, s.rank_tol)
+        lq = self.compiled.lq(cur.traj, run.p)
+        run.lam = run.lam + run.rho * block(lq, self.compiled.lq_blocks, 'h')
+        run.cur = replace(cur, multiplier_term=cur.multiplier_term + run.rho * cur.ise2)
+        run.filt.clear()
+        return lq_model(self.compiled, cur.traj, run.p, run.rho, s.rank_tol, lq, run.lam)
 
     def _lq_step(self, model: LqModel, input_shift: float = 0.0) -> LqStep:
         return lq_step(self.compiled, model, self.settings, input_shift)
@@ -260,7 +299,7 @@ class SlqSolver:
 
         def rollout(u_ff: np.ndarray, K: np.ndarray, max_nodes: int) -> Iterate:
             traj = self._rollout(grid, u_ff, K, run.p, run.t0, run.x0, run.tf, max_nodes,
-                                 s.candidate_interval_nodes)
+                                 s.candidate_interval_nodes, run.lam)
             return self._evaluate(traj, run.p)
 
         return line_search(run.cur, step, rollout, s, run.rho, run.filt)

@@ -15,6 +15,8 @@ from slq_mpc.errors import ConfigError
 from slq_mpc.settings import from_flat, setting, validate
 
 _BIG = 1e12   # upper bound of the open-ended weights and tolerances
+#: treatments of the state-only constraints g2 (docs/algorithm.md)
+G2_METHODS = ('multipliers', 'penalty')
 
 
 @dataclass(frozen=True)
@@ -53,10 +55,15 @@ class SlqSettings:
                                lo_open=True)
     alpha_contraction: float = setting(0.5, 'backtracking factor of the line search', '',
                                        0.0, 0.999, lo_open=True)
+    g2_method: str = setting('multipliers', 'state-only constraints g2: multipliers '
+                             '(augmented Lagrangian, lambda <- lambda + rho g2 after every '
+                             'iteration, rho fixed at penalty_initial) or penalty (rho grown '
+                             'up to penalty_max, no multipliers)', choices=G2_METHODS)
     penalty_initial: float = setting(100.0, 'rho_0 of the state-only constraint penalty',
                                      'cost / (g^2 s)', 0.0, _BIG)
-    penalty_growth: float = setting(10.0, 'rho <- min(growth rho, penalty_max) after an '
-                                    'iteration with ISE(g2) > ise_tol', '', 1.0, _BIG)
+    penalty_growth: float = setting(10.0, 'g2_method penalty: rho <- min(growth rho, '
+                                    'penalty_max) after an iteration with ISE(g2) > ise_tol',
+                                    '', 1.0, _BIG)
     penalty_max: float = setting(1e5, 'largest rho', 'cost / (g^2 s)', 0.0, _BIG)
     merit_g1_weight: float = setting(10.0, 'mu of the merit J + rho/2 ISE(g2) + mu/2 ISE(g1)',
                                      'cost / (g^2 s)', 0.0, _BIG)
