@@ -40,7 +40,8 @@ class Trajectory:
     ise_g1: float = float('nan')        #: integral of |g1|^2 dt
     ise_g2: float = float('nan')        #: integral of |g2|^2 dt
     max_violation: float = 0.0          #: largest soft-limit violation at the nodes
-    multiplier_term: float = 0.0        #: integral of lambda' g2 dt (0 without multipliers)
+    #: integral of lambda' g2 + rho/2 |g2|^2 dt (0 without multipliers)
+    multiplier_term: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -89,8 +90,8 @@ class CompiledProblem:
         self.max_nodes = int(max_nodes)
         L = self._lib
         L.slq_rollout.restype = _i
-        L.slq_rollout.argtypes = [_i] * 5 + [_i, _dp, _dp, _dp, _dp, _dp, _d, _dp, _d, _d, _d,
-                                             _d, _d, _i, _i, _i, _dp, _dp, _dp, _dp]
+        L.slq_rollout.argtypes = [_i] * 5 + [_i, _dp, _dp, _dp, _dp, _d, _dp, _d, _dp, _d, _d,
+                                             _d, _d, _d, _i, _i, _i, _dp, _dp, _dp, _dp]
         L.slq_lq_all.restype = _i
         L.slq_lq_all.argtypes = [_i] * 6 + [_dp] * 6
         L.slq_eval_all.restype = _i
@@ -111,16 +112,16 @@ class CompiledProblem:
     def rollout(self, times: np.ndarray, uff: np.ndarray, K: np.ndarray, p: np.ndarray,
                 t0: float, x0: np.ndarray, tf: float, rtol: float, atol: float, hmax: float,
                 hmin: float, project: bool = False, max_nodes: int | None = None,
-                max_interval_nodes: int = 0,
-                multipliers: np.ndarray | None = None) -> Trajectory:
+                max_interval_nodes: int = 0, multipliers: np.ndarray | None = None,
+                rho: float = 0.0) -> Trajectory:
         """Closed-loop adaptive rollout under u = u_ff(t) + K(t) x (policy nodes ``times``
         (M,), ``uff`` (M, nu), ``K`` (M, nu, nx)) from ``x0`` at ``t0`` to ``tf`` [s]; with
         ``project`` the input is projected onto g1(x, u, t) = 0 at every evaluation (one
         Newton step, kernels.c ``project_input``). With ``multipliers`` (M, n2) of g2 on the
-        policy nodes (linear between them) it also integrates int lambda' g2 dt
-        (``Trajectory.multiplier_term``). NumericalError beyond ``max_nodes``
-        nodes (default and upper bound: the buffer size) or, if ``max_interval_nodes`` > 0,
-        beyond that many nodes inside one interval of ``times``."""
+        policy nodes (linear between them) it also integrates the augmented-Lagrangian term
+        int lambda' g2 + rho/2 |g2|^2 dt (``Trajectory.multiplier_term``). NumericalError
+        beyond ``max_nodes`` nodes (default and upper bound: the buffer size) or, if
+        ``max_interval_nodes`` > 0, beyond that many nodes inside one interval of ``times``."""
         cap = self.max_nodes if max_nodes is None else max(2, min(int(max_nodes),
                                                                   self.max_nodes))
         times = np.ascontiguousarray(times, float)
@@ -135,7 +136,7 @@ class CompiledProblem:
                 raise ProblemDefinitionError(f'multipliers have shape {lam.shape}, expected '
                                              f'({len(times)}, {self.prob.n2})')
         n = self._lib.slq_rollout(*self.dims, len(times), _ptr(times), _ptr(uff), _ptr(K),
-                                  None if lam is None else _ptr(lam), _ptr(p), t0,
+                                  None if lam is None else _ptr(lam), rho, _ptr(p), t0,
                                   _ptr(x0), tf, rtol, atol, hmax, hmin,
                                   int(bool(project) and self.prob.n1 > 0), cap,
                                   max(0, int(max_interval_nodes)), _ptr(self._tbuf),

@@ -36,10 +36,11 @@ typedef struct {
     int project; double *pw;   /* projection on/off, its workspace */
     int max_interval, cur_idx, in_idx;  /* node cap per policy interval (0: none), counter */
     const double *lam; double *g2v;  /* g2 multipliers on the policy nodes (or 0), g2 buffer */
+    double rho;                      /* penalty of g2 in the augmented Lagrangian */
 } roll_ctx;
 
-/* lambda(t)' g2(x, t) with lambda linear between the policy nodes (the interval that
- * policy_eval located for t). */
+/* lambda(t)' g2(x, t) + rho/2 |g2(x, t)|^2 with lambda linear between the policy nodes (the
+ * interval that policy_eval located for t): the augmented-Lagrangian term of g2. */
 static double multiplier_term(roll_ctx *c, double t, const double *x) {
     int n2 = c->d.n2, i = c->pol.idx;
     double w = (t - c->pol.t[i]) / (c->pol.t[i + 1] - c->pol.t[i]);
@@ -50,7 +51,8 @@ static double multiplier_term(roll_ctx *c, double t, const double *x) {
     slq_g2(arg, res, g_iw, g_w, 0);
     const double *l0 = c->lam + (size_t)i * n2, *l1 = l0 + n2;
     double s = 0.0;
-    for (int a = 0; a < n2; ++a) s += ((1 - w) * l0[a] + w * l1[a]) * c->g2v[a];
+    for (int a = 0; a < n2; ++a)
+        s += ((1 - w) * l0[a] + w * l1[a] + 0.5 * c->rho * c->g2v[a]) * c->g2v[a];
     return s;
 }
 
@@ -83,9 +85,9 @@ static void project_input(roll_ctx *c, double t, const double *x, double *u) {
     }
 }
 
-/* Augmented closed-loop state y = [x, J_run, ISE(g1), ISE(g2)] (and int lambda' g2 dt when
- * multipliers are given): the running cost, the constraint ISEs and the multiplier term are
- * integrated with the same error control as the state. */
+/* Augmented closed-loop state y = [x, J_run, ISE(g1), ISE(g2)] (and the augmented-Lagrangian
+ * term int lambda' g2 + rho/2 |g2|^2 dt when multipliers are given): the running cost, the
+ * constraint ISEs and that term are integrated with the same error control as the state. */
 static void roll_rhs(void *vc, double t, const double *y, double *dy) {
     roll_ctx *c = (roll_ctx *)vc;
     int nx = c->d.nx;
@@ -130,12 +132,13 @@ static int roll_cb(void *vc, double t, const double *x) {
  * max_interval > 0 stops with SLQ_E_DENSE once more than that many nodes fall into one
  * interval of the policy grid (a line-search candidate gone stiff or divergent).
  * lam (npol*n2, or 0): multipliers of g2 on the policy nodes, linear between them; with
- * them int lambda' g2 dt is integrated as one more error-controlled state (info[5]).
+ * them int lambda' g2 + rho/2 |g2|^2 dt is integrated as one more error-controlled state
+ * (info[5]).
  * Returns the number of nodes or an error code; info[0] = failing time.
  */
 int slq_rollout(int nx, int nu, int n1, int n2, int np,
                 int npol, const double *pt, const double *puff, const double *pK,
-                const double *lam, const double *p, double t0, const double *x0, double tf,
+                const double *lam, double rho, const double *p, double t0, const double *x0, double tf,
                 double rtol, double atol, double hmax, double hmin, int project,
                 int maxout, int max_interval, double *tout, double *xout, double *uout,
                 double *info) {
@@ -148,7 +151,7 @@ int slq_rollout(int nx, int nu, int n1, int n2, int np,
     c.pol.n = npol; c.pol.t = pt; c.pol.uff = puff; c.pol.K = pK; c.pol.idx = 0;
     c.p = p; c.tout = tout; c.xout = xout; c.uout = uout; c.nout = 0; c.maxout = maxout;
     c.viol2 = 0.0;
-    c.lam = n2 > 0 ? lam : 0;
+    c.lam = n2 > 0 ? lam : 0; c.rho = rho;
     int ny = nx + (c.lam ? 4 : 3);
     double *ws = malloc(sizeof(double) * (10 * ny + nu + n2 + 8));
     c.u = ws + 9 * ny;

@@ -1,7 +1,8 @@
 """Filter line search over (alpha, alpha_e) along an LQ step (docs/algorithm.md).
 
 Each candidate is a full closed-loop rollout under u_ff(alpha, alpha_e) + L x; it is judged
-by its merit J + int lambda' g2 dt + rho/2 ISE(g2) + mu/2 ISE(g1) and its violation
+by its merit J + rho/2 ISE(g2) + mu/2 ISE(g1) (with g2 multipliers: J + int lambda' g2 +
+rho/2 |g2|^2 dt + (terminal term) + mu/2 ISE(g1)) and its violation
 ISE(g1) + ISE(g2) against a Fletcher-Leyffer filter of earlier iterates.
 """
 from __future__ import annotations
@@ -20,20 +21,23 @@ from slq_mpc.core.solver_settings import SlqSettings
 @dataclass(frozen=True)
 class Iterate:
     """A rollout with its cost J (running + terminal), ISE(g1), ISE(g2), largest
-    soft-limit violation ``viol`` and the multiplier term int lambda' g2 dt (0 without
-    multipliers)."""
+    soft-limit violation ``viol`` and, with g2 multipliers, the augmented-Lagrangian term
+    ``g2_term`` = int lambda' g2 + rho/2 |g2|^2 dt + lambda_f' g2_f + rho_f/2 |g2_f|^2
+    (None: the penalty form rho/2 ISE(g2))."""
 
     traj: Trajectory
     cost: float
     ise1: float
     ise2: float
     viol: float
-    multiplier_term: float = 0.0
+    g2_term: float | None = None
 
     def merit(self, rho: float, mu: float) -> float:
-        """J + int lambda' g2 dt + rho/2 ISE(g2) + mu/2 ISE(g1) (the augmented Lagrangian
-        of g2 with the multipliers of the rollout)."""
-        return self.cost + self.multiplier_term + 0.5 * rho * self.ise2 + 0.5 * mu * self.ise1
+        """J + rho/2 ISE(g2) + mu/2 ISE(g1), or J + g2_term + mu/2 ISE(g1) (the augmented
+        Lagrangian of g2 with the multipliers of the rollout)."""
+        if self.g2_term is None:
+            return self.cost + 0.5 * rho * self.ise2 + 0.5 * mu * self.ise1
+        return self.cost + self.g2_term + 0.5 * mu * self.ise1
 
     @property
     def violation(self) -> float:

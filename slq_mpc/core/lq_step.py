@@ -54,18 +54,25 @@ class LqStep:
 
 def lq_model(compiled: CompiledProblem, nominal: Trajectory, p: np.ndarray, rho: float,
              rank_tol: float, lq: np.ndarray | None = None,
-             multipliers: np.ndarray | None = None) -> LqModel:
-    """The LQ model around ``nominal`` from its blocks ``lq`` (computed if None), with the
-    g2 multipliers ``multipliers`` (N, n2) on its nodes if given; RankDeficiencyError if D
-    lost row rank or R is not positive definite, NumericalError on NaN/Inf."""
+             multipliers: np.ndarray | None = None, terminal_multiplier: np.ndarray | None = None,
+             terminal_penalty: float = 0.0) -> LqModel:
+    """The LQ model around ``nominal`` from its blocks ``lq`` (computed if None). With the g2
+    multipliers ``multipliers`` (N, n2) on its nodes: q + F' lambda; with
+    ``terminal_multiplier`` lambda_f (n2,) and ``terminal_penalty`` rho_f the terminal term
+    lambda_f' g2 + rho_f/2 |g2|^2 at tf: Phi_x + F_f' (lambda_f + rho_f g2_f),
+    Phi_xx + rho_f F_f' F_f. RankDeficiencyError if D lost row rank or R is not positive
+    definite, NumericalError on NaN/Inf."""
     lq = compiled.lq(nominal, p) if lq is None else lq
+    F, h = block(lq, compiled.lq_blocks, 'F'), block(lq, compiled.lq_blocks, 'h')
     if multipliers is not None:
         lq = lq.copy()
-        F = block(lq, compiled.lq_blocks, 'F')
         q = block(lq, compiled.lq_blocks, 'q')
         set_block(lq, compiled.lq_blocks, 'q', q + np.einsum('kai,ka->ki', F, multipliers))
     coef = _projected(compiled, lq, nominal, rho, rank_tol)
     _, phi_x, phi_xx = compiled.terminal(nominal.x[-1], p)
+    if terminal_multiplier is not None:
+        phi_x = phi_x + F[-1].T @ (terminal_multiplier + terminal_penalty * h[-1])
+        phi_xx = phi_xx + terminal_penalty * F[-1].T @ F[-1]
     return LqModel(nominal, rho, lq, coef, phi_x, phi_xx)
 
 

@@ -21,14 +21,36 @@ POLICY_FORMS = ('affine', 'tracking')
 
 
 @dataclass(frozen=True)
+class Multipliers:
+    """Multipliers of the state-only constraints g2 (augmented Lagrangian, docs/algorithm.md):
+    ``path`` (N, n2) on a policy's nodes, linear between them [cost / (g s)], and
+    ``terminal`` (n2,) of g2 at the final time [cost / g] (the atom of the multiplier
+    measure there)."""
+
+    path: np.ndarray
+    terminal: np.ndarray
+
+    def __post_init__(self):
+        lam, lam_f = np.asarray(self.path, float), np.asarray(self.terminal, float)
+        if lam.ndim != 2 or lam_f.shape != (lam.shape[1],):
+            raise PolicyError(f'multipliers must be (N, n2) and (n2,), got {lam.shape} and '
+                              f'{lam_f.shape}')
+        if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(lam_f))):
+            raise PolicyError('multipliers contain NaN/Inf')
+        for name, a in (('path', lam), ('terminal', lam_f)):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+
+@dataclass(frozen=True)
 class Policy:
     """A feedback-feedforward plan.
 
     times: (N,) strictly increasing node times [s] (absolute, same clock as the plan stamp)
     x_nom: (N, nx) nominal state;  u_nom: (N, nu) nominal input
     u_ff:  (N, nu) feedforward;    K: (N, nu, nx) feedback gain
-    multipliers: (N, n2) multipliers of the state-only constraints g2 on the nodes, linear
-    between them (None: the plan has none); a warm start continues from them
+    multipliers: those of the state-only constraints g2, ``path`` on the nodes (None: the
+    plan has none); a warm start continues from them
     """
 
     times: np.ndarray
@@ -36,7 +58,7 @@ class Policy:
     u_nom: np.ndarray
     u_ff: np.ndarray
     K: np.ndarray
-    multipliers: np.ndarray | None = None
+    multipliers: Multipliers | None = None
 
     def __post_init__(self):
         t = np.asarray(self.times, float)
@@ -59,13 +81,10 @@ class Policy:
                 raise PolicyError(f'{name} contains NaN/Inf')
         if np.any(np.diff(t) <= 0):
             raise PolicyError('times must be strictly increasing')
-        arrays = [('times', t), ('x_nom', x), ('u_nom', u), ('u_ff', uff), ('K', K)]
-        if self.multipliers is not None:
-            lam = np.asarray(self.multipliers, float)
-            if lam.ndim != 2 or lam.shape[0] != n or not np.all(np.isfinite(lam)):
-                raise PolicyError(f'multipliers must be finite (N={n}, n2), got {lam.shape}')
-            arrays.append(('multipliers', lam))
-        for name, a in arrays:
+        if self.multipliers is not None and self.multipliers.path.shape[0] != n:
+            raise PolicyError(f'multipliers.path must have N={n} rows, got '
+                              f'{self.multipliers.path.shape}')
+        for name, a in (('times', t), ('x_nom', x), ('u_nom', u), ('u_ff', uff), ('K', K)):
             a.setflags(write=False)
             object.__setattr__(self, name, a)
 
@@ -168,7 +187,9 @@ class Policy:
             wb = w.reshape((-1,) + (1,) * (a.ndim - 1))
             return (1 - wb) * a[idx] + wb * a[idx + 1]
 
-        lam = None if self.multipliers is None else lerp(self.multipliers)
+        lam = self.multipliers
+        if lam is not None:
+            lam = Multipliers(lerp(lam.path), lam.terminal)
         return Policy(ts, lerp(self.x_nom), lerp(self.u_nom), lerp(self.u_ff), lerp(self.K),
                       lam)
 

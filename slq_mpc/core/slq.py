@@ -24,7 +24,7 @@ from slq_mpc.core.compiled import CompiledProblem, Trajectory
 from slq_mpc.core.errors import NumericalError, ProblemDefinitionError, RankDeficiencyError
 from slq_mpc.core.line_search import FilterEntry, Iterate, LineSearchResult, line_search
 from slq_mpc.core.lq_step import LqModel, LqStep, lq_model, lq_step
-from slq_mpc.core.policy import Policy
+from slq_mpc.core.policy import Multipliers, Policy
 from slq_mpc.core.problem import OcpProblem
 from slq_mpc.core.results import IterationStats, SolveResult, Status
 from slq_mpc.core.solver_settings import SlqSettings
@@ -51,9 +51,11 @@ class _Run:
     cur: Iterate          #: the current nominal
     policy: Policy        #: what the solve returns if it ends now
     rho: float            #: penalty of the state-only constraints
-    #: multipliers of g2 (N, n2) on the nodes of ``cur`` (None: g2_method penalty or no g2);
-    #: after an LQ model they include rho g2 of its nominal
-    lam: np.ndarray | None = None
+    #: multipliers of g2, the path on the nodes of ``cur`` (None: g2_method penalty or no
+    #: g2); after an LQ model they include rho g2 of its nominal
+    lam: Multipliers | None = None
+    #: the next LQ model updates lam: the last step was a full one (alpha = alpha_e = 1)
+    update_lam: bool = False
     filt: list[FilterEntry] = field(default_factory=list)   #: reset when rho or lam change
     stats: list[IterationStats] = field(default_factory=list)
     lq_steps: int = 0     #: LQ steps done (SolveResult.lq_iterations)
@@ -91,11 +93,12 @@ class SlqSolver:
         lam = self._initial_multipliers(pol)
         try:
             cur = self._evaluate(self._rollout(pol.times, pol.u_ff, pol.K, p, t0, x0, tf,
-                                               multipliers=lam), p)
+                                               multipliers=lam), p, lam)
         except NumericalError as exc:
             return SolveResult(pol, Status.NUMERICAL_ERROR, f'initial rollout: {exc}', [],
                                wall_time_s=time.perf_counter() - wall0)
-        lam = None if lam is None else _interp_rows(cur.traj.t, pol.times, lam)
+        if lam is not None:
+            lam = Multipliers(_interp_rows(cur.traj.t, pol.times, lam.path), lam.terminal)
         run = _Run(p, t0, x0, tf, cur, pol, self.settings.penalty_initial, lam)
         end = None
         for it in range(1, self.settings.max_iterations + 1):
@@ -134,16 +137,16 @@ class SlqSolver:
                 f'problem has ({pr.nx}, {pr.nu})')
         return init_policy.shifted(t0, tf)
 
-    def _initial_multipliers(self, pol: Policy) -> np.ndarray | None:
-        """The g2 multipliers (M, n2) on the nodes of the initial policy ``pol``: its own if
+    def _initial_multipliers(self, pol: Policy) -> Multipliers | None:
+        """The g2 multipliers of the initial policy ``pol`` (path on its nodes): its own if
         it has them (a warm start shifts them with the plan), else zero; None without
         multipliers (no g2, or g2_method penalty)."""
         n2 = self.problem.n2
         if n2 == 0 or self.settings.g2_method != 'multipliers':
             return None
-        if pol.multipliers is not None and pol.multipliers.shape[1] == n2:
-            return np.array(pol.multipliers)
-        return np.zeros((len(pol.times), n2))
+        if pol.multipliers is not None and pol.multipliers.terminal.shape == (n2,):
+            return pol.multipliers
+        return Multipliers(np.zeros((len(pol.times), n2)), np.zeros(n2))
 
     # ------------------------------------------------------------------ one iteration
     def _iteration(self, run: _Run, it: int) -> _End | None:
@@ -154,6 +157,8 @@ class SlqSolver:
         try:
             model = self._lq_model(run)
             step = self._lq_step(model)
+            if run.lam is not None and run.update_lam:
+                run.cur = self._reevaluated(run, step)
         except RankDeficiencyError as exc:
             run.lq_steps += 1
             return _End(Status.RANK_DEFICIENT, str(exc))
@@ -174,6 +179,16 @@ class SlqSolver:
             return _End(Status.LINE_SEARCH_FAILED, self._no_step_reason(run.cur, step, it))
         self._accept(run, it, found, it0)
         return None
+
+    def _reevaluated(self, run: _Run, step: LqStep) -> Iterate:
+        """The current nominal's values under the updated multipliers: the closed loop of
+        ``step``'s alpha = alpha_e = 0 policy (the one a solve ending here returns), rolled
+        out like the line-search candidates, so that the filter compares merits integrated
+        alike (the nominal itself stays the LQ grid)."""
+        traj = self._rollout(run.cur.traj.t, step.feedforward(run.cur.traj, 0.0, 0.0), step.L,
+                             run.p, run.t0, run.x0, run.tf, multipliers=run.lam)
+        ev = self._evaluate(traj, run.p, run.lam)
+        return replace(ev, traj=run.cur.traj)
 
     def _search(self, run: _Run, model: LqModel, step: LqStep) -> LineSearchResult | None:
         """The line search along ``step``; if no step size is acceptable, along the steps of
@@ -200,10 +215,12 @@ class SlqSolver:
             it, new.cost, new.merit(run.rho, s.merit_g1_weight), new.ise1, new.ise2, new.viol,
             found.alpha, found.alpha_e, run.rho, len(grid), found.step.riccati_steps,
             time.perf_counter() - it0, found.step.input_shift,
-            0.0 if run.lam is None else float(np.max(np.abs(run.lam)))))
+            0.0 if run.lam is None else float(np.max(np.abs(run.lam.path)))))
         run.cur = new
         if run.lam is not None:
-            run.lam = _interp_rows(new.traj.t, grid, run.lam)
+            run.lam = Multipliers(_interp_rows(new.traj.t, grid, run.lam.path),
+                                  run.lam.terminal)
+            run.update_lam = found.alpha == 1.0 and found.alpha_e == 1.0
         elif new.ise2 > s.ise_tol and run.rho < s.penalty_max:
             run.rho = min(run.rho * s.penalty_growth, s.penalty_max)
             run.filt.clear()
@@ -240,7 +257,7 @@ class SlqSolver:
         return limit
 
     def _policy(self, grid: Trajectory, u_ff: np.ndarray, K: np.ndarray,
-                nominal: Trajectory, lam: np.ndarray | None) -> Policy:
+                nominal: Trajectory, lam: Multipliers | None) -> Policy:
         """Policy on the nodes of ``grid`` (the LQ grid) with the states of ``nominal``
         interpolated there, u_nom = u_ff + K x_nom and the g2 multipliers ``lam`` (on the
         nodes of ``grid``, or None)."""
@@ -259,35 +276,45 @@ class SlqSolver:
     def _rollout(self, pol_t, uff, K, p, t0, x0, tf, max_nodes=None,
                  max_interval_nodes=0, multipliers=None) -> Trajectory:
         """Closed-loop rollout of the policy (pol_t, uff, K) with the forward-pass settings
-        (and int lambda' g2 dt for the multipliers (M, n2) on pol_t, if given)."""
+        (and int lambda' g2 dt for the multipliers' path on pol_t, if given)."""
         s = self.settings
         return self.compiled.rollout(pol_t, uff, K, p, t0, x0, tf, s.rtol_forward,
                                      s.atol_forward, s.max_step_s, s.min_step_s,
                                      s.project_rollout, max_nodes, max_interval_nodes,
-                                     multipliers)
+                                     None if multipliers is None else multipliers.path,
+                                     s.penalty_initial)
 
-    def _evaluate(self, traj: Trajectory, p) -> Iterate:
-        """``traj`` with its cost J = running + terminal; NumericalError if J is NaN/Inf."""
+    def _evaluate(self, traj: Trajectory, p, lam: Multipliers | None = None) -> Iterate:
+        """``traj`` with its cost J = running + terminal (and with multipliers its term
+        int lambda' g2 dt + lambda_f' g2_f + rho_f/2 |g2_f|^2, g2_f = g2 at the final time);
+        NumericalError if J is NaN/Inf."""
         phi, _, _ = self.compiled.terminal(traj.x[-1], p)
         cost = traj.running_cost + phi
         if not np.isfinite(cost):
             raise NumericalError('NaN/Inf in the cost of the forward pass')
-        return Iterate(traj, cost, traj.ise_g1, traj.ise_g2, traj.max_violation,
-                       traj.multiplier_term)
+        term = None
+        if lam is not None:
+            g2f = np.asarray(self.problem.g2(traj.x[-1], traj.t[-1], p), float).ravel()
+            term = traj.multiplier_term + float(lam.terminal @ g2f) + \
+                0.5 * self.settings.penalty_terminal * float(g2f @ g2f)
+        return Iterate(traj, cost, traj.ise_g1, traj.ise_g2, traj.max_violation, term)
 
     def _lq_model(self, run: _Run) -> LqModel:
         """The LQ model around ``run.cur``. With multipliers it first updates them by the
         first-order rule of the augmented Lagrangian, lambda <- lambda + rho g2(x_bar, t) at
-        the nodes (docs/algorithm.md), and re-expresses the current point's merit with them:
-        int (rho g2)' g2 dt = rho ISE(g2) more; the filter is reset (a new merit)."""
+        the nodes and lambda_f <- lambda_f + rho_f g2(x_bar(tf), tf) (docs/algorithm.md);
+        the filter is reset (a new merit)."""
         cur, s = run.cur, self.settings
         if run.lam is None:
             return lq_model(self.compiled, cur.traj, run.p, run.rho, s.rank_tol)
         lq = self.compiled.lq(cur.traj, run.p)
-        run.lam = run.lam + run.rho * block(lq, self.compiled.lq_blocks, 'h')
-        run.cur = replace(cur, multiplier_term=cur.multiplier_term + run.rho * cur.ise2)
-        run.filt.clear()
-        return lq_model(self.compiled, cur.traj, run.p, run.rho, s.rank_tol, lq, run.lam)
+        rho_f = s.penalty_terminal
+        if run.update_lam:
+            h = block(lq, self.compiled.lq_blocks, 'h')
+            run.lam = Multipliers(run.lam.path + run.rho * h, run.lam.terminal + rho_f * h[-1])
+            run.filt.clear()
+        return lq_model(self.compiled, cur.traj, run.p, run.rho, s.rank_tol, lq, run.lam.path,
+                        run.lam.terminal, rho_f)
 
     def _lq_step(self, model: LqModel, input_shift: float = 0.0) -> LqStep:
         return lq_step(self.compiled, model, self.settings, input_shift)
@@ -300,7 +327,7 @@ class SlqSolver:
         def rollout(u_ff: np.ndarray, K: np.ndarray, max_nodes: int) -> Iterate:
             traj = self._rollout(grid, u_ff, K, run.p, run.t0, run.x0, run.tf, max_nodes,
                                  s.candidate_interval_nodes, run.lam)
-            return self._evaluate(traj, run.p)
+            return self._evaluate(traj, run.p, run.lam)
 
         return line_search(run.cur, step, rollout, s, run.rho, run.filt)
 

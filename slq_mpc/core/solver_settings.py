@@ -65,6 +65,9 @@ class SlqSettings:
                                     'penalty_max) after an iteration with ISE(g2) > ise_tol',
                                     '', 1.0, _BIG)
     penalty_max: float = setting(1e5, 'largest rho', 'cost / (g^2 s)', 0.0, _BIG)
+    penalty_terminal: float = setting(10.0, 'g2_method multipliers: rho_f of the terminal '
+                                      'term lambda_f g2 + rho_f/2 |g2|^2 at the final time',
+                                      'cost / g^2', 0.0, _BIG)
     merit_g1_weight: float = setting(10.0, 'mu of the merit J + rho/2 ISE(g2) + mu/2 ISE(g1)',
                                      'cost / (g^2 s)', 0.0, _BIG)
     filter_gamma: float = setting(1e-4, 'filter margin: a step must cut the violation by this '
