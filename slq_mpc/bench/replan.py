@@ -22,9 +22,9 @@ from slq_mpc.models.tasks import if1_hold_case
 
 
 def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
-        noise_m: float = 0.002, seed: int = 0) -> dict:
+        noise_m: float = 0.002, seed: int = 0, ee_form: str = 'velocity') -> dict:
     settings = SlqSettings.from_config(section='receding_horizon')
-    prob, x0, p = if1_hold_case()
+    prob, x0, p = if1_hold_case(ee_form=ee_form)
     solver = SlqSolver(prob, settings)
     t_cold = time.perf_counter()
     res = solver.solve(x0, 0.0, horizon_s, p=p)

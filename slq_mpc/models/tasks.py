@@ -118,9 +118,11 @@ IF1_HOLD_SPACING_S = 0.1
 SCALING_HORIZONS_S = (5.0, 10.0, 15.0, 30.0, 60.0)
 
 
-def if1_hold_task(horizon_s: float = 15.0, params: if1.If1Params | None = None) -> Task:
+def if1_hold_task(horizon_s: float = 15.0, params: if1.If1Params | None = None,
+                  ee_form: str = 'velocity') -> Task:
     """IF1-hold: the base drives to :data:`IF1_HOLD_GOAL_XY` while the end effector stays at
-    its start position (velocity form, g1 only: non-holonomic + end-effector velocity).
+    its start position (velocity form, g1 only: non-holonomic + end-effector velocity;
+    ``ee_form='position'``: the end-effector position in g2).
 
     Solver section ``if1_hold`` (extra rows ``table1_if1``, ``receding_horizon``); the peers
     use ``horizon_s / IF1_HOLD_SPACING_S`` intervals.
@@ -130,16 +132,16 @@ def if1_hold_task(horizon_s: float = 15.0, params: if1.If1Params | None = None) 
     xg = x0.copy()
     xg[:2] = IF1_HOLD_GOAL_XY
     p = if1.if1_parameters(xg, if1.ee_position(params, x0), params=params)
-    prob = if1.if1_problem(params, ee_mode='hold', ee_form='velocity')
+    prob = if1.if1_problem(params, ee_mode='hold', ee_form=ee_form)
     return Task('IF1-hold', prob, x0, horizon_s, p, robot='if1', settings_section='if1_hold',
                 n_intervals=int(round(horizon_s / IF1_HOLD_SPACING_S)),
                 extra_sections=('table1_if1', 'receding_horizon'))
 
 
-def if1_hold_case(
-        params: if1.If1Params | None = None) -> tuple[OcpProblem, np.ndarray, np.ndarray]:
+def if1_hold_case(params: if1.If1Params | None = None,
+                  ee_form: str = 'velocity') -> tuple[OcpProblem, np.ndarray, np.ndarray]:
     """(problem, x0 (9,), p (np,)) of :func:`if1_hold_task`."""
-    task = if1_hold_task(params=params)
+    task = if1_hold_task(params=params, ee_form=ee_form)
     return task.problem, task.x0, task.p
 
 
