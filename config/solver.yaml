@@ -14,10 +14,10 @@ default:
   atol_backward: 1.0e-6
   backward_method: dp5
   max_step_s: 0.1           # s, largest integrator step = largest node spacing
-  merit_g1_weight: 10.0     # mu in merit = J + rho/2 ISE(g2) + mu/2 ISE(g1)
-  penalty_initial: 100.0    # rho_0 of the g2 penalty; x penalty_growth per iteration ...
-  penalty_growth: 10.0
-  penalty_max: 1.0e+5       # ... up to this, while ISE(g2) > ise_tol
+  merit_g1_weight: 10.0     # mu in merit = J + (g2 term) + mu/2 ISE(g2)
+  g2_method: multipliers    # g2 by an augmented Lagrangian (docs/algorithm.md) ...
+  multiplier_penalty: 30.0  # ... with this fixed rho, cost / (g^2 s)
+  multiplier_terminal_penalty: 10.0   # rho_f of the terminal term at tf, cost / g^2
 
 # IF2 tasks of Table I: 12 wheel constraints. The forward pass projects u onto the wheel
 # constraints (exact: they are linear in u), so every iterate rolls without skidding;
@@ -53,6 +53,15 @@ table1_if1_inf:
   cost_tol: 1.0e-4
   ise_tol: 1.0e-5
   max_step_s: 0.025
+
+# IF1-inf with the end-effector position constraint (g2): the multiplier term's curvature
+# in the LQ model takes it from 17 iterations to 6 (the figure-eight needs multipliers of ~3
+# along the path, whose curvature the Gauss-Newton model otherwise misses).
+table1_if1_inf_position:
+  max_iterations: 30
+  cost_tol: 1.0e-4
+  ise_tol: 1.0e-5
+  multiplier_curvature: true
 
 # Receding-horizon IF1 planner (Sec. II-C): looser tolerances for speed, as in the paper.
 receding_horizon:

@@ -99,7 +99,8 @@ class SlqSolver:
                                wall_time_s=time.perf_counter() - wall0)
         if lam is not None:
             lam = Multipliers(_interp_rows(cur.traj.t, pol.times, lam.path), lam.terminal)
-        run = _Run(p, t0, x0, tf, cur, pol, self.settings.penalty_initial, lam)
+        rho = self.settings.penalty_initial if lam is None else self.settings.multiplier_penalty
+        run = _Run(p, t0, x0, tf, cur, pol, rho, lam)
         end = None
         for it in range(1, self.settings.max_iterations + 1):
             end = self._iteration(run, it)
@@ -282,7 +283,7 @@ class SlqSolver:
                                      s.atol_forward, s.max_step_s, s.min_step_s,
                                      s.project_rollout, max_nodes, max_interval_nodes,
                                      None if multipliers is None else multipliers.path,
-                                     s.penalty_initial)
+                                     s.multiplier_penalty)
 
     def _evaluate(self, traj: Trajectory, p, lam: Multipliers | None = None) -> Iterate:
         """``traj`` with its cost J = running + terminal (and with multipliers its term
@@ -296,7 +297,7 @@ class SlqSolver:
         if lam is not None:
             g2f = np.asarray(self.problem.g2(traj.x[-1], traj.t[-1], p), float).ravel()
             term = traj.multiplier_term + float(lam.terminal @ g2f) + \
-                0.5 * self.settings.penalty_terminal * float(g2f @ g2f)
+                0.5 * self.settings.multiplier_terminal_penalty * float(g2f @ g2f)
         return Iterate(traj, cost, traj.ise_g1, traj.ise_g2, traj.max_violation, term)
 
     def _lq_model(self, run: _Run) -> LqModel:
@@ -308,13 +309,13 @@ class SlqSolver:
         if run.lam is None:
             return lq_model(self.compiled, cur.traj, run.p, run.rho, s.rank_tol)
         lq = self.compiled.lq(cur.traj, run.p)
-        rho_f = s.penalty_terminal
+        rho_f = s.multiplier_terminal_penalty
         if run.update_lam:
             h = block(lq, self.compiled.lq_blocks, 'h')
             run.lam = Multipliers(run.lam.path + run.rho * h, run.lam.terminal + rho_f * h[-1])
             run.filt.clear()
-        return lq_model(self.compiled, cur.traj, run.p, run.rho, s.rank_tol, lq, run.lam.path,
-                        run.lam.terminal, rho_f)
+        return lq_model(self.compiled, cur.traj, run.p, run.rho, s.rank_tol, lq, run.lam,
+                        rho_f, s.multiplier_curvature)
 
     def _lq_step(self, model: LqModel, input_shift: float = 0.0) -> LqStep:
         return lq_step(self.compiled, model, self.settings, input_shift)

@@ -56,18 +56,26 @@ class SlqSettings:
     alpha_contraction: float = setting(0.5, 'backtracking factor of the line search', '',
                                        0.0, 0.999, lo_open=True)
     g2_method: str = setting('multipliers', 'state-only constraints g2: multipliers '
-                             '(augmented Lagrangian, lambda <- lambda + rho g2 after every '
-                             'iteration, rho fixed at penalty_initial) or penalty (rho grown '
-                             'up to penalty_max, no multipliers)', choices=G2_METHODS)
-    penalty_initial: float = setting(100.0, 'rho_0 of the state-only constraint penalty',
-                                     'cost / (g^2 s)', 0.0, _BIG)
+                             '(augmented Lagrangian with a fixed rho = multiplier_penalty, '
+                             'lambda <- lambda + rho g2 after full steps) or penalty (rho '
+                             'grown from penalty_initial up to penalty_max, no multipliers)',
+                             choices=G2_METHODS)
+    multiplier_penalty: float = setting(30.0, 'g2_method multipliers: rho of the augmented '
+                                        'Lagrangian (fixed)', 'cost / (g^2 s)', 0.0, _BIG,
+                                        lo_open=True)
+    multiplier_terminal_penalty: float = setting(10.0, 'g2_method multipliers: rho_f of the '
+                                                 'terminal term lambda_f g2 + rho_f/2 |g2|^2 '
+                                                 'at the final time', 'cost / g^2', 0.0, _BIG)
+    multiplier_curvature: bool = setting(False, 'g2_method multipliers: the LQ model includes '
+                                         'the positive part of the multiplier term\'s '
+                                         'curvature d2(lambda g2)/dx2')
+    penalty_initial: float = setting(100.0, 'g2_method penalty: rho_0 of the state-only '
+                                     'constraint penalty', 'cost / (g^2 s)', 0.0, _BIG)
     penalty_growth: float = setting(10.0, 'g2_method penalty: rho <- min(growth rho, '
                                     'penalty_max) after an iteration with ISE(g2) > ise_tol',
                                     '', 1.0, _BIG)
-    penalty_max: float = setting(1e5, 'largest rho', 'cost / (g^2 s)', 0.0, _BIG)
-    penalty_terminal: float = setting(10.0, 'g2_method multipliers: rho_f of the terminal '
-                                      'term lambda_f g2 + rho_f/2 |g2|^2 at the final time',
-                                      'cost / g^2', 0.0, _BIG)
+    penalty_max: float = setting(1e5, 'g2_method penalty: largest rho', 'cost / (g^2 s)', 0.0,
+                                 _BIG)
     merit_g1_weight: float = setting(10.0, 'mu of the merit J + rho/2 ISE(g2) + mu/2 ISE(g1)',
                                      'cost / (g^2 s)', 0.0, _BIG)
     filter_gamma: float = setting(1e-4, 'filter margin: a step must cut the violation by this '
