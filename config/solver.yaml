@@ -14,7 +14,7 @@ default:
   atol_backward: 1.0e-6
   backward_method: dp5
   max_step_s: 0.1           # s, largest integrator step = largest node spacing
-  merit_g1_weight: 10.0     # mu in merit = J + (g2 term) + mu/2 ISE(g2)
+  merit_g1_weight: 10.0     # mu in merit = J + (g2 term) + mu/2 ISE(g1)
   g2_method: multipliers    # g2 by an augmented Lagrangian (docs/algorithm.md) ...
   multiplier_penalty: 30.0  # ... with this fixed rho, cost / (g^2 s)
   multiplier_terminal_penalty: 10.0   # rho_f of the terminal term at tf, cost / g^2
