@@ -13,23 +13,19 @@ from slq_mpc.core.errors import PolicyError
 from slq_mpc.core.policy import Multipliers, Policy
 from slq_mpc.core.problem import OcpProblem
 from slq_mpc.core.slq import SlqSettings, SlqSolver, Status
-from slq_mpc.models.if1 import If1Params, ee_position, if1_parameters, if1_problem
-from slq_mpc.models.tasks import if1_inf_task
+from slq_mpc.models.tasks import IF1_REPOSITION_X0, if1_inf_task, if1_reposition_task
 from slq_mpc.mpc.planning import solver_settings
 
 from test_core_slq import TIGHT, _constrained_lq, _kkt_reference
 
-#: the IF1 hold repositioning of the planner: 2 m straight ahead, docking term off
-HOLD_X0 = np.array([0.0, 0.0, 0.0, 0.0, 0.4, -0.2, 0.0, 0.6, 0.0])
+HOLD_X0 = IF1_REPOSITION_X0
 HOLD_HORIZON_S = 15.0
 
 
 def _hold_case(form: str):
-    params = If1Params.from_config()
-    xg = HOLD_X0.copy()
-    xg[:3] = (2.0, 0.0, 0.0)
-    p = if1_parameters(xg, ee_position(params, HOLD_X0), params=params, docking=(0.0, 0.01))
-    return if1_problem(params, ee_mode='hold', ee_form=form), p
+    """The planner's hold repositioning (2 m straight ahead, docking term off)."""
+    task = if1_reposition_task(form)
+    return task.problem, task.p
 
 
 def test_state_only_lq_matches_kkt():

@@ -5,7 +5,10 @@ end-effector-hold constraints) is solved cold once; then the robot follows the p
 simulated time with small state disturbances (seeded) and the planner replans every
 ``period`` seconds, warm-started from the previous plan, as the planner node does. Reported:
 wall time per replan (median, p95), the rate it allows (1 / median), iterations per replan.
-The baseline in the same process is the cold solve.
+The baseline in the same process is the cold solve. The same run then repeats the replans
+with the end effector held in the position form (g2, by multipliers) and reports it under
+``position_form`` with its median's ratio to the velocity form's and the failed line
+searches of both.
 """
 from __future__ import annotations
 
@@ -56,19 +59,42 @@ def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
             'speedup_vs_cold': float(cold_s / np.median(walls))}
 
 
-def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog='slq-mpc bench replan', description=__doc__)
-    ap.add_argument('--json', type=Path, required=True)
-    ap.add_argument('--replans', type=int, default=300)
-    ap.add_argument('--seed', type=int, default=0)
-    args = ap.parse_args(argv)
-    r = run(args.replans, seed=args.seed)
+def with_position_form(velocity: dict, position: dict) -> dict:
+    """The velocity-form result with the position form's under ``position_form``: its
+    median and p95 over the velocity form's, and both forms' failed line searches."""
+    failed = 'line_search_failed'
+    return dict(velocity, line_search_failures=velocity['status_counts'].get(failed, 0),
+                position_form=dict(
+                    position, line_search_failures=position['status_counts'].get(failed, 0),
+                    median_vs_velocity=position['replan_wall_median_s']
+                    / velocity['replan_wall_median_s'],
+                    p95_vs_velocity=position['replan_wall_p95_s']
+                    / velocity['replan_wall_p95_s']))
+
+
+def _print(r: dict) -> None:
     print(f'{r["problem"]}: {r["nodes"]} nodes, horizon {r["horizon_s"]} s')
     print(f'cold solve {r["cold_solve_s"] * 1e3:.1f} ms ({r["cold_iterations"]} iterations)')
     print(f'warm replan: median {r["replan_wall_median_s"] * 1e3:.2f} ms, '
           f'p95 {r["replan_wall_p95_s"] * 1e3:.2f} ms -> {r["replan_rate_hz_median"]:.0f} Hz '
           f'median, {r["replan_rate_hz_p5"]:.0f} Hz at p95; iterations median '
           f'{r["iterations_median"]:.0f}, max {r["iterations_max"]}; {r["status_counts"]}')
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog='slq-mpc bench replan', description=__doc__)
+    ap.add_argument('--json', type=Path, required=True)
+    ap.add_argument('--replans', type=int, default=300)
+    ap.add_argument('--seed', type=int, default=0)
+    args = ap.parse_args(argv)
+    vel = run(args.replans, seed=args.seed)
+    pos = run(args.replans, seed=args.seed, ee_form='position')
+    for r in (vel, pos):
+        _print(r)
+    r = with_position_form(vel, pos)
+    print(f'position form: median {r["position_form"]["median_vs_velocity"]:.2f}x the '
+          f'velocity form\'s; failed line searches: velocity {r["line_search_failures"]}, '
+          f'position {r["position_form"]["line_search_failures"]}')
     write_json(args.json, r, command_settings(args, ('receding_horizon',)))
     return 0
 

@@ -4,6 +4,11 @@ Each task is solved ``--runs`` times from the zero policy with a solver built on
 generation excluded from the timing); CPU time is ``time.process_time`` per solve (this
 process, all threads), mean over runs. Writes JSON and, with ``--png-dir``, top-view snapshots
 (like Fig. 3a-c) and the wrist-singularity distance of IF1-inf (like Fig. 4).
+
+With all tasks selected, the JSON also compares the two end-effector forms (``position_form``):
+IF1-inf and the planner's hold repositioning (IF1-reposition, 'default' section), each solved in
+the velocity form (g1) and the position form (g2, by multipliers) in the same run, round-robin,
+with the position form's nodes and CPU time over the velocity form's.
 """
 from __future__ import annotations
 
@@ -16,12 +21,13 @@ import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
-from slq_mpc.bench.common import command_settings, result_ise, write_json
+from slq_mpc.bench.common import command_settings, interleaved, result_ise, write_json
 from slq_mpc.core.slq import SlqSettings, SlqSolver, SolveResult
 from slq_mpc.errors import ConfigError
 from slq_mpc.models import if1, if2
 from slq_mpc.models.irb4600 import wrist_singularity_distance
-from slq_mpc.models.tasks import Task, select_tasks, table1_tasks
+from slq_mpc.models.tasks import (Task, if1_inf_task, if1_reposition_task, select_tasks,
+                                  table1_tasks)
 
 
 #: The stopping rule of the C++ original (GSLQP, OCS2's SLQ of the paper's time, its
@@ -74,6 +80,52 @@ def solve_task(task: Task, runs: int,
     if task.robot == 'if1':
         row['ee_position_ise'] = ee_position_ise(task, res)
     return row, res
+
+
+def form_tasks() -> list[tuple[Task, Task]]:
+    """(velocity form, position form) of IF1-inf and IF1-reposition."""
+    return [(if1_inf_task(ee_form='velocity'), if1_inf_task(ee_form='position')),
+            (if1_reposition_task('velocity'), if1_reposition_task('position'))]
+
+
+def form_row(task: Task, res: SolveResult, cpus: list[float]) -> dict:
+    """One form's row: iterations, nodes, mean CPU time, ISEs, cost and status."""
+    return dict(section=task.solver_section, iterations=len(res.iterations),
+                nodes=int(len(res.policy.times)), cpu_time_s=float(np.mean(cpus)),
+                ise_g1=float(res.ise_g1), ise_g2=float(res.ise_g2), cost=float(res.cost),
+                converged=bool(res.converged), status=res.status.value)
+
+
+def compare_forms(pair: tuple[Task, Task], runs: int) -> dict:
+    """Both forms of one task solved ``runs`` times round-robin (one warm-up solve each):
+    their rows and the position form's nodes and CPU time over the velocity form's."""
+    solves = {}
+    for form, task in zip(('velocity', 'position'), pair):
+        solver = SlqSolver(task.problem, SlqSettings.from_config(section=task.solver_section))
+        solver.solve(task.x0, 0.0, task.horizon_s, p=task.p)
+        solves[form] = (lambda s=solver, t=task: s.solve(t.x0, 0.0, t.horizon_s, p=t.p))
+    timed = interleaved(solves, {form: max(1, runs) for form in solves})
+    rows = {form: form_row(task, timed[form][0], timed[form][2])
+            for form, task in zip(('velocity', 'position'), pair)}
+    vel, pos = rows['velocity'], rows['position']
+    return dict(name=pair[0].name, velocity=vel, position=pos,
+                nodes_ratio=pos['nodes'] / vel['nodes'],
+                cpu_ratio=pos['cpu_time_s'] / vel['cpu_time_s'])
+
+
+def format_forms(rows: list[dict]) -> str:
+    """The end-effector form comparison, one line per task and form."""
+    lines = [f'{"task":<15} {"form":<9} {"#iter":>5} {"nodes":>6} {"CPU [s]":>8} '
+             f'{"ISE(g2)":>9} {"cost":>9} status']
+    for r in rows:
+        for form in ('velocity', 'position'):
+            f = r[form]
+            lines.append(f'{r["name"]:<15} {form:<9} {f["iterations"]:>5d} {f["nodes"]:>6d} '
+                         f'{f["cpu_time_s"]:>8.4f} {f["ise_g2"]:>9.2e} {f["cost"]:>9.5f} '
+                         f'{f["status"]}')
+        lines.append(f'{"":<15} position/velocity: nodes {r["nodes_ratio"]:.2f}x, '
+                     f'CPU {r["cpu_ratio"]:.2f}x')
+    return '\n'.join(lines)
 
 
 def ee_position_ise(task: Task, res: SolveResult, n: int = 5001) -> float:
@@ -227,8 +279,14 @@ def main(argv: list[str] | None = None) -> int:
                 plot_if1(task, res, args.png_dir / f'{stem}_top.png')
                 plot_singularity(task, res, args.png_dir / f'{stem}_singularity.png')
     print(format_table(rows))
-    write_json(args.json, {'tasks': rows},
-               command_settings(args, [t.solver_section for t in tasks]))
+    payload, sections = {'tasks': rows}, [t.solver_section for t in tasks]
+    if not args.tasks:
+        pairs = form_tasks()
+        forms = [compare_forms(pair, args.runs) for pair in pairs]
+        print(format_forms(forms))
+        payload['position_form'] = forms
+        sections += [t.solver_section for pair in pairs for t in pair]
+    write_json(args.json, payload, command_settings(args, sections))
     return 0
 
 

@@ -146,6 +146,27 @@ def if1_hold_case(params: if1.If1Params | None = None,
     return task.problem, task.x0, task.p
 
 
+#: IF1-reposition start state [m, m, rad, rad x 6] and base goal (x, y, theta) [m, m, rad]
+IF1_REPOSITION_X0 = np.array([0.0, 0.0, 0.0, 0.0, 0.4, -0.2, 0.0, 0.6, 0.0])
+IF1_REPOSITION_GOAL = (2.0, 0.0, 0.0)
+
+
+def if1_reposition_task(ee_form: str = 'velocity', params: if1.If1Params | None = None,
+                        section: str = 'default') -> Task:
+    """IF1-reposition: the planner's repositioning, the base 2 m straight ahead in 15 s
+    with the end effector held where it starts; the robot's weights, the docking term off
+    (the paper's cost). ``ee_form``: the hold constraint in g1 ('velocity') or g2
+    ('position'); solver section ``section``."""
+    params = params or if1.If1Params.from_config()
+    x0 = IF1_REPOSITION_X0.copy()
+    xg = x0.copy()
+    xg[:3] = IF1_REPOSITION_GOAL
+    p = if1.if1_parameters(xg, if1.ee_position(params, x0), params=params,
+                           docking=(0.0, params.docking_eps_m))
+    prob = if1.if1_problem(params, ee_mode='hold', ee_form=ee_form)
+    return Task('IF1-reposition', prob, x0, 15.0, p, robot='if1', settings_section=section)
+
+
 #: base goal (x, y, theta) of :func:`robot_hold_task` [m, m, rad]: small enough for the
 #: arms of TIAGo and the Panda to keep the end effector in place
 ROBOT_HOLD_GOAL = (0.3, 0.1, 0.0)
