@@ -47,7 +47,7 @@ planner:
     horizon_s: 15.0
     # end effector: 'hold' (keep its position at goal arrival) or 'free'; one of hold, free
     ee_mode: hold
-    # end-effector constraint form: velocity (in g1, v_ee = -k_ee (r_ee - r_hold)) or position (g2); one of velocity, position
+    # end-effector constraint form: velocity (in g1, v_ee = -k_ee (r_ee - r_hold)) or position (g2 = r_ee - r_hold, by multipliers); one of velocity, position
     ee_form: velocity
     # input weights of eq. (5), one per input; empty: the robot's; each in [1e-06, 1e+06]
     R_diag: [1.0, 1.0, 1.0, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]

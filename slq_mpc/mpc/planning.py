@@ -68,7 +68,8 @@ class PlannerSettings:
     ee_mode: str = setting('hold', "end effector: 'hold' (keep its position at goal "
                            "arrival) or 'free'", choices=EE_MODES)
     ee_form: str = setting('velocity', 'end-effector constraint form: velocity (in g1, '
-                           'v_ee = -k_ee (r_ee - r_hold)) or position (g2)', choices=EE_FORMS)
+                           'v_ee = -k_ee (r_ee - r_hold)) or position (g2 = r_ee - r_hold, '
+                           'by multipliers)', choices=EE_FORMS)
     R_diag: tuple = setting((), "input weights of eq. (5), one per input; empty: the "
                             "robot's", lo=1e-6, hi=1e6, kind='floats')
     Qf_diag: tuple = setting((), "terminal weights of eq. (5), one per state; empty: the "
