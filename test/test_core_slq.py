@@ -103,13 +103,12 @@ def _constrained_lq(kind):
     return prob, (A, B, Q, R, C, D, e, F, h)
 
 
-@pytest.mark.parametrize('kind', ['state_input', 'state_only'])
-def test_equality_constrained_lq_matches_kkt(kind):
-    prob, (A, B, Q, R, C, D, e, F, h) = _constrained_lq(kind)
+def test_equality_constrained_lq_matches_kkt():
+    """State-input constraint; the state-only case: test_core_g2_multipliers.py."""
+    prob, (A, B, Q, R, C, D, e, F, h) = _constrained_lq('state_input')
     x0 = np.array([1.0, 0.5, -0.5])
     T = 3.0
-    settings = TIGHT.replace(penalty_initial=1e3, penalty_max=1e6, max_iterations=30)
-    res = SlqSolver(prob, settings).solve(x0, 0.0, T)
+    res = SlqSolver(prob, TIGHT.replace(max_iterations=30)).solve(x0, 0.0, T)
     assert res.status in (Status.CONVERGED, Status.MAX_ITERATIONS), res.reason
     # terminal cost 5|x|^2 = 0.5 x' (10 I) x in the reference
     Qf = 10 * np.eye(3)
@@ -118,10 +117,7 @@ def test_equality_constrained_lq_matches_kkt(kind):
     ts = np.linspace(0, T, 601)
     x_slq = np.array([res.policy.nominal(t)[0] for t in ts])
     assert np.max(np.abs(x_slq - x_ref)) < 2e-2
-    if kind == 'state_input':
-        assert res.ise_g1 < 1e-10
-    else:
-        assert res.ise_g2 < 1e-4
+    assert res.ise_g1 < 1e-10
 
 
 def _kkt_reference(A, B, Q, R, C, D, e, F, h, x0, T, n, Qf):
