@@ -55,6 +55,7 @@ class _Run:
     #: g2); after an LQ model they include rho g2 of its nominal
     lam: Multipliers | None = None
     #: the next LQ model updates lam: the last step was a full one (alpha = alpha_e = 1)
+    #: whose model predicted a decrease of at most multiplier_update_tol max(1, |J|)
     update_lam: bool = False
     filt: list[FilterEntry] = field(default_factory=list)   #: reset when rho or lam change
     stats: list[IterationStats] = field(default_factory=list)
@@ -207,9 +208,10 @@ class SlqSolver:
         return found
 
     def _accept(self, run: _Run, it: int, found: LineSearchResult, it0: float) -> None:
-        """Move ``run`` to the accepted candidate; raise the penalty while ISE(g2) is above
-        ise_tol. Convergence is decided by the next LQ step's predicted decrease: a step
-        that changes J by little can be far from a stationary point (docs/algorithm.md)."""
+        """Move ``run`` to the accepted candidate; carry the multipliers over to it, or (the
+        penalty method) raise the penalty while ISE(g2) is above ise_tol. Convergence is
+        decided by the next LQ step's predicted decrease: a step that changes J by little can
+        be far from a stationary point (docs/algorithm.md)."""
         s, new, grid = self.settings, found.accepted, run.cur.traj.t
         run.policy = self._policy(run.cur.traj, found.u_ff, found.step.L, new.traj, run.lam)
         run.stats.append(IterationStats(
@@ -217,14 +219,24 @@ class SlqSolver:
             found.alpha, found.alpha_e, run.rho, len(grid), found.step.riccati_steps,
             time.perf_counter() - it0, found.step.input_shift,
             0.0 if run.lam is None else float(np.max(np.abs(run.lam.path)))))
-        run.cur = new
         if run.lam is not None:
-            run.lam = Multipliers(_interp_rows(new.traj.t, grid, run.lam.path),
-                                  run.lam.terminal)
-            run.update_lam = found.alpha == 1.0 and found.alpha_e == 1.0
+            self._carry_multipliers(run, found)
         elif new.ise2 > s.ise_tol and run.rho < s.penalty_max:
             run.rho = min(run.rho * s.penalty_growth, s.penalty_max)
             run.filt.clear()
+        run.cur = new
+
+    def _carry_multipliers(self, run: _Run, found: LineSearchResult) -> None:
+        """The multipliers resampled onto the accepted candidate's nodes; the next LQ model
+        updates them if the step was a full one whose model predicted at most
+        multiplier_update_tol max(1, |J|) decrease: then the candidate approximates the
+        minimiser of the augmented Lagrangian that the update assumes."""
+        cur, new = run.cur, found.accepted
+        run.lam = Multipliers(_interp_rows(new.traj.t, cur.traj.t, run.lam.path),
+                              run.lam.terminal)
+        run.update_lam = (found.alpha == 1.0 and found.alpha_e == 1.0
+                          and found.step.predicted_decrease
+                          <= self.settings.multiplier_update_tol * max(1.0, abs(cur.cost)))
 
     def _no_step_reason(self, cur: Iterate, step: LqStep, it: int) -> str:
         if not self._feasible(cur):

@@ -57,8 +57,9 @@ class SlqSettings:
                                        0.0, 0.999, lo_open=True)
     g2_method: str = setting('multipliers', 'state-only constraints g2: multipliers '
                              '(augmented Lagrangian with a fixed rho = multiplier_penalty, '
-                             'lambda <- lambda + rho g2 after full steps) or penalty (rho '
-                             'grown from penalty_initial up to penalty_max, no multipliers)',
+                             'lambda <- lambda + rho g2 after nearly converged full steps) or '
+                             'penalty (rho grown from penalty_initial up to penalty_max, no '
+                             'multipliers)',
                              choices=G2_METHODS)
     multiplier_penalty: float = setting(30.0, 'g2_method multipliers: rho of the augmented '
                                         'Lagrangian (fixed)', 'cost / (g^2 s)', 0.0, _BIG,
@@ -66,6 +67,10 @@ class SlqSettings:
     multiplier_terminal_penalty: float = setting(10.0, 'g2_method multipliers: rho_f of the '
                                                  'terminal term lambda_f g2 + rho_f/2 |g2|^2 '
                                                  'at the final time', 'cost / g^2', 0.0, _BIG)
+    multiplier_update_tol: float = setting(0.1, 'g2_method multipliers: they are updated '
+                                           'after a full step (alpha = alpha_e = 1) whose LQ '
+                                           'model predicted a decrease of at most this times '
+                                           'max(1, |J|)', '', 0.0, _BIG, lo_open=True)
     multiplier_curvature: bool = setting(False, 'g2_method multipliers: the LQ model includes '
                                          'the positive part of the multiplier term\'s '
                                          'curvature d2(lambda g2)/dx2')
