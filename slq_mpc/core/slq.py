@@ -156,11 +156,9 @@ class SlqSolver:
         its regularised retries); ``run`` moves to the accepted candidate. An _End if the
         solve ends here."""
         it0 = time.perf_counter()
+        before = (run.cur, run.lam, run.update_lam)
         try:
-            model = self._lq_model(run)
-            step = self._lq_step(model)
-            if run.lam is not None and run.update_lam:
-                run.cur = self._reevaluated(run, step)
+            model, step = self._model_and_step(run)
         except RankDeficiencyError as exc:
             run.lq_steps += 1
             return _End(Status.RANK_DEFICIENT, str(exc))
@@ -174,6 +172,11 @@ class SlqSolver:
             return _End(Status.CONVERGED, 'predicted cost decrease below cost_tol')
         try:
             found = self._search(run, model, step)
+            if found is None and before[2]:
+                # no step descends the model of the updated multipliers: withdraw the update
+                run.cur, run.lam, run.update_lam = before[0], before[1], False
+                model, step = self._model_and_step(run)
+                found = self._search(run, model, step)
         except NumericalError as exc:
             return _End(Status.NUMERICAL_ERROR, f'iteration {it}: {exc}')
         if found is None:
@@ -181,6 +184,15 @@ class SlqSolver:
             return _End(Status.LINE_SEARCH_FAILED, self._no_step_reason(run.cur, step, it))
         self._accept(run, it, found, it0)
         return None
+
+    def _model_and_step(self, run: _Run) -> tuple[LqModel, LqStep]:
+        """The LQ model around ``run.cur`` (updating the multipliers if due) and its step;
+        after an update the current point is re-evaluated under the new multipliers."""
+        model = self._lq_model(run)
+        step = self._lq_step(model)
+        if run.lam is not None and run.update_lam:
+            run.cur = self._reevaluated(run, step)
+        return model, step
 
     def _reevaluated(self, run: _Run, step: LqStep) -> Iterate:
         """The current nominal's values under the updated multipliers: the closed loop of
