@@ -8,7 +8,9 @@ wall time per replan (median, p95), the rate it allows (1 / median), iterations 
 The baseline in the same process is the cold solve. The same run then repeats the replans
 with the end effector held in the position form (g2, by multipliers) and reports it under
 ``position_form`` with its median's ratio to the velocity form's and the failed line
-searches of both.
+searches of both. Under ``planner`` it replans IF1-reposition through the planner core in the
+planner node's settings (``Planner.from_config``: solver section ``receding_horizon``, 8
+iterations cold, 3 warm), both forms, the same way.
 """
 from __future__ import annotations
 
@@ -21,7 +23,8 @@ import numpy as np
 
 from slq_mpc.bench.common import command_settings, write_json
 from slq_mpc.core.slq import SlqSettings, SlqSolver
-from slq_mpc.models.tasks import if1_hold_case
+from slq_mpc.models.tasks import IF1_REPOSITION_GOAL, IF1_REPOSITION_X0, if1_hold_case
+from slq_mpc.mpc.planning import Planner, PlannerSettings
 
 
 def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
@@ -57,6 +60,30 @@ def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
             'iterations_median': float(np.median(iters)), 'iterations_max': int(max(iters)),
             'status_counts': statuses,
             'speedup_vs_cold': float(cold_s / np.median(walls))}
+
+
+def planner_run(ee_form: str, replans: int = 300, period_s: float = 0.01,
+                noise_m: float = 0.002, seed: int = 0) -> dict:
+    """IF1-reposition (docking term off) replanned through :class:`Planner` in the node's
+    settings: wall time per replan (median, p95), statuses, the cold solve's status."""
+    pl = Planner.from_config(PlannerSettings(ee_form=ee_form, docking_weight=0.0))
+    pl.set_state(0.0, IF1_REPOSITION_X0)
+    pl.set_goal_pose(0.0, *IF1_REPOSITION_GOAL)
+    cold = pl.replan(0.0)
+    rng = np.random.default_rng(seed)
+    t, walls, statuses = 0.0, [], {}
+    for _ in range(replans):
+        t += period_s
+        pl.set_state(t, pl.plan.nominal(t)[0] + rng.normal(0.0, noise_m, IF1_REPOSITION_X0.size))
+        w0 = time.perf_counter()
+        r = pl.replan(t)
+        walls.append(time.perf_counter() - w0)
+        statuses[r.status.value] = statuses.get(r.status.value, 0) + 1
+    return {'ee_form': ee_form, 'replans': replans, 'cold_status': cold.status.value,
+            'cold_iterations': cold.n_iterations, 'cold_ise_g2': float(cold.ise_g2),
+            'replan_wall_median_s': float(np.median(walls)),
+            'replan_wall_p95_s': float(np.percentile(walls, 95)), 'status_counts': statuses,
+            'line_search_failures': statuses.get('line_search_failed', 0)}
 
 
 def with_position_form(velocity: dict, position: dict) -> dict:
@@ -95,6 +122,15 @@ def main(argv: list[str]) -> int:
     print(f'position form: median {r["position_form"]["median_vs_velocity"]:.2f}x the '
           f'velocity form\'s; failed line searches: velocity {r["line_search_failures"]}, '
           f'position {r["position_form"]["line_search_failures"]}')
+    pv, pp = (planner_run(form, args.replans, seed=args.seed) for form in ('velocity', 'position'))
+    r['planner'] = {'velocity': pv, 'position': pp,
+                    'median_vs_velocity': pp['replan_wall_median_s'] / pv['replan_wall_median_s']}
+    for q in (pv, pp):
+        print(f'planner, IF1-reposition, {q["ee_form"]} form: cold {q["cold_status"]} '
+              f'({q["cold_iterations"]} iterations); replans median '
+              f'{q["replan_wall_median_s"] * 1e3:.2f} ms, p95 {q["replan_wall_p95_s"] * 1e3:.2f} '
+              f'ms; {q["status_counts"]}')
+    print(f'planner: position form median {r["planner"]["median_vs_velocity"]:.2f}x')
     write_json(args.json, r, command_settings(args, ('receding_horizon',)))
     return 0
 
