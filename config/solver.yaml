@@ -54,15 +54,6 @@ table1_if1_inf:
   ise_tol: 1.0e-5
   max_step_s: 0.025
 
-# IF1-inf with the end-effector position constraint (g2): the multiplier term's curvature
-# in the LQ model takes it from 17 iterations to 6 (the figure-eight needs multipliers of ~3
-# along the path, whose curvature the Gauss-Newton model otherwise misses).
-table1_if1_inf_position:
-  max_iterations: 30
-  cost_tol: 1.0e-4
-  ise_tol: 1.0e-5
-  multiplier_curvature: true
-
 # Receding-horizon IF1 planner (Sec. II-C): looser tolerances for speed, as in the paper.
 receding_horizon:
   max_iterations: 10

@@ -117,16 +117,6 @@ def g2_expressions(prob: OcpProblem) -> ca.SX:
     return ca.densify(g2) if prob.n2 else ca.SX.zeros(1, 1)
 
 
-def g2_hessian_expressions(prob: OcpProblem, lam: ca.SX) -> ca.SX:
-    """d2(lam' g2)/dx2 (nx x nx, row-major) for multipliers ``lam`` (n2; one symbol when
-    n2 = 0): the multiplier term's curvature in the LQ model."""
-    g2 = prob.sym['g2']
-    if prob.n2 == 0:
-        return ca.SX.zeros(prob.nx * prob.nx, 1)
-    H, _ = ca.hessian(ca.dot(lam, g2), prob.sym['x'])
-    return ca.densify(_rowmajor(H))
-
-
 def terminal_expressions(prob: OcpProblem) -> ca.SX:
     """[Phi, dPhi/dx (nx), d2Phi/dx2 (nx x nx, row-major)] at the final state."""
     s = prob.sym
@@ -144,7 +134,6 @@ def problem_functions(prob: OcpProblem) -> list[ca.Function]:
     """The CasADi functions compiled into the problem library (called by kernels.c)."""
     s = prob.sym
     x, u, t, p = s['x'], s['u'], s['t'], s['p']
-    lam = ca.SX.sym('lam', max(prob.n2, 1))
     return [
         ca.Function('slq_f', [x, u, p], [ca.densify(s['f'])]),
         ca.Function('slq_lq', [x, u, t, p], [lq_expressions(prob)]),
@@ -152,7 +141,6 @@ def problem_functions(prob: OcpProblem) -> list[ca.Function]:
         ca.Function('slq_g1', [x, u, t, p], [ca.densify(g1_expressions(prob))]),
         ca.Function('slq_phi', [x, p], [terminal_expressions(prob)]),
         ca.Function('slq_g2', [x, t, p], [g2_expressions(prob)]),
-        ca.Function('slq_g2_hess', [x, t, p, lam], [g2_hessian_expressions(prob, lam)]),
     ]
 
 

@@ -101,8 +101,6 @@ class CompiledProblem:
         L.slq_riccati.restype = _i
         L.slq_riccati.argtypes = [_i, _i, _i, _dp, _dp, _dp, _dp, _d, _d, _d, _i,
                                   _dp, _dp, _dp, _dp, _dp]
-        L.slq_g2_hess_all.restype = _i
-        L.slq_g2_hess_all.argtypes = [_i, _i, _i, _dp, _dp, _dp, _dp, _dp]
         L.slq_terminal.restype = _i
         L.slq_terminal.argtypes = [_dp, _dp, _dp]
         self._tbuf = np.empty(self.max_nodes)
@@ -166,17 +164,6 @@ class CompiledProblem:
             k = int(self._info[0])
             raise NumericalError(f'NaN/Inf in the LQ approximation at node {k} '
                                  f'(t = {traj.t[k]:.6g} s)')
-        return out
-
-    def g2_hessian(self, traj: Trajectory, p: np.ndarray, lam: np.ndarray) -> np.ndarray:
-        """(N, nx, nx) d2(lam_k' g2)/dx2 at the nodes of ``traj`` for multipliers ``lam``
-        (N, n2) (zero without g2)."""
-        n, nx = len(traj.t), self.prob.nx
-        out = np.zeros((n, nx, nx))
-        if self.prob.n2 > 0:
-            self._lib.slq_g2_hess_all(nx, self.prob.n2, n, _ptr(traj.t), _ptr(traj.x),
-                                      _ptr(np.ascontiguousarray(p, float)),
-                                      _ptr(np.ascontiguousarray(lam, float)), _ptr(out))
         return out
 
     def evaluate(self, traj: Trajectory, p: np.ndarray) -> np.ndarray:

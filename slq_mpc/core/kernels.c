@@ -1,6 +1,6 @@
 /*
  * Constrained SLQ hot-path kernels, compiled together with the CasADi-generated
- * problem functions (slq_f, slq_lq, slq_ev, slq_g1, slq_phi, slq_g2, slq_g2_hess) into one shared library
+ * problem functions (slq_f, slq_lq, slq_ev, slq_g1, slq_phi, slq_g2) into one shared library
  * (codegen.compile_problem; the ctypes front end is compiled.py).
  *
  * This file holds what every part shares (the generated functions' declarations, return
@@ -34,9 +34,6 @@ int slq_phi(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_r
 int slq_phi_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
 int slq_g2(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 int slq_g2_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
-int slq_g2_hess(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w,
-                int mem);
-int slq_g2_hess_work(casadi_int *a, casadi_int *r, casadi_int *iw, casadi_int *w);
 
 #define SLQ_E_NONFINITE -1
 #define SLQ_E_MAXNODES -2
@@ -58,7 +55,6 @@ static void ensure_work(void) {
     slq_g1_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
     slq_phi_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
     slq_g2_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
-    slq_g2_hess_work(&a, &r, &iw, &w); if (iw > iwmax) iwmax = iw; if (w > wmax) wmax = w;
     if ((size_t)wmax + 1 > g_wsz) { free(g_w); g_wsz = wmax + 1; g_w = malloc(g_wsz * sizeof(double)); }
     if ((size_t)iwmax + 1 > g_iwsz) { free(g_iw); g_iwsz = iwmax + 1; g_iw = malloc(g_iwsz * sizeof(casadi_int)); }
 }

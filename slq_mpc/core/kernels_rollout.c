@@ -199,19 +199,6 @@ int slq_terminal(const double *xf, const double *p, double *out) {
     return 0;
 }
 
-/* Curvature of the g2 multiplier term at all nodes: out[k] = d2(lam_k' g2)/dx2 (nx*nx,
- * row-major) at (x_k, t_k) with lam (n*n2). */
-int slq_g2_hess_all(int nx, int n2, int n, const double *t, const double *x, const double *p,
-                    const double *lam, double *out) {
-    ensure_work();
-    for (int k = 0; k < n; ++k) {
-        const double *arg[4] = {x + (size_t)k * nx, t + k, p, lam + (size_t)k * n2};
-        double *res[1] = {out + (size_t)k * nx * nx};
-        slq_g2_hess(arg, res, g_iw, g_w, 0);
-    }
-    return 0;
-}
-
 /* Cost / constraint evaluation at all nodes: out[k] = [L, |g1|^2, |g2|^2, limit viol^2]. */
 int slq_eval_all(int nx, int nu, int n1, int n2, int np, int n, const double *t, const double *x,
                  const double *u, const double *p, double *out) {

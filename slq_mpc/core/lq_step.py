@@ -55,42 +55,27 @@ class LqStep:
 
 def lq_model(compiled: CompiledProblem, nominal: Trajectory, p: np.ndarray, rho: float,
              rank_tol: float, lq: np.ndarray | None = None,
-             multipliers: Multipliers | None = None, terminal_penalty: float = 0.0,
-             curvature: bool = False) -> LqModel:
+             multipliers: Multipliers | None = None,
+             terminal_penalty: float = 0.0) -> LqModel:
     """The LQ model around ``nominal`` from its blocks ``lq`` (computed if None).
 
     With g2 ``multipliers`` (path (N, n2) on the nominal's nodes, terminal lambda_f) and the
     terminal penalty rho_f: q + F' lambda, and at tf the term lambda_f' g2 + rho_f/2 |g2|^2,
-    Phi_x + F_f' (lambda_f + rho_f g2_f), Phi_xx + rho_f F_f' F_f; with ``curvature`` also
-    the positive parts of d2(lambda' g2)/dx2 in Q and of d2(lambda_f' g2)/dx2 in Phi_xx.
-    RankDeficiencyError if D lost row rank or R is not positive definite, NumericalError on
-    NaN/Inf."""
+    Phi_x + F_f' (lambda_f + rho_f g2_f), Phi_xx + rho_f F_f' F_f (Gauss-Newton: without the
+    curvature of lambda' g2). RankDeficiencyError if D lost row rank or R is not positive
+    definite, NumericalError on NaN/Inf."""
     lq = compiled.lq(nominal, p) if lq is None else lq
     _, phi_x, phi_xx = compiled.terminal(nominal.x[-1], p)
     if multipliers is not None:
         lq = lq.copy()
         F, h = block(lq, compiled.lq_blocks, 'F'), block(lq, compiled.lq_blocks, 'h')
-        q, Q = block(lq, compiled.lq_blocks, 'q'), block(lq, compiled.lq_blocks, 'Q')
+        q = block(lq, compiled.lq_blocks, 'q')
         set_block(lq, compiled.lq_blocks, 'q', q + np.einsum('kai,ka->ki', F, multipliers.path))
         lam_f = multipliers.terminal
         phi_x = phi_x + F[-1].T @ (lam_f + terminal_penalty * h[-1])
         phi_xx = phi_xx + terminal_penalty * F[-1].T @ F[-1]
-        if curvature:
-            lam = np.vstack([multipliers.path, lam_f])
-            last = Trajectory(nominal.t[-1:], nominal.x[-1:], nominal.u[-1:])
-            both = Trajectory(np.r_[nominal.t, nominal.t[-1]], np.vstack([nominal.x, last.x]),
-                              np.vstack([nominal.u, last.u]))
-            H = _positive_part(compiled.g2_hessian(both, p, lam))
-            set_block(lq, compiled.lq_blocks, 'Q', Q + H[:-1])
-            phi_xx = phi_xx + H[-1]
     coef = _projected(compiled, lq, nominal, rho, rank_tol)
     return LqModel(nominal, rho, lq, coef, phi_x, phi_xx)
-
-
-def _positive_part(H: np.ndarray) -> np.ndarray:
-    """(N, n, n): the positive semidefinite part of each symmetrised matrix of ``H``."""
-    w, V = np.linalg.eigh(0.5 * (H + H.transpose(0, 2, 1)))
-    return np.einsum('kij,kj,klj->kil', V, np.maximum(w, 0.0), V)
 
 
 def lq_step(compiled: CompiledProblem, model: LqModel, settings: SlqSettings,

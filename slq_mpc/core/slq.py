@@ -339,7 +339,7 @@ class SlqSolver:
             run.lam = Multipliers(run.lam.path + run.rho * h, run.lam.terminal + rho_f * h[-1])
             run.filt.clear()
         return lq_model(self.compiled, cur.traj, run.p, run.rho, s.rank_tol, lq, run.lam,
-                        rho_f, s.multiplier_curvature)
+                        rho_f)
 
     def _lq_step(self, model: LqModel, input_shift: float = 0.0) -> LqStep:
         return lq_step(self.compiled, model, self.settings, input_shift)

@@ -71,9 +71,6 @@ class SlqSettings:
                                            'after a full step (alpha = alpha_e = 1) whose LQ '
                                            'model predicted a decrease of at most this times '
                                            'max(1, |J|)', '', 0.0, _BIG, lo_open=True)
-    multiplier_curvature: bool = setting(False, 'g2_method multipliers: the LQ model includes '
-                                         'the positive part of the multiplier term\'s '
-                                         'curvature d2(lambda g2)/dx2')
     penalty_initial: float = setting(100.0, 'g2_method penalty: rho_0 of the state-only '
                                      'constraint penalty', 'cost / (g^2 s)', 0.0, _BIG)
     penalty_growth: float = setting(10.0, 'g2_method penalty: rho <- min(growth rho, '

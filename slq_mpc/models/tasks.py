@@ -72,9 +72,8 @@ def if1_inf_task(params: if1.If1Params | None = None, ee_form: str = 'velocity')
     position feedback): the constraint is met by the projection, no penalty; the ISE of g1
     has a floor from interpolating u between nodes (3.6e-4 at 0.1-s node spacing, falling
     as spacing^4: 2.4e-6 at 0.025 s, the spacing of solver section ``table1_if1_inf``).
-    ee_form 'position' (g2 = r_ee - r_ref(t), solver section ``table1_if1_inf_position``:
-    multipliers of g2 with their curvature in the LQ model) reaches ISE(g2) ~3e-7 on
-    ~130 nodes in as many iterations as the velocity form.
+    ee_form 'position' (g2 = r_ee - r_ref(t) by multipliers, solver section ``table1_if1``)
+    reaches ISE(g2) ~9e-7 on ~130 nodes in 7 iterations.
     """
     params = params or if1.If1Params.from_config()
     x0 = np.r_[0.0, 0.0, 0.0, IF1_INF_Q0]
@@ -82,7 +81,7 @@ def if1_inf_task(params: if1.If1Params | None = None, ee_form: str = 'velocity')
     p = if1.if1_parameters(x0, r0, k_ee=params.k_ee, fig8=IF1_INF_FIG8, t0=0.0,
                            docking=(0.0, 0.01))   # the paper's cost
     prob = if1.if1_problem(params, ee_mode='track', ee_form=ee_form, name='IF1-inf')
-    section = 'table1_if1_inf' if ee_form == 'velocity' else 'table1_if1_inf_position'
+    section = 'table1_if1_inf' if ee_form == 'velocity' else 'table1_if1'
     return Task('IF1-inf', prob, x0, 5.0, p, 1e-4, PaperRow(8, 1e-4, 0.091), 'if1', section)
 
 
