@@ -10,7 +10,7 @@ with the end effector held in the position form (g2, by multipliers) and reports
 ``position_form`` with its median's ratio to the velocity form's and the failed line
 searches of both. Under ``planner`` it replans IF1-reposition through the planner core in the
 planner node's settings (``Planner.from_config``: solver section ``receding_horizon``, 8
-iterations cold, 3 warm), both forms, the same way.
+iterations cold, 3 warm), both forms alternately.
 """
 from __future__ import annotations
 
@@ -62,28 +62,43 @@ def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
             'speedup_vs_cold': float(cold_s / np.median(walls))}
 
 
-def planner_run(ee_form: str, replans: int = 300, period_s: float = 0.01,
-                noise_m: float = 0.002, seed: int = 0) -> dict:
+def planner_runs(replans: int = 300, period_s: float = 0.01, noise_m: float = 0.002,
+                 seed: int = 0) -> dict:
     """IF1-reposition (docking term off) replanned through :class:`Planner` in the node's
-    settings: wall time per replan (median, p95), statuses, the cold solve's status."""
-    pl = Planner.from_config(PlannerSettings(ee_form=ee_form, docking_weight=0.0))
-    pl.set_state(0.0, IF1_REPOSITION_X0)
-    pl.set_goal_pose(0.0, *IF1_REPOSITION_GOAL)
-    cold = pl.replan(0.0)
-    rng = np.random.default_rng(seed)
-    t, walls, statuses = 0.0, [], {}
+    settings, the two forms alternately (the same state noise for both, so both see the
+    same machine load): per form the wall time per replan (median, p95), the statuses and
+    the cold solve's; the position form's median over the velocity form's."""
+    forms = ('velocity', 'position')
+    planners = {f: Planner.from_config(PlannerSettings(ee_form=f, docking_weight=0.0))
+                for f in forms}
+    out = {}
+    for f, pl in planners.items():
+        pl.set_state(0.0, IF1_REPOSITION_X0)
+        pl.set_goal_pose(0.0, *IF1_REPOSITION_GOAL)
+        cold = pl.replan(0.0)
+        out[f] = {'ee_form': f, 'replans': replans, 'cold_status': cold.status.value,
+                  'cold_iterations': cold.n_iterations, 'cold_ise_g2': float(cold.ise_g2),
+                  'walls': [], 'status_counts': {}}
+    rngs = {f: np.random.default_rng(seed) for f in forms}
+    t = 0.0
     for _ in range(replans):
         t += period_s
-        pl.set_state(t, pl.plan.nominal(t)[0] + rng.normal(0.0, noise_m, IF1_REPOSITION_X0.size))
-        w0 = time.perf_counter()
-        r = pl.replan(t)
-        walls.append(time.perf_counter() - w0)
-        statuses[r.status.value] = statuses.get(r.status.value, 0) + 1
-    return {'ee_form': ee_form, 'replans': replans, 'cold_status': cold.status.value,
-            'cold_iterations': cold.n_iterations, 'cold_ise_g2': float(cold.ise_g2),
-            'replan_wall_median_s': float(np.median(walls)),
-            'replan_wall_p95_s': float(np.percentile(walls, 95)), 'status_counts': statuses,
-            'line_search_failures': statuses.get('line_search_failed', 0)}
+        for f, pl in planners.items():
+            pl.set_state(t, pl.plan.nominal(t)[0]
+                         + rngs[f].normal(0.0, noise_m, IF1_REPOSITION_X0.size))
+            w0 = time.perf_counter()
+            r = pl.replan(t)
+            out[f]['walls'].append(time.perf_counter() - w0)
+            counts = out[f]['status_counts']
+            counts[r.status.value] = counts.get(r.status.value, 0) + 1
+    for q in out.values():
+        walls = np.array(q.pop('walls'))
+        q.update(replan_wall_median_s=float(np.median(walls)),
+                 replan_wall_p95_s=float(np.percentile(walls, 95)),
+                 line_search_failures=q['status_counts'].get('line_search_failed', 0))
+    out['median_vs_velocity'] = (out['position']['replan_wall_median_s']
+                                 / out['velocity']['replan_wall_median_s'])
+    return out
 
 
 def with_position_form(velocity: dict, position: dict) -> dict:
@@ -122,10 +137,8 @@ def main(argv: list[str]) -> int:
     print(f'position form: median {r["position_form"]["median_vs_velocity"]:.2f}x the '
           f'velocity form\'s; failed line searches: velocity {r["line_search_failures"]}, '
           f'position {r["position_form"]["line_search_failures"]}')
-    pv, pp = (planner_run(form, args.replans, seed=args.seed) for form in ('velocity', 'position'))
-    r['planner'] = {'velocity': pv, 'position': pp,
-                    'median_vs_velocity': pp['replan_wall_median_s'] / pv['replan_wall_median_s']}
-    for q in (pv, pp):
+    r['planner'] = planner_runs(args.replans, seed=args.seed)
+    for q in (r['planner']['velocity'], r['planner']['position']):
         print(f'planner, IF1-reposition, {q["ee_form"]} form: cold {q["cold_status"]} '
               f'({q["cold_iterations"]} iterations); replans median '
               f'{q["replan_wall_median_s"] * 1e3:.2f} ms, p95 {q["replan_wall_p95_s"] * 1e3:.2f} '
