@@ -66,6 +66,8 @@ receding_horizon:
   backward_method: dp5
   max_step_s: 0.1
   merit_g1_weight: 10.0
+  multiplier_penalty: 10.0  # g2 multipliers: at these forward tolerances rho = 30 lets the
+                            # re-solves of TIAGo's hold plan creep up 10 % (rho = 10: 0.1 %)
   retry_input_shift: 0.0    # no regularised retry after a failed line search: in bench replan
                             # the retries failed (2 of 300 replans) and raised the worst replan
                             # from 30 to 48 ms; the last good plan stays in use instead
