@@ -12,6 +12,7 @@ from slq_mpc.core.errors import PolicyError
 from slq_mpc.core.policy import Multipliers, Policy
 from slq_mpc.core.problem import OcpProblem
 from slq_mpc.core.slq import SlqSettings, SlqSolver, Status
+from slq_mpc.models.robot import load_robot
 from slq_mpc.models.tasks import IF1_REPOSITION_X0, if1_inf_task, if1_reposition_task
 from slq_mpc.mpc.planning import solver_settings
 
@@ -139,3 +140,25 @@ def test_problem_without_g2_has_no_multipliers():
     prob = OcpProblem.from_expressions('scalar_lq', x, u, t, p, u, ca.sumsqr(u), ca.sumsqr(x))
     res = SlqSolver(prob, SlqSettings()).solve([1.0], 0.0, 1.0)
     assert res.converged and res.policy.multipliers is None
+
+
+def test_receding_horizon_re_solves_of_the_position_form_do_not_drift():
+    """TIAGo's hold plan in the position form, re-solved six times over the same window in
+    the receding-horizon settings (each from the last plan), against the velocity form's
+    'default' solve: measured within 0.57 % (rho = 30 there drifted up to 14 %)."""
+    robot = load_robot('tiago')
+    x0 = robot.home_state()
+    xg = x0.copy()
+    xg[:3] = (0.3, 0.1, 0.0)
+    p = robot.parameters(xg, robot.ee_position(x0))
+    ref = SlqSolver(robot.problem('hold', 'velocity'), solver_settings('default')).solve(
+        x0, 0.0, 15.0, p=p)
+    assert ref.converged, ref.reason
+    solver = SlqSolver(robot.problem('hold', 'position'), solver_settings('receding_horizon'))
+    res = solver.solve(x0, 0.0, 15.0, p=p)
+    costs = []
+    for _ in range(6):
+        res = solver.solve(x0, 0.0, 15.0, p=p, init_policy=res.policy.shifted(0.0, 15.0))
+        assert res.status is Status.CONVERGED, res.reason
+        costs.append(res.cost)
+    assert np.max(np.abs(np.array(costs) / ref.cost - 1.0)) < 1e-2
