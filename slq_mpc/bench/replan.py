@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from slq_mpc.bench.common import command_settings, write_json
+from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.core.slq import SlqSettings, SlqSolver
 from slq_mpc.models.tasks import IF1_REPOSITION_GOAL, IF1_REPOSITION_X0, if1_hold_case
 from slq_mpc.mpc.planning import Planner, PlannerSettings
@@ -125,7 +126,7 @@ def _print(r: dict) -> None:
 
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog='slq-mpc bench replan', description=__doc__)
-    ap.add_argument('--json', type=Path, required=True)
+    ap.add_argument('--json', type=Path, default=None, help=json_help('replan'))
     ap.add_argument('--replans', type=int, default=300)
     ap.add_argument('--seed', type=int, default=0)
     args = ap.parse_args(argv)
@@ -144,7 +145,7 @@ def main(argv: list[str]) -> int:
               f'{q["replan_wall_median_s"] * 1e3:.2f} ms, p95 {q["replan_wall_p95_s"] * 1e3:.2f} '
               f'ms; {q["status_counts"]}')
     print(f'planner: position form median {r["planner"]["median_vs_velocity"]:.2f}x')
-    write_json(args.json, r, command_settings(args, ('receding_horizon',)))
+    write_json(json_path(args.json, 'replan'), r, command_settings(args, ('receding_horizon',)))
     return 0
 
 
