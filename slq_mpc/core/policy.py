@@ -21,12 +21,36 @@ POLICY_FORMS = ('affine', 'tracking')
 
 
 @dataclass(frozen=True)
+class Multipliers:
+    """Multipliers of the state-only constraints g2 (augmented Lagrangian, docs/algorithm.md):
+    ``path`` (N, n2) on a policy's nodes, linear between them [cost / (g s)], and
+    ``terminal`` (n2,) of g2 at the final time [cost / g] (the atom of the multiplier
+    measure there)."""
+
+    path: np.ndarray
+    terminal: np.ndarray
+
+    def __post_init__(self):
+        lam, lam_f = np.asarray(self.path, float), np.asarray(self.terminal, float)
+        if lam.ndim != 2 or lam_f.shape != (lam.shape[1],):
+            raise PolicyError(f'multipliers must be (N, n2) and (n2,), got {lam.shape} and '
+                              f'{lam_f.shape}')
+        if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(lam_f))):
+            raise PolicyError('multipliers contain NaN/Inf')
+        for name, a in (('path', lam), ('terminal', lam_f)):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+
+@dataclass(frozen=True)
 class Policy:
     """A feedback-feedforward plan.
 
     times: (N,) strictly increasing node times [s] (absolute, same clock as the plan stamp)
     x_nom: (N, nx) nominal state;  u_nom: (N, nu) nominal input
     u_ff:  (N, nu) feedforward;    K: (N, nu, nx) feedback gain
+    multipliers: those of the state-only constraints g2, ``path`` on the nodes (None: the
+    plan has none); a warm start continues from them
     """
 
     times: np.ndarray
@@ -34,6 +58,7 @@ class Policy:
     u_nom: np.ndarray
     u_ff: np.ndarray
     K: np.ndarray
+    multipliers: Multipliers | None = None
 
     def __post_init__(self):
         t = np.asarray(self.times, float)
@@ -56,6 +81,9 @@ class Policy:
                 raise PolicyError(f'{name} contains NaN/Inf')
         if np.any(np.diff(t) <= 0):
             raise PolicyError('times must be strictly increasing')
+        if self.multipliers is not None and self.multipliers.path.shape[0] != n:
+            raise PolicyError(f'multipliers.path must have N={n} rows, got '
+                              f'{self.multipliers.path.shape}')
         for name, a in (('times', t), ('x_nom', x), ('u_nom', u), ('u_ff', uff), ('K', K)):
             a.setflags(write=False)
             object.__setattr__(self, name, a)
@@ -159,7 +187,11 @@ class Policy:
             wb = w.reshape((-1,) + (1,) * (a.ndim - 1))
             return (1 - wb) * a[idx] + wb * a[idx + 1]
 
-        return Policy(ts, lerp(self.x_nom), lerp(self.u_nom), lerp(self.u_ff), lerp(self.K))
+        lam = self.multipliers
+        if lam is not None:
+            lam = Multipliers(lerp(lam.path), lam.terminal)
+        return Policy(ts, lerp(self.x_nom), lerp(self.u_nom), lerp(self.u_ff), lerp(self.K),
+                      lam)
 
     @staticmethod
     def zero(t0: float, t_end: float, x0: np.ndarray, nu: int) -> 'Policy':

@@ -72,8 +72,8 @@ def if1_inf_task(params: if1.If1Params | None = None, ee_form: str = 'velocity')
     position feedback): the constraint is met by the projection, no penalty; the ISE of g1
     has a floor from interpolating u between nodes (3.6e-4 at 0.1-s node spacing, falling
     as spacing^4: 2.4e-6 at 0.025 s, the spacing of solver section ``table1_if1_inf``).
-    ee_form 'position' (g2 = r_ee - r_ref(t), quadratic penalty up to rho = 1e5) reaches a
-    lower g2 ISE (~4e-7) but the stiff penalty needs ~900 nodes and 4x the CPU time.
+    ee_form 'position' (g2 = r_ee - r_ref(t) by multipliers, solver section ``table1_if1``)
+    reaches ISE(g2) ~9e-7 on ~130 nodes in 7 iterations.
     """
     params = params or if1.If1Params.from_config()
     x0 = np.r_[0.0, 0.0, 0.0, IF1_INF_Q0]
@@ -118,9 +118,11 @@ IF1_HOLD_SPACING_S = 0.1
 SCALING_HORIZONS_S = (5.0, 10.0, 15.0, 30.0, 60.0)
 
 
-def if1_hold_task(horizon_s: float = 15.0, params: if1.If1Params | None = None) -> Task:
+def if1_hold_task(horizon_s: float = 15.0, params: if1.If1Params | None = None,
+                  ee_form: str = 'velocity') -> Task:
     """IF1-hold: the base drives to :data:`IF1_HOLD_GOAL_XY` while the end effector stays at
-    its start position (velocity form, g1 only: non-holonomic + end-effector velocity).
+    its start position (velocity form, g1 only: non-holonomic + end-effector velocity;
+    ``ee_form='position'``: the end-effector position in g2).
 
     Solver section ``if1_hold`` (extra rows ``table1_if1``, ``receding_horizon``); the peers
     use ``horizon_s / IF1_HOLD_SPACING_S`` intervals.
@@ -130,17 +132,38 @@ def if1_hold_task(horizon_s: float = 15.0, params: if1.If1Params | None = None) 
     xg = x0.copy()
     xg[:2] = IF1_HOLD_GOAL_XY
     p = if1.if1_parameters(xg, if1.ee_position(params, x0), params=params)
-    prob = if1.if1_problem(params, ee_mode='hold', ee_form='velocity')
+    prob = if1.if1_problem(params, ee_mode='hold', ee_form=ee_form)
     return Task('IF1-hold', prob, x0, horizon_s, p, robot='if1', settings_section='if1_hold',
                 n_intervals=int(round(horizon_s / IF1_HOLD_SPACING_S)),
                 extra_sections=('table1_if1', 'receding_horizon'))
 
 
-def if1_hold_case(
-        params: if1.If1Params | None = None) -> tuple[OcpProblem, np.ndarray, np.ndarray]:
+def if1_hold_case(params: if1.If1Params | None = None,
+                  ee_form: str = 'velocity') -> tuple[OcpProblem, np.ndarray, np.ndarray]:
     """(problem, x0 (9,), p (np,)) of :func:`if1_hold_task`."""
-    task = if1_hold_task(params=params)
+    task = if1_hold_task(params=params, ee_form=ee_form)
     return task.problem, task.x0, task.p
+
+
+#: IF1-reposition start state [m, m, rad, rad x 6] and base goal (x, y, theta) [m, m, rad]
+IF1_REPOSITION_X0 = np.array([0.0, 0.0, 0.0, 0.0, 0.4, -0.2, 0.0, 0.6, 0.0])
+IF1_REPOSITION_GOAL = (2.0, 0.0, 0.0)
+
+
+def if1_reposition_task(ee_form: str = 'velocity', params: if1.If1Params | None = None,
+                        section: str = 'default') -> Task:
+    """IF1-reposition: the planner's repositioning, the base 2 m straight ahead in 15 s
+    with the end effector held where it starts; the robot's weights, the docking term off
+    (the paper's cost). ``ee_form``: the hold constraint in g1 ('velocity') or g2
+    ('position'); solver section ``section``."""
+    params = params or if1.If1Params.from_config()
+    x0 = IF1_REPOSITION_X0.copy()
+    xg = x0.copy()
+    xg[:3] = IF1_REPOSITION_GOAL
+    p = if1.if1_parameters(xg, if1.ee_position(params, x0), params=params,
+                           docking=(0.0, params.docking_eps_m))
+    prob = if1.if1_problem(params, ee_mode='hold', ee_form=ee_form)
+    return Task('IF1-reposition', prob, x0, 15.0, p, robot='if1', settings_section=section)
 
 
 #: base goal (x, y, theta) of :func:`robot_hold_task` [m, m, rad]: small enough for the
