@@ -14,10 +14,10 @@ default:
   atol_backward: 1.0e-6
   backward_method: dp5
   max_step_s: 0.1           # s, largest integrator step = largest node spacing
-  merit_g1_weight: 10.0     # mu in merit = J + rho/2 ISE(g2) + mu/2 ISE(g1)
-  penalty_initial: 100.0    # rho_0 of the g2 penalty; x penalty_growth per iteration ...
-  penalty_growth: 10.0
-  penalty_max: 1.0e+5       # ... up to this, while ISE(g2) > ise_tol
+  merit_g1_weight: 10.0     # mu in merit = J + (g2 term) + mu/2 ISE(g1)
+  g2_method: multipliers    # g2 by an augmented Lagrangian (docs/algorithm.md) ...
+  multiplier_penalty: 30.0  # ... with this fixed rho, cost / (g^2 s)
+  multiplier_terminal_penalty: 10.0   # rho_f of the terminal term at tf, cost / g^2
 
 # IF2 tasks of Table I: 12 wheel constraints. The forward pass projects u onto the wheel
 # constraints (exact: they are linear in u), so every iterate rolls without skidding;
@@ -66,6 +66,8 @@ receding_horizon:
   backward_method: dp5
   max_step_s: 0.1
   merit_g1_weight: 10.0
+  multiplier_penalty: 10.0  # g2 multipliers: at these forward tolerances rho = 30 lets the
+                            # re-solves of TIAGo's hold plan creep up 10 % (rho = 10: 0.1 %)
   retry_input_shift: 0.0    # no regularised retry after a failed line search: in bench replan
                             # the retries failed (2 of 300 replans) and raised the worst replan
                             # from 30 to 48 ms; the last good plan stays in use instead

@@ -5,7 +5,12 @@ end-effector-hold constraints) is solved cold once; then the robot follows the p
 simulated time with small state disturbances (seeded) and the planner replans every
 ``period`` seconds, warm-started from the previous plan, as the planner node does. Reported:
 wall time per replan (median, p95), the rate it allows (1 / median), iterations per replan.
-The baseline in the same process is the cold solve.
+The baseline in the same process is the cold solve. The same run then repeats the replans
+with the end effector held in the position form (g2, by multipliers) and reports it under
+``position_form`` with its median's ratio to the velocity form's and the failed line
+searches of both. Under ``planner`` it replans IF1-reposition through the planner core in the
+planner node's settings (``Planner.from_config``: solver section ``receding_horizon``, 8
+iterations cold, 3 warm), both forms alternately.
 """
 from __future__ import annotations
 
@@ -17,14 +22,16 @@ from pathlib import Path
 import numpy as np
 
 from slq_mpc.bench.common import command_settings, write_json
+from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.core.slq import SlqSettings, SlqSolver
-from slq_mpc.models.tasks import if1_hold_case
+from slq_mpc.models.tasks import IF1_REPOSITION_GOAL, IF1_REPOSITION_X0, if1_hold_case
+from slq_mpc.mpc.planning import Planner, PlannerSettings
 
 
 def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
-        noise_m: float = 0.002, seed: int = 0) -> dict:
+        noise_m: float = 0.002, seed: int = 0, ee_form: str = 'velocity') -> dict:
     settings = SlqSettings.from_config(section='receding_horizon')
-    prob, x0, p = if1_hold_case()
+    prob, x0, p = if1_hold_case(ee_form=ee_form)
     solver = SlqSolver(prob, settings)
     t_cold = time.perf_counter()
     res = solver.solve(x0, 0.0, horizon_s, p=p)
@@ -56,20 +63,89 @@ def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
             'speedup_vs_cold': float(cold_s / np.median(walls))}
 
 
-def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog='slq-mpc bench replan', description=__doc__)
-    ap.add_argument('--json', type=Path, required=True)
-    ap.add_argument('--replans', type=int, default=300)
-    ap.add_argument('--seed', type=int, default=0)
-    args = ap.parse_args(argv)
-    r = run(args.replans, seed=args.seed)
+def planner_runs(replans: int = 300, period_s: float = 0.01, noise_m: float = 0.002,
+                 seed: int = 0) -> dict:
+    """IF1-reposition (docking term off) replanned through :class:`Planner` in the node's
+    settings, the two forms alternately (the same state noise for both, so both see the
+    same machine load): per form the wall time per replan (median, p95), the statuses and
+    the cold solve's; the position form's median over the velocity form's."""
+    forms = ('velocity', 'position')
+    planners = {f: Planner.from_config(PlannerSettings(ee_form=f, docking_weight=0.0))
+                for f in forms}
+    out = {}
+    for f, pl in planners.items():
+        pl.set_state(0.0, IF1_REPOSITION_X0)
+        pl.set_goal_pose(0.0, *IF1_REPOSITION_GOAL)
+        cold = pl.replan(0.0)
+        out[f] = {'ee_form': f, 'replans': replans, 'cold_status': cold.status.value,
+                  'cold_iterations': cold.n_iterations, 'cold_ise_g2': float(cold.ise_g2),
+                  'walls': [], 'status_counts': {}}
+    rngs = {f: np.random.default_rng(seed) for f in forms}
+    t = 0.0
+    for _ in range(replans):
+        t += period_s
+        for f, pl in planners.items():
+            pl.set_state(t, pl.plan.nominal(t)[0]
+                         + rngs[f].normal(0.0, noise_m, IF1_REPOSITION_X0.size))
+            w0 = time.perf_counter()
+            r = pl.replan(t)
+            out[f]['walls'].append(time.perf_counter() - w0)
+            counts = out[f]['status_counts']
+            counts[r.status.value] = counts.get(r.status.value, 0) + 1
+    for q in out.values():
+        walls = np.array(q.pop('walls'))
+        q.update(replan_wall_median_s=float(np.median(walls)),
+                 replan_wall_p95_s=float(np.percentile(walls, 95)),
+                 line_search_failures=q['status_counts'].get('line_search_failed', 0))
+    out['median_vs_velocity'] = (out['position']['replan_wall_median_s']
+                                 / out['velocity']['replan_wall_median_s'])
+    return out
+
+
+def with_position_form(velocity: dict, position: dict) -> dict:
+    """The velocity-form result with the position form's under ``position_form``: its
+    median and p95 over the velocity form's, and both forms' failed line searches."""
+    failed = 'line_search_failed'
+    return dict(velocity, line_search_failures=velocity['status_counts'].get(failed, 0),
+                position_form=dict(
+                    position, line_search_failures=position['status_counts'].get(failed, 0),
+                    median_vs_velocity=position['replan_wall_median_s']
+                    / velocity['replan_wall_median_s'],
+                    p95_vs_velocity=position['replan_wall_p95_s']
+                    / velocity['replan_wall_p95_s']))
+
+
+def _print(r: dict) -> None:
     print(f'{r["problem"]}: {r["nodes"]} nodes, horizon {r["horizon_s"]} s')
     print(f'cold solve {r["cold_solve_s"] * 1e3:.1f} ms ({r["cold_iterations"]} iterations)')
     print(f'warm replan: median {r["replan_wall_median_s"] * 1e3:.2f} ms, '
           f'p95 {r["replan_wall_p95_s"] * 1e3:.2f} ms -> {r["replan_rate_hz_median"]:.0f} Hz '
           f'median, {r["replan_rate_hz_p5"]:.0f} Hz at p95; iterations median '
           f'{r["iterations_median"]:.0f}, max {r["iterations_max"]}; {r["status_counts"]}')
-    write_json(args.json, r, command_settings(args, ('receding_horizon',)))
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog='slq-mpc bench replan', description=__doc__)
+    ap.add_argument('--json', type=Path, default=None, help=json_help('replan'))
+    ap.add_argument('--replans', type=int, default=300)
+    ap.add_argument('--seed', type=int, default=0)
+    args = ap.parse_args(argv)
+    vel = run(args.replans, seed=args.seed)
+    pos = run(args.replans, seed=args.seed, ee_form='position')
+    for r in (vel, pos):
+        _print(r)
+    r = with_position_form(vel, pos)
+    print(f'position form: median {r["position_form"]["median_vs_velocity"]:.2f}x the '
+          f'velocity form\'s; failed line searches: velocity {r["line_search_failures"]}, '
+          f'position {r["position_form"]["line_search_failures"]}')
+    r['planner'] = planner_runs(args.replans, seed=args.seed)
+    for q in (r['planner']['velocity'], r['planner']['position']):
+        print(f'planner, IF1-reposition, {q["ee_form"]} form: cold {q["cold_status"]} '
+              f'({q["cold_iterations"]} iterations); replans median '
+              f'{q["replan_wall_median_s"] * 1e3:.2f} ms, p95 {q["replan_wall_p95_s"] * 1e3:.2f} '
+              f'ms; {q["status_counts"]}')
+    print(f'planner: position form median {r["planner"]["median_vs_velocity"]:.2f}x')
+    write_json(json_path(args.json, 'replan'), r, command_settings(args, ('receding_horizon',)))
     return 0
 
 

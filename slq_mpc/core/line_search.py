@@ -1,8 +1,9 @@
 """Filter line search over (alpha, alpha_e) along an LQ step (docs/algorithm.md).
 
 Each candidate is a full closed-loop rollout under u_ff(alpha, alpha_e) + L x; it is judged
-by its merit J + rho/2 ISE(g2) + mu/2 ISE(g1) and its violation ISE(g1) + ISE(g2) against a
-Fletcher-Leyffer filter of earlier iterates.
+by its merit J + rho/2 ISE(g2) + mu/2 ISE(g1) (with g2 multipliers: J + int lambda' g2 +
+rho/2 |g2|^2 dt + (terminal term) + mu/2 ISE(g1)) and its violation
+ISE(g1) + ISE(g2) against a Fletcher-Leyffer filter of earlier iterates.
 """
 from __future__ import annotations
 
@@ -19,18 +20,24 @@ from slq_mpc.core.solver_settings import SlqSettings
 
 @dataclass(frozen=True)
 class Iterate:
-    """A rollout with its cost J (running + terminal), ISE(g1), ISE(g2) and largest
-    soft-limit violation ``viol``."""
+    """A rollout with its cost J (running + terminal), ISE(g1), ISE(g2), largest
+    soft-limit violation ``viol`` and, with g2 multipliers, the augmented-Lagrangian term
+    ``g2_term`` = int lambda' g2 + rho/2 |g2|^2 dt + lambda_f' g2_f + rho_f/2 |g2_f|^2
+    (None: the penalty form rho/2 ISE(g2))."""
 
     traj: Trajectory
     cost: float
     ise1: float
     ise2: float
     viol: float
+    g2_term: float | None = None
 
     def merit(self, rho: float, mu: float) -> float:
-        """J + rho/2 ISE(g2) + mu/2 ISE(g1)."""
-        return self.cost + 0.5 * rho * self.ise2 + 0.5 * mu * self.ise1
+        """J + rho/2 ISE(g2) + mu/2 ISE(g1), or J + g2_term + mu/2 ISE(g1) (the augmented
+        Lagrangian of g2 with the multipliers of the rollout)."""
+        if self.g2_term is None:
+            return self.cost + 0.5 * rho * self.ise2 + 0.5 * mu * self.ise1
+        return self.cost + self.g2_term + 0.5 * mu * self.ise1
 
     @property
     def violation(self) -> float:
@@ -71,8 +78,8 @@ def line_search(cur: Iterate, step: LqStep, rollout: Rollout, settings: SlqSetti
     m <= m_i - gamma v_i - 1e-12 |m_i|: it must improve feasibility or the merit
     (Fletcher-Leyffer filter); a violation already below 1e-3 ise_tol cannot be improved
     (a projected forward pass leaves only round-off there). The first acceptable step wins
-    and the current point joins the filter ``filt`` (which the solver clears when rho
-    changes); None if no step size is acceptable.
+    and the current point joins the filter ``filt`` (which the solver clears when rho or
+    the multipliers change); None if no step size is acceptable.
     """
     s = settings
     mu, gam = s.merit_g1_weight, s.filter_gamma

@@ -14,13 +14,15 @@ import numpy as np
 from slq_mpc.core.codegen import block, set_block
 from slq_mpc.core.compiled import E_RANK, E_RNOTPD, CompiledProblem, Trajectory
 from slq_mpc.core.errors import NumericalError, RankDeficiencyError
+from slq_mpc.core.policy import Multipliers
 from slq_mpc.core.solver_settings import SlqSettings
 
 
 @dataclass(frozen=True)
 class LqModel:
-    """The LQ approximation around ``nominal`` (N nodes) with g2 penalty ``rho``: the blocks
-    ``lq`` (N, lq_size), their projection ``coef`` (N, coef_size) and the terminal cost's
+    """The LQ approximation around ``nominal`` (N nodes) with g2 penalty ``rho`` (and the
+    multiplier term lambda' g2 in its state gradient, q + F' lambda): the blocks ``lq``
+    (N, lq_size), their projection ``coef`` (N, coef_size) and the terminal cost's
     gradient ``phi_x`` (nx,) and Hessian ``phi_xx`` (nx, nx) at the final state."""
 
     nominal: Trajectory
@@ -52,12 +54,27 @@ class LqStep:
 
 
 def lq_model(compiled: CompiledProblem, nominal: Trajectory, p: np.ndarray, rho: float,
-             rank_tol: float) -> LqModel:
-    """The LQ model around ``nominal``; RankDeficiencyError if D lost row rank or R is not
-    positive definite, NumericalError on NaN/Inf."""
-    lq = compiled.lq(nominal, p)
-    coef = _projected(compiled, lq, nominal, rho, rank_tol)
+             rank_tol: float, lq: np.ndarray | None = None,
+             multipliers: Multipliers | None = None,
+             terminal_penalty: float = 0.0) -> LqModel:
+    """The LQ model around ``nominal`` from its blocks ``lq`` (computed if None).
+
+    With g2 ``multipliers`` (path (N, n2) on the nominal's nodes, terminal lambda_f) and the
+    terminal penalty rho_f: q + F' lambda, and at tf the term lambda_f' g2 + rho_f/2 |g2|^2,
+    Phi_x + F_f' (lambda_f + rho_f g2_f), Phi_xx + rho_f F_f' F_f (Gauss-Newton: without the
+    curvature of lambda' g2). RankDeficiencyError if D lost row rank or R is not positive
+    definite, NumericalError on NaN/Inf."""
+    lq = compiled.lq(nominal, p) if lq is None else lq
     _, phi_x, phi_xx = compiled.terminal(nominal.x[-1], p)
+    if multipliers is not None:
+        lq = lq.copy()
+        F, h = block(lq, compiled.lq_blocks, 'F'), block(lq, compiled.lq_blocks, 'h')
+        q = block(lq, compiled.lq_blocks, 'q')
+        set_block(lq, compiled.lq_blocks, 'q', q + np.einsum('kai,ka->ki', F, multipliers.path))
+        lam_f = multipliers.terminal
+        phi_x = phi_x + F[-1].T @ (lam_f + terminal_penalty * h[-1])
+        phi_xx = phi_xx + terminal_penalty * F[-1].T @ F[-1]
+    coef = _projected(compiled, lq, nominal, rho, rank_tol)
     return LqModel(nominal, rho, lq, coef, phi_x, phi_xx)
 
 
