@@ -1,7 +1,7 @@
 """``slq-mpc bench network``: experiment B with the planner on a second host, over a real
 network stack with delay, loss and a partition (docs/two_hosts.md).
 
-``slq-mpc bench network --discovery subnet|static [--conditions none delay10 ...] --json PATH``
+``slq-mpc bench network --discovery subnet|static [--conditions none delay10 ...] [--json PATH]``
 
 Two network namespaces on this machine stand for the two hosts (root or CAP_NET_ADMIN):
 the robot side (simulator, controller, this bench's monitor) in one, the planner in the
@@ -16,8 +16,9 @@ memory before and after, and DDS packets seen on the host's eth0 (tcpdump, must 
 
 The processes in the namespaces use ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (``--discovery
 subnet``) or ROS_STATIC_PEERS to the other host (``--discovery static``); the option is
-required: loopback stays the default everywhere else. Writes ``PATH`` (all conditions) and
-``PATH.md``, and ``<cond>.json`` / ``<cond>.md`` per condition next to it.
+required: loopback stays the default everywhere else. Writes the series' JSON (default
+docs/results/network.json, with a ``table`` entry that ``slq-mpc report`` publishes) and,
+under ``--out``, ``network.md`` and ``<cond>/<cond>.json`` / ``<cond>.md`` per condition.
 """
 from __future__ import annotations
 
@@ -32,7 +33,8 @@ from pathlib import Path
 
 from slq_mpc.experiments.netns import (BACKENDS, DISCOVERY_MODES, PacketWatch, TwoHosts,
                                        unavailable_reason)
-from slq_mpc.experiments.network_metrics import markdown
+from slq_mpc.bench.results import json_help, json_path
+from slq_mpc.experiments.network_metrics import markdown, table
 from slq_mpc.experiments.two_hosts import CONDITIONS, REACHED_M, Condition
 
 
@@ -137,9 +139,9 @@ def _parser() -> argparse.ArgumentParser:
                     '(ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET) or static (ROS_STATIC_PEERS)')
     ap.add_argument('--conditions', nargs='+', choices=list(CONDITIONS),
                     default=list(CONDITIONS))
-    ap.add_argument('--json', type=Path, default=Path('bench_network.json'))
-    ap.add_argument('--out', type=Path, default=None, help='run directories (default: '
-                    'next to the JSON)')
+    ap.add_argument('--json', type=Path, default=None, help=json_help('network'))
+    ap.add_argument('--out', type=Path, default=None, help='run directories (logs, '
+                    'per-condition JSON and Markdown; default: out/network)')
     ap.add_argument('--domain-id', type=int, default=77, help='ROS_DOMAIN_ID, also the '
                     'namespaces\' tag and subnet 10.ID.0.0/24')
     ap.add_argument('--backend', choices=BACKENDS, default='auto',
@@ -179,7 +181,8 @@ def main(argv: list[str]) -> int:
     if reason:
         print(f'slq-mpc bench network: {reason}', file=sys.stderr)
         return 2
-    args.out = args.out or args.json.with_suffix('')
+    args.json = json_path(args.json, 'network')
+    args.out = args.out or Path('out') / 'network'
     from slq_mpc.bench.common import write_json
     if args.summarize_only:
         result = collect(args)
@@ -193,9 +196,10 @@ def main(argv: list[str]) -> int:
                             for k, v in vars(args).items()},
                 'conditions': {n: asdict(CONDITIONS[n]) for n in args.conditions}}
     result['targets'] = TARGETS
+    result['table'] = table(result)
     write_json(args.json, result, settings)
     md = markdown(result)
-    args.json.with_suffix('.md').write_text(md)
+    (args.out / 'network.md').write_text(md)
     for c in result['conditions']:
         (args.out / f'{c["condition"]}.md').write_text(markdown(dict(result, conditions=[c])))
     print(md)

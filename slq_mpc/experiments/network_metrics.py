@@ -63,39 +63,49 @@ def safety_from_log(text: str) -> dict:
     return {'zero_command_logs': reasons, 'commands_resumed': text.count('commands resumed')}
 
 
-def markdown(result: dict) -> str:
-    """One Markdown table row per condition, and the conditions' notes."""
-    head = ('| condition | status | final pos err [mm] | EE max dev [mm] | EE min-max x/y/z '
-            '[mm] | replan at robot [Hz] med/p5 | plan latency [ms] p50/p95/max | plan age '
-            '[ms] p50/p95 | plan [kB] | link planner->robot / robot->planner [kB/s] | zero '
-            'commands [s] | partition: zero after / resumed after [s] | eth0 DDS packets | '
-            'real-time factor | load |')
-    rows = [head, '|' + '---|' * (head.count('|') - 1)]
+COLUMNS = ('condition', 'status', 'final pos err [mm]', 'EE max dev [mm]',
+           'EE min-max x/y/z [mm]', 'replan at robot [Hz] med/p5',
+           'plan latency [ms] p50/p95/max', 'plan age [ms] p50/p95', 'plan [kB]',
+           'link planner->robot / robot->planner [kB/s]', 'zero commands [s]',
+           'partition: zero after / resumed after [s]', 'eth0 DDS packets', 'real-time factor',
+           'load')
+
+
+def table(result: dict) -> dict:
+    """The series as ``{"columns": [...], "rows": [[...], ...]}`` (the ``table`` entry that
+    ``slq-mpc report`` renders), one row per condition."""
+    rows = []
     for c in result['conditions']:
         if 'error' in c:
-            rows.append(f'| {c["condition"]} | error: {c["error"]} |'
-                        + ' |' * (head.count('|') - 3))
+            rows.append([c['condition'], f'error: {c["error"]}'] + [''] * (len(COLUMNS) - 2))
             continue
-        lat, age = c['plan_latency_ms'], c['plan_age_ms']
-        part = c.get('partition')
-        ptxt = (f'{_f(part["zero_after_s"], 2)} / {_f(part["resumed_after_heal_s"], 2)}'
-                if part else '-')
+        lat, age, part = c['plan_latency_ms'], c['plan_age_ms'], c.get('partition')
         pb = c.get('packed_plan_bytes')
-        packed = f' (packed {pb / 1e3:.1f})' if pb else ''
-        rows.append(
-            f'| {c["condition"]} | {c["status"]} | {_f(1e3 * c["final_position_error_m"], 1)}'
-            f' | {_f(c["ee_max_deviation_mm"], 1)} | '
-            f'{"/".join(_f(v, 1) for v in c["ee_minmax_mm"])} | '
-            f'{_f(c["replan_hz_median"], 1)}/{_f(c["replan_hz_p5"], 1)} | '
-            f'{_f(lat["p50"], 1)}/{_f(lat["p95"], 1)}/{_f(lat["p100"], 1)} | '
-            f'{_f(age["p50"], 0)}/{_f(age["p95"], 0)} | {_f(c["plan_bytes"] / 1e3, 1)}{packed} | '
+        rows.append([
+            c['condition'], c['status'], _f(1e3 * c['final_position_error_m'], 1),
+            _f(c['ee_max_deviation_mm'], 1), '/'.join(_f(v, 1) for v in c['ee_minmax_mm']),
+            f'{_f(c["replan_hz_median"], 1)}/{_f(c["replan_hz_p5"], 1)}',
+            f'{_f(lat["p50"], 1)}/{_f(lat["p95"], 1)}/{_f(lat["p100"], 1)}',
+            f'{_f(age["p50"], 0)}/{_f(age["p95"], 0)}',
+            _f(c['plan_bytes'] / 1e3, 1) + (f' (packed {pb / 1e3:.1f})' if pb else ''),
             f'{_f(c["link"]["planner_to_robot_kBps"], 0)} / '
-            f'{_f(c["link"]["robot_to_planner_kBps"], 0)} | {_f(c["zero_command_s"], 2)} | '
-            f'{ptxt} | {c.get("eth0_dds_packets", "-")} | {_f(c.get("real_time_factor"), 2)} | '
-            f'{"-".join(_f(v, 1) for v in c.get("load_average", ())) or "-"} |')
-    notes = [f'\nLoad: {result.get("load", "")}. Link backend: {result.get("backend")}; '
-             f'discovery: {result.get("discovery")}.']
-    return '\n'.join(rows + notes) + '\n'
+            f'{_f(c["link"]["robot_to_planner_kBps"], 0)}',
+            _f(c['zero_command_s'], 2),
+            (f'{_f(part["zero_after_s"], 2)} / {_f(part["resumed_after_heal_s"], 2)}'
+             if part else '-'),
+            str(c.get('eth0_dds_packets', '-')), _f(c.get('real_time_factor'), 2),
+            '-'.join(_f(v, 1) for v in c.get('load_average', ())) or '-'])
+    return {'columns': list(COLUMNS), 'rows': rows}
+
+
+def markdown(result: dict) -> str:
+    """The series' :func:`table` as Markdown, and its notes."""
+    t = table(result)
+    lines = ['| ' + ' | '.join(t['columns']) + ' |', '|' + '---|' * len(t['columns'])]
+    lines += ['| ' + ' | '.join(r) + ' |' for r in t['rows']]
+    lines.append(f'\nLoad: {result.get("load", "")}. Link backend: {result.get("backend")}; '
+                 f'discovery: {result.get("discovery")}.')
+    return '\n'.join(lines) + '\n'
 
 
 def _f(v, nd: int) -> str:
