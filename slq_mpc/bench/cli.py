@@ -11,6 +11,7 @@ BENCHES = {
     'replan': 'slq_mpc.bench.replan',
     'estimator': 'slq_mpc.bench.estimator',
     'realtime': 'slq_mpc.bench.realtime',
+    'network': 'slq_mpc.bench.network',
 }
 
 

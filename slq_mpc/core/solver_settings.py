@@ -15,6 +15,8 @@ from slq_mpc.errors import ConfigError
 from slq_mpc.settings import from_flat, setting, validate
 
 _BIG = 1e12   # upper bound of the open-ended weights and tolerances
+#: treatments of the state-only constraints g2 (docs/algorithm.md)
+G2_METHODS = ('multipliers', 'penalty')
 
 
 @dataclass(frozen=True)
@@ -53,11 +55,29 @@ class SlqSettings:
                                lo_open=True)
     alpha_contraction: float = setting(0.5, 'backtracking factor of the line search', '',
                                        0.0, 0.999, lo_open=True)
-    penalty_initial: float = setting(100.0, 'rho_0 of the state-only constraint penalty',
-                                     'cost / (g^2 s)', 0.0, _BIG)
-    penalty_growth: float = setting(10.0, 'rho <- min(growth rho, penalty_max) after an '
-                                    'iteration with ISE(g2) > ise_tol', '', 1.0, _BIG)
-    penalty_max: float = setting(1e5, 'largest rho', 'cost / (g^2 s)', 0.0, _BIG)
+    g2_method: str = setting('multipliers', 'state-only constraints g2: multipliers '
+                             '(augmented Lagrangian with a fixed rho = multiplier_penalty, '
+                             'lambda <- lambda + rho g2 after nearly converged full steps) or '
+                             'penalty (rho grown from penalty_initial up to penalty_max, no '
+                             'multipliers)',
+                             choices=G2_METHODS)
+    multiplier_penalty: float = setting(30.0, 'g2_method multipliers: rho of the augmented '
+                                        'Lagrangian (fixed)', 'cost / (g^2 s)', 0.0, _BIG,
+                                        lo_open=True)
+    multiplier_terminal_penalty: float = setting(10.0, 'g2_method multipliers: rho_f of the '
+                                                 'terminal term lambda_f g2 + rho_f/2 |g2|^2 '
+                                                 'at the final time', 'cost / g^2', 0.0, _BIG)
+    multiplier_update_tol: float = setting(0.1, 'g2_method multipliers: they are updated '
+                                           'after a full step (alpha = alpha_e = 1) whose LQ '
+                                           'model predicted a decrease of at most this times '
+                                           'max(1, |J|)', '', 0.0, _BIG, lo_open=True)
+    penalty_initial: float = setting(100.0, 'g2_method penalty: rho_0 of the state-only '
+                                     'constraint penalty', 'cost / (g^2 s)', 0.0, _BIG)
+    penalty_growth: float = setting(10.0, 'g2_method penalty: rho <- min(growth rho, '
+                                    'penalty_max) after an iteration with ISE(g2) > ise_tol',
+                                    '', 1.0, _BIG)
+    penalty_max: float = setting(1e5, 'g2_method penalty: largest rho', 'cost / (g^2 s)', 0.0,
+                                 _BIG)
     merit_g1_weight: float = setting(10.0, 'mu of the merit J + rho/2 ISE(g2) + mu/2 ISE(g1)',
                                      'cost / (g^2 s)', 0.0, _BIG)
     filter_gamma: float = setting(1e-4, 'filter margin: a step must cut the violation by this '
