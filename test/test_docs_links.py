@@ -52,7 +52,8 @@ def test_docs_relative_links_resolve(page):
 def test_docs_results_index_lists_every_table():
     text = (ROOT / 'docs' / 'results' / 'README.md').read_text(encoding='utf-8')
     named = set(re.findall(r'`([A-Za-z0-9_]+)\.json`', text))
-    assert named == set(report.TABLES), named ^ set(report.TABLES)
+    published = set(report.TABLES) | {p.stem for p in (ROOT / 'docs' / 'results').glob('*.json')}
+    assert named == published, named ^ published
 
 
 def _tracked() -> list[str]:
