@@ -165,8 +165,8 @@ simulator:
   ros__parameters:
     # executor: events (EventsExecutor: less CPU per command message) or single (SingleThreadedExecutor); one of events, single; start-up only
     executor: events
-    # SCHED_FIFO priority of the stepping thread (0: normal scheduling; above 0 its DDS threads, at normal priority, can fall behind it and drop samples to slow readers); in [0, 99]; start-up only
-    realtime_priority: 0
+    # SCHED_FIFO priority of the stepping thread, below the controller's (0: normal scheduling); keeps its steps on the wall clock when the cores are busy, as a robot's drivers are; refused without an rtprio limit, with a warning; in [0, 99]; start-up only
+    realtime_priority: 70
     # namespaces of the robots this simulator hosts in one world and one /clock, e.g. [robot1, robot2] (their topics under <ns>/...; empty: one robot, topics at the node namespace); start-up only
     robots: []
     # start pose (x, y, yaw) of each hosted robot, flattened (empty: initial_state for all) [[m, m, rad]]; start-up only

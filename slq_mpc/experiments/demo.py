@@ -42,7 +42,9 @@ from slq_mpc.models.planar import wrap_angle
 from slq_mpc.mpc.planning import Planner
 from slq_mpc.ros.foxglove_bridge import FoxgloveMissing, require_foxglove
 
-RECORD_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan', 'planned_path',
+# (not planned_path: the plan has the nominal path; ~55 large messages a second less for the
+# recorder)
+RECORD_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan',
                  '/diagnostics', 'track_controller/commands', 'arm_controller/commands',
                  'ground_truth/odom', 'ground_truth/ee_point', 'base_estimate')
 # plans are ~130 kB at up to 100 Hz: keep 2 consecutive of every 50 (warm-start pairs for

@@ -64,10 +64,11 @@ class SimulatorNodeSettings:
     executor: str = setting('events', 'executor: events (EventsExecutor: less CPU per '
                             'command message) or single (SingleThreadedExecutor)',
                             choices=EXECUTORS, read_only=True)
-    realtime_priority: int = setting(0, 'SCHED_FIFO priority of the stepping thread (0: '
-                                     'normal scheduling; above 0 its DDS threads, at normal '
-                                     'priority, can fall behind it and drop samples to slow '
-                                     'readers)', '', 0, 99, read_only=True)
+    realtime_priority: int = setting(70, 'SCHED_FIFO priority of the stepping thread, below '
+                                     "the controller's (0: normal scheduling); keeps its "
+                                     'steps on the wall clock when the cores are busy, as a '
+                                     "robot's drivers are; refused without an rtprio limit, "
+                                     'with a warning', '', 0, 99, read_only=True)
     robots: tuple = setting((), 'namespaces of the robots this simulator hosts in one world '
                             'and one /clock, e.g. [robot1, robot2] (their topics under '
                             '<ns>/...; empty: one robot, topics at the node namespace)',
