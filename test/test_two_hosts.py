@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from slq_mpc.bench import network as bn
-from slq_mpc.experiments import netns
+from slq_mpc.experiments import netns, packet_watch
 from slq_mpc.experiments import network_metrics as nm
 from slq_mpc.experiments.linkemu import Relay, read_impairment
 
@@ -67,7 +67,7 @@ def test_bench_requires_an_explicit_discovery_option(capsys):
 
 def test_rtps_filter_covers_the_domain_ports():
     # DDS port mapping: PB 7400 + DG 250 * domain (discovery multicast), +10 and up unicast
-    f = netns.rtps_filter(78)
+    f = packet_watch.rtps_filter(78)
     assert 'udp[8:4] = 0x52545053' in f                  # 'RTPS'
     assert 'portrange 7400-7600' in f
     assert f'portrange {7400 + 250 * 78}-{7400 + 250 * 78 + 249}' in f

@@ -31,8 +31,9 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from slq_mpc.experiments.netns import (BACKENDS, DISCOVERY_MODES, PacketWatch, TwoHosts,
+from slq_mpc.experiments.netns import (BACKENDS, DISCOVERY_MODES, TwoHosts,
                                        unavailable_reason)
+from slq_mpc.experiments.packet_watch import PacketWatch
 from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.experiments.network_metrics import markdown, table
 from slq_mpc.experiments.two_hosts import CONDITIONS, REACHED_M, Condition
