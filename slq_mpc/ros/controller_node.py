@@ -38,7 +38,6 @@ Measurements are time-stamped with the node clock at receipt (``use_sim_time`` a
 from __future__ import annotations
 
 import math
-import re
 import sys
 import threading
 import time
@@ -65,6 +64,7 @@ from slq_mpc.ros.controller_settings import ESTIMATE_TWIST_VARIANCE, ControllerN
 from slq_mpc.ros.node_main import node_main
 from slq_mpc.ros.params import current_values, declare_settings, settings_validator
 from slq_mpc.ros.plan_message import plan_from_msg
+from slq_mpc.ros.reject_log import RejectLog
 from slq_mpc.ros.qos import COMMAND_QOS, PLAN_QOS, SENSOR_QOS
 from slq_mpc.ros.tick_stats import TickStats
 
@@ -98,7 +98,7 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         self._make_interfaces()
         self.plan_seq = -1
         self.rejected_plans = 0
-        self._reject_log: dict = {}
+        self._reject_log = RejectLog(self.get_logger())
         self.last_command = None
         self.stats = TickStats()
         self._reset_stats = threading.Event()   # set by ~/reset_statistics, read by a tick
@@ -215,13 +215,7 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
     def _reject_input(self, what: str, why: str) -> None:
         with self._lock:
             self.controller.rejected_inputs += 1
-        # throttled per kind of reason (numbers stripped), so that one fault cannot hide
-        # the log of another
-        key = (what, re.sub(r'[-+.\de]+', '#', why))
-        now = time.monotonic()
-        if now - self._reject_log.get(key, -math.inf) >= 1.0:
-            self._reject_log[key] = now
-            self.get_logger().warning(f'rejected {what}: {why}')
+        self._reject_log.warn(what, why)
 
     def _mark_received(self, topic: str, stamp: float) -> None:
         with self._inputs:

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import collections
 import math
-import re
 import sys
 import threading
 import time
@@ -58,6 +57,7 @@ from slq_mpc.ros.plan_message import plan_to_msg
 from slq_mpc.ros.planner_lockstep import PlannerLockstep
 from slq_mpc.ros.planner_settings import PlannerNodeSettings
 from slq_mpc.ros.polled_topic import PolledTopic, input_node
+from slq_mpc.ros.reject_log import RejectLog
 from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS, SENSOR_QOS
 from slq_mpc.settings import from_flat
 
@@ -98,7 +98,7 @@ class PlannerNode(PlannerLockstep, Node):
         self._time_reset = False     # set on a backwards clock jump; the worker resets
         self.rejected_inputs = 0
         self.rejected_goals = 0
-        self._reject_log: dict = {}
+        self._reject_log = RejectLog(self.get_logger())
         self.rejected_solves = 0
         self.overruns = 0
 
@@ -187,13 +187,7 @@ class PlannerNode(PlannerLockstep, Node):
 
     def _reject_input(self, what: str, why: str) -> None:
         self.rejected_inputs += 1
-        # throttled per kind of reason (numbers stripped), so that one fault cannot hide
-        # the log of another
-        key = (what, re.sub(r'[-+.\de]+', '#', why))
-        now = time.monotonic()
-        if now - self._reject_log.get(key, -math.inf) >= 1.0:
-            self._reject_log[key] = now
-            self.get_logger().warning(f'rejected {what}: {why}')
+        self._reject_log.warn(what, why)
 
     def _on_pose(self, msg: Odometry) -> None:
         try:
