@@ -18,10 +18,11 @@ from lifecycle_msgs.srv import ChangeState
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64MultiArray
 
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros.observer import GraphObserver
-from slq_mpc.ros.qos import GOAL_QOS
+from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS
 
 
 @dataclass
@@ -33,7 +34,7 @@ class SystemLog:
     truth_wall: list = field(default_factory=list)
     ee_t: list = field(default_factory=list)
     ee: list = field(default_factory=list)
-    path_wall: list = field(default_factory=list)      # wall receive times of planned paths
+    path_wall: list = field(default_factory=list)      # wall receive times of plans
     paths: list = field(default_factory=list)          # (sim t, (K, 2) xy), every Nth path
     iterations: list = field(default_factory=list)     # planner LQ iterations per report
     diagnostics: dict = field(default_factory=dict)    # node name -> last key/values
@@ -50,7 +51,7 @@ class SystemMonitor:
     """Subscribes to a robot's ``ground_truth/*``, ``planned_path`` and ``/diagnostics`` in
     ``namespace``; publishes ``goal_pose`` / ``goal_path``. Use as a context manager."""
 
-    def __init__(self, domain_id: int, namespace: str = '', plot_every_path: int = 100,
+    def __init__(self, domain_id: int, namespace: str = '', plot_every_path: int = 10,
                  ee: bool = True, paths: bool = True, name: str = 'slq_mpc_monitor'):
         self.log = SystemLog()
         self._plot_every = max(1, plot_every_path)
@@ -62,12 +63,16 @@ class SystemMonitor:
         n.create_subscription(Odometry, 'ground_truth/odom', self._on_truth, 50)
         if ee:
             n.create_subscription(PointStamped, 'ground_truth/ee_point', self._on_ee, 50)
+        # the plans' arrival times give the replanning rate the robot side sees (raw: no
+        # message is built); the planned path, at the planner's path rate, the plots
+        n.create_subscription(Float64MultiArray, 'plan', self._on_plan, PLAN_QOS, raw=True)
         if paths:
             n.create_subscription(PathMsg, 'planned_path', self._on_path, 10, raw=True)
         n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
         self._goal_pose = n.create_publisher(PoseStamped, 'goal_pose', GOAL_QOS)
         self._goal_path = n.create_publisher(PathMsg, 'goal_path', GOAL_QOS)
         self._now = 0.0
+        self._n_paths = 0
 
     def __enter__(self) -> 'SystemMonitor':
         return self
@@ -103,12 +108,14 @@ class SystemMonitor:
         self.log.ee_t.append(self._stamp(m))
         self.log.ee.append((m.point.x, m.point.y, m.point.z))
 
+    def _on_plan(self, data: bytes) -> None:
+        self.log.path_wall.append(time.monotonic())
+
     def _on_path(self, data: bytes) -> None:
-        # raw: only every Nth path is deserialised (for the overhead plot); the others only
-        # give their arrival time (replanning rate) without building Python messages
+        # raw: only every Nth path is deserialised (for the overhead plot)
         log = self.log
-        log.path_wall.append(time.monotonic())
-        if len(log.path_wall) % self._plot_every == 1 or self._plot_every == 1:
+        self._n_paths += 1
+        if self._n_paths % self._plot_every == 1 or self._plot_every == 1:
             m = deserialize_message(data, PathMsg)
             xy = np.array([(p.pose.position.x, p.pose.position.y) for p in m.poses])
             log.paths.append((self._now, xy))

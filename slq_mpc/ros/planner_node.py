@@ -124,7 +124,7 @@ class PlannerNode(PlannerLockstep, Node):
         self.goal_markers_pub = self.create_publisher(MarkerArray, mk.GOAL_MARKERS_TOPIC,
                                                       mk.MARKER_QOS)
         self._robot = if1_robot(self.model)
-        self._markers_wall = -math.inf
+        self._markers_wall = self._path_wall = -math.inf
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Odometry, 'base_estimate', self._on_pose,
                                  SENSOR_QOS)
@@ -357,8 +357,7 @@ class PlannerNode(PlannerLockstep, Node):
         if accepted:
             self.seq += 1
             self.plan_pub.publish(plan_to_msg(res.policy, self.seq, self.cfg.plan_window_s))
-            self.path_pub.publish(cv.planned_path_to_msg(
-                res.policy, self.cfg.map_frame, self.cfg.planned_path_max_poses))
+            self._publish_path(res.policy)
             self._publish_plan_markers(res.policy)
         else:
             self.rejected_solves += 1
@@ -373,6 +372,16 @@ class PlannerNode(PlannerLockstep, Node):
             overruns=self.overruns, rejected_solves=self.rejected_solves,
             rejected_inputs=self.rejected_inputs, rejected_goals=self.rejected_goals,
             clock_resets=self._clock_watch.jumps)
+
+    def _publish_path(self, policy) -> None:
+        """The nominal base path, at most ``planned_path_rate_hz`` (building its poses costs
+        more than the plan message itself)."""
+        rate, now = self.cfg.planned_path_rate_hz, time.monotonic()
+        if rate > 0.0 and now - self._path_wall < 1.0 / rate:
+            return
+        self._path_wall = now
+        self.path_pub.publish(cv.planned_path_to_msg(policy, self.cfg.map_frame,
+                                                     self.cfg.planned_path_max_poses))
 
     def _publish_plan_markers(self, policy) -> None:
         """The plan's markers, at most ``markers_rate_hz`` (their forward kinematics cost

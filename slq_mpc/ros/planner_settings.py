@@ -27,6 +27,9 @@ class PlannerNodeSettings:
     map_frame: str = setting('map', 'frame of goals, base estimates, the planned path and the '
                              'markers (REP-105)', read_only=True)
     planned_path_max_poses: int = setting(200, 'poses in the planned path', '', 2, 100000)
+    planned_path_rate_hz: float = setting(10.0, 'planned_path at most this often, wall clock '
+                                          '(0: with every plan); for viewers, the plan is the '
+                                          "controller's input", 'Hz', 0.0, 1000.0)
     markers_rate_hz: float = setting(5.0, 'plan markers (end-effector path, footprint, hold '
                                      'point) on plan_markers at most this often, wall clock '
                                      '(0: off); goal markers with every accepted goal', 'Hz',
