@@ -46,4 +46,8 @@ def test_models_table1_if2b_descends_to_a_local_minimum():
     assert all(b < a for a, b in zip(costs, costs[1:]))
     assert res.converged, res.reason
     assert 'predicted' in res.reason or res.iterations[-1].alpha == 1.0, res.reason
-    assert res.cost < 42.0, res.reason          # 41.901 after 166 iterations
+    # which local minimum of IF2-B's rugged landscape it reaches depends on the CPU's
+    # floating point (the kernels are built with -march=native and FMA contraction):
+    # 41.901 after 166 iterations on one CPU, 43.131 after 61 on another; both below
+    # where a small-cost-change rule stops (43.195)
+    assert res.cost < 43.19, res.reason
