@@ -33,3 +33,12 @@ def test_bags_reference_regression_catches_changed_weight(name):
     rep = run_regression(BAGS / name, changed)
     assert not rep.passed
     assert rep.n_failed >= rep.compared - 1, str(rep)
+
+
+def test_bags_reference_legacy_layout_still_regresses():
+    """A bag of the layout before REP-105 (the pose as Odometry in world, ground truth in
+    world) still validates and regresses."""
+    bag = BAGS / 'legacy' / 'B'
+    assert validate_bag(bag).ok, str(validate_bag(bag))
+    rep = run_regression(bag)
+    assert rep.compared >= 3 and rep.passed, str(rep)

@@ -277,7 +277,7 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog='slq-mpc bench realtime', description=__doc__)
     ap.add_argument('--json', type=Path, default=None, help=json_help('realtime'))
     ap.add_argument('--markdown', type=Path, default=None,
-                    help='Markdown tables (default: the JSON path with .md)')
+                    help='also write the Markdown tables there (they are printed anyway)')
     ap.add_argument('--runs', type=int, default=3)
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--series', default=','.join(SERIES),
@@ -310,7 +310,8 @@ def main(argv: list[str]) -> int:
     path = json_path(args.json, 'realtime')
     write_json(path, result, command_settings(args, ('receding_horizon',)))
     md = '\n'.join(render_realtime(result)) + '\n'
-    (args.markdown or path.with_suffix('.md')).write_text(md)
+    if args.markdown is not None:
+        args.markdown.write_text(md)
     print('\n' + md)
     return 0 if all(t['met'] for s in result['series'] for t in s['targets'].values()) else 1
 

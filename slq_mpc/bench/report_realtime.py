@@ -17,6 +17,11 @@ def rt_pct(v) -> str:
     return '-' if v is None else f'{100.0 * v:.2f} %'
 
 
+def render_realtime_summary(result: dict) -> list[str]:
+    """``bench realtime`` without the profile (the README's view)."""
+    return render_realtime({k: v for k, v in result.items() if k != 'profile'})
+
+
 def render_realtime(result: dict) -> list[str]:
     """``bench realtime``: one row per series (worst case over its runs), the targets, and
     the profile when there is one."""

@@ -15,7 +15,7 @@ import shlex
 from dataclasses import dataclass
 from typing import Callable
 
-from slq_mpc.bench.report_realtime import render_realtime
+from slq_mpc.bench.report_realtime import render_realtime, render_realtime_summary
 from slq_mpc.bench.results import source_root
 
 
@@ -336,5 +336,6 @@ TABLES: dict[str, TableSpec] = {
     'demo_R': TableSpec('slq-mpc demo --experiment R --runs 10', render_demo),
     'soak': TableSpec('slq-mpc soak --sim-minutes 30', render_soak),
     'estimator': TableSpec('slq-mpc bench estimator out/demo/B_seed*/bag', render_estimator),
-    'realtime': TableSpec('slq-mpc bench realtime --runs 3 --profile-s 20', render_realtime),
+    'realtime': TableSpec('slq-mpc bench realtime --runs 3 --profile-s 20', render_realtime,
+                          {'summary': render_realtime_summary}),
 }

@@ -55,6 +55,7 @@ REFERENCE_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan', '/
                     'base_estimate')
 REFERENCE_EVERY = ('plan:100:2', 'joint_states:10')
 REFERENCE_DURATION_S = 8.0
+REFERENCE_EXPERIMENTS = ('A', 'B', 'C')
 #: lockstep: the goal's stamp [s, sim]; the planner takes it from then on, whenever it arrives
 LOCKSTEP_GOAL_TIME_S = 10.0
 SYNC_MODES = ('realtime', 'lockstep')
@@ -391,11 +392,13 @@ def reference_bags(dest: Path, rtf: float, domain_id: int) -> int:
     dest.mkdir(parents=True, exist_ok=True)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
-        for name in EXPERIMENTS:
+        for name in REFERENCE_EXPERIMENTS:
             exp = experiment(name, 0)
             print(f'== reference bag {name}: {exp.description} ==', flush=True)
+            # the whole horizon in each plan: the regression warm-starts from them
             row = run_once(exp, Path(tmp) / name, rtf, domain_id, REFERENCE_TOPICS,
-                           REFERENCE_EVERY, max_duration_s=REFERENCE_DURATION_S)
+                           REFERENCE_EVERY, max_duration_s=REFERENCE_DURATION_S,
+                           node_params={'planner': {'plan_window_s': 0.0}})
             target = dest / name
             if target.exists():
                 shutil.rmtree(target)
