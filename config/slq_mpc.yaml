@@ -39,6 +39,8 @@ planner:
     map_frame: map
     # poses in the planned path; in [2, 100000]
     planned_path_max_poses: 200
+    # planned_path at most this often, wall clock (0: with every plan); for viewers, the plan is the controller's input [Hz]; in [0, 1000]
+    planned_path_rate_hz: 10.0
     # plan markers (end-effector path, footprint, hold point) on plan_markers at most this often, wall clock (0: off); goal markers with every accepted goal [Hz]; in [0, 100]
     markers_rate_hz: 5.0
     # rate of /diagnostics [Hz]; in [0.1, 100]
