@@ -8,6 +8,9 @@ import math
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -15,6 +18,7 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
 
 from ros_support import Spinner, clock_msg, ros_context
 from slq_mpc.config import config_path
@@ -58,7 +62,7 @@ class Harness(Node):
         super().__init__('controller_test_harness', context=ctx)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.plan_pub = self.create_publisher(Float64MultiArray, '/plan', PLAN_QOS)
-        self.odom_pub = self.create_publisher(Odometry, '/pose', 10)
+        self.odom_pub = self.create_publisher(PoseWithCovarianceStamped, '/pose', 10)
         self.js_pub = self.create_publisher(JointState, '/joint_states', 10)
         self.tracks, self.arm, self.estimates = [], [], []
         q1 = QoSProfile(depth=10)
@@ -67,9 +71,11 @@ class Harness(Node):
                                  lambda m: self.tracks.append(np.array(m.data)), q1)
         self.create_subscription(Float64MultiArray, '/arm_controller/commands',
                                  lambda m: self.arm.append(np.array(m.data)), q1)
+        self.twists = []
+        self.create_subscription(TwistStamped, '/cmd_vel', self.twists.append, q1)
 
     def send_state(self, t, pose, q):
-        self.odom_pub.publish(cv.odometry_to_msg(cv.BasePose(t, 'world', *pose)))
+        self.odom_pub.publish(cv.pose_with_covariance_to_msg(cv.BasePose(t, 'map', *pose)))
         self.js_pub.publish(cv.joint_state_to_msg(t, JOINTS, q))
 
 
@@ -90,16 +96,18 @@ def _setup(ctx, **overrides):
 
 
 def _wrap_step(ctrl):
-    """Record the time of each controller step (the node's own step stays untouched)."""
-    orig = ctrl.controller.step
+    """Record the time of each controller step or hold (the node's own stay untouched)."""
     ctrl._stepped = None
 
-    def step(t, period_s=0.0):
-        cmd = orig(t, period_s)
-        ctrl._stepped = t
-        return cmd
+    def recorded(orig):
+        def call(t, *args):
+            cmd = orig(t, *args)
+            ctrl._stepped = t
+            return cmd
+        return call
 
-    ctrl.controller.step = step
+    ctrl.controller.step = recorded(ctrl.controller.step)
+    ctrl.controller.hold = recorded(ctrl.controller.hold)
 
 
 def _tick(sp, h, ctrl, t):
@@ -162,6 +170,106 @@ def test_control_node_interpolated_command(params_file_args):
             h.destroy_node()
 
 
+def test_control_node_cmd_vel_matches_the_track_speeds(params_file_args):
+    """base_output both: the body twist on cmd_vel, stamped with the tick, gives the track
+    speeds of track_controller/commands through eq. (10)."""
+    with ros_context(18, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx, base_output='both')
+        try:
+            _tick(sp, h, ctrl, T0 + 0.5)
+            h.plan_pub.publish(pmsg.plan_to_msg(synthetic_plan(), seq=1))
+            assert sp.until(lambda: ctrl.plan_seq == 1, 5.0)
+            _send_state(sp, h, ctrl, T0 + 0.5, (0.4, -0.2, 0.4), np.zeros(6))
+            _tick(sp, h, ctrl, T0 + 0.75)
+            assert sp.until(lambda: h.twists and cv.time_to_sec(h.twists[-1].header.stamp)
+                            == pytest.approx(T0 + 0.75), 5.0)
+            tw = h.twists[-1]
+            assert tw.header.frame_id == 'base_link'
+            b = 0.475                          # config/if1.yaml base.half_gauge_b
+            v, w = tw.twist.linear.x, tw.twist.angular.z
+            assert abs(w) > 0.01 and abs(v) > 0.01
+            np.testing.assert_allclose(h.tracks[-1], [v - b * w, v + b * w], atol=1e-12)
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def _change_state(sp, h, transition_id):
+    """Request a lifecycle transition of /controller with a real service client."""
+    client = h.create_client(ChangeState, '/controller/change_state')
+    try:
+        assert sp.until(client.service_is_ready, 5.0)
+        future = client.call_async(ChangeState.Request(transition=Transition(id=transition_id)))
+        assert sp.until(future.done, 5.0)
+        return future.result().success
+    finally:
+        h.destroy_client(client)
+
+
+def test_control_node_commands_only_while_active(params_file_args):
+    """autostart false: zero commands while unconfigured and inactive; configure + activate
+    through the lifecycle services: it commands; deactivate: zero again."""
+    plan = synthetic_plan()
+    with ros_context(18, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx, autostart=False)
+        try:
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=2))
+            assert sp.until(lambda: ctrl.plan_seq == 2, 5.0)
+            t = T0 + 0.5
+
+            def tick_with_state():
+                nonlocal t
+                _tick(sp, h, ctrl, t)
+                _send_state(sp, h, ctrl, t, (0.4, -0.2, 0.4), np.zeros(6))
+                t += 0.004
+                _tick(sp, h, ctrl, t)
+                t += 0.004
+                return ctrl.last_command
+
+            cmd = tick_with_state()
+            assert not cmd.ok and 'unconfigured' in cmd.reason
+            assert not np.any(h.tracks[-1]) and not np.any(h.arm[-1])
+            assert _change_state(sp, h, Transition.TRANSITION_CONFIGURE)
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=3))   # configure forgets plans
+            assert sp.until(lambda: ctrl.plan_seq == 3, 5.0)
+            cmd = tick_with_state()
+            assert not cmd.ok and 'inactive' in cmd.reason
+            assert _change_state(sp, h, Transition.TRANSITION_ACTIVATE)
+            cmd = tick_with_state()
+            assert cmd.ok, cmd.reason
+            assert np.any(h.tracks[-1])
+            assert _change_state(sp, h, Transition.TRANSITION_DEACTIVATE)
+            cmd = tick_with_state()
+            assert not cmd.ok and 'inactive' in cmd.reason
+            assert not np.any(h.tracks[-1]) and not np.any(h.arm[-1])
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def test_control_node_reset_statistics_service(params_file_args):
+    with ros_context(18, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx)
+        client = h.create_client(Trigger, '/controller/reset_statistics')
+        try:
+            for k in range(5):
+                _tick(sp, h, ctrl, T0 + 0.004 * k)
+            assert ctrl.stats.ticks == 5
+            assert sp.until(lambda: client.service_is_ready(), 5.0)
+            future = client.call_async(Trigger.Request())
+            assert sp.until(future.done, 5.0) and future.result().success
+            _tick(sp, h, ctrl, T0 + 0.02)
+            assert ctrl.stats.ticks == 1
+            assert ctrl.stats.lateness.count == 1
+        finally:
+            sp.shutdown()
+            h.destroy_client(client)
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
 def test_control_node_stale_plan_gives_zero(params_file_args):
     plan = synthetic_plan()
     q = np.zeros(6)
@@ -217,7 +325,7 @@ def test_control_node_missing_state_gives_zero(params_file_args):
             assert not ctrl.last_command.ok and 'base pose is' in ctrl.last_command.reason
             np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
             # a NaN pose is rejected and never reaches the estimate or a command
-            bad = cv.odometry_to_msg(cv.BasePose(T0 + 0.9, 'world', 0.0, 0.0, 0.3))
+            bad = cv.pose_with_covariance_to_msg(cv.BasePose(T0 + 0.9, 'map', 0.0, 0.0, 0.3))
             bad.pose.pose.position.x = float('nan')
             n_rej = ctrl.controller.rejected_inputs
             h.odom_pub.publish(bad)
@@ -252,7 +360,7 @@ def test_control_node_publishes_estimate_while_fresh(params_file_args):
                  if abs(cv.time_to_sec(m.header.stamp) - (T0 + 0.25)) < 1e-9][0]
             est = ctrl.controller.estimator
             pose = cv.odometry_from_msg(m)
-            assert pose.frame_id == 'world'
+            assert (pose.frame_id, m.child_frame_id) == ('map', 'base_link')
             np.testing.assert_allclose([pose.x, pose.y, pose.yaw], est.pose, atol=1e-12)
             assert abs(pose.x - 0.4) > 1e-4, 'not dead-reckoned between poses'
             cov = np.array(m.pose.covariance).reshape(6, 6)

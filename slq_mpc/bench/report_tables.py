@@ -15,6 +15,7 @@ import shlex
 from dataclasses import dataclass
 from typing import Callable
 
+from slq_mpc.bench.report_realtime import render_realtime, render_realtime_summary
 from slq_mpc.bench.results import source_root
 
 
@@ -238,45 +239,63 @@ def render_demo(d: dict) -> list[str]:
     """A closed-loop series: one row per run, then the aggregate against the targets."""
     cpu = machine_label(d['meta'])
     tgt = d.get('targets') or {}
-    lines = ['| seed | status | final position error [mm] | final heading error [mrad] '
-             '| EE min-max x / y / z [mm] | EE std x / y / z [mm] '
-             f'| replanning median / p5 [Hz] on {cpu} | controller period p99 [ms] |',
-             '|---:|---|---:|---:|---:|---:|---:|---:|']
+    lines = [f'Sync: {d.get("sync", "realtime")}; final errors read '
+             f'{_num(tgt.get("final_errors_read_after_settling_s"), "g")} s after the base '
+             'first settles.', '',
+             '| seed | status | settle time [s] | final position error [mm] '
+             '| final heading error [mrad] | EE min-max x / y / z [mm] | EE std x / y / z [mm] '
+             f'| replanning median / p5 [Hz] on {cpu} | tick lateness p99 [ms] | targets |',
+             '|---:|---|---:|---:|---:|---:|---:|---:|---:|---|']
     for r in d['runs']:
         lines.append(
-            f'| {r["seed"]} | {r["status"]} | {_num(1e3 * r["final_position_error_m"], ".1f")} '
+            f'| {r["seed"]} | {r["status"]} | {_num(r.get("settle_time_s"), ".1f")} '
+            f'| {_num(1e3 * r["final_position_error_m"], ".1f")} '
             f'| {_num(1e3 * r["final_heading_error_rad"], ".1f")} | {_triple(r["ee_minmax_mm"])} '
             f'| {_triple(r["ee_std_mm"])} | {_num(r["replan_hz_median"], ".0f")} / '
-            f'{_num(r["replan_hz_p5"], ".0f")} | {_num(r["controller_period_p99_ms"], ".1f")} |')
+            f'{_num(r["replan_hz_p5"], ".0f")} '
+            f'| {_num(r.get("controller_lateness_p99_ms"), ".2f")} '
+            f'| {"met" if r.get("meets_targets") else "not met"} |')
     a = d['aggregate']
-    pos_t, ee_t = tgt.get('final_position_error_m'), tgt.get('ee_minmax_mm')
-    lines += ['', f'{a["runs"]} runs, all settled: {"yes" if a["all_settled"] else "no"}, '
-              f'all bags valid: {"yes" if a["all_bags_valid"] else "no"}; worst final position '
-              f'error {_num(1e3 * a["max_final_position_error_m"], ".1f")} mm (target '
-              f'< {_num(None if pos_t is None else 1e3 * pos_t, "g")} mm: '
-              f'{"met" if a["target_position_met"] else "not met"}); worst EE min-max x / y / z '
-              f'{_triple(a["max_ee_minmax_mm"])} mm (target < {_num(ee_t, "g")} mm: '
-              f'{"met" if a["target_ee_minmax_met"] else "not met"}).']
+
+    def mm(v):
+        return None if v is None else 1e3 * v
+
+    lines += ['', f'{a["runs"]} runs, all settled: {_yes(a["all_settled"])}, all bags valid: '
+              f'{_yes(a["all_bags_valid"])}, meeting every target: '
+              f'{a.get("runs_meeting_targets", "-")}; worst final position error '
+              f'{_num(mm(a["max_final_position_error_m"]), ".1f")} mm (target < '
+              f'{_num(mm(tgt.get("final_position_error_m")), "g")} mm), worst heading error '
+              f'{_num(mm(a.get("max_final_heading_error_rad")), ".1f")} mrad (target < '
+              f'{_num(mm(tgt.get("final_heading_error_rad")), "g")} mrad), worst EE min-max '
+              f'x / y / z {_triple(a["max_ee_minmax_mm"])} mm (target < '
+              f'{_num(tgt.get("ee_minmax_mm"), "g")} mm).']
     return lines
 
 
+def _yes(v) -> str:
+    return 'yes' if v else 'no'
+
+
 def render_soak(d: dict) -> list[str]:
-    """The soak: survival, memory growth, deadlines."""
+    """The soak: survival, goals, memory growth, tick lateness."""
     growth = ', '.join(f'{n} {_num(None if g is None else 100 * g, ".2f")} %'
                        for n, g in d['rss_growth'].items())
+    settings = d['settings']
     return [
         '| quantity | value |', '|---|---:|',
+        f'| sync | {settings.get("sync", "realtime")} |',
         f'| simulated / wall minutes | {_num(d["sim_minutes"], ".1f")} / '
         f'{_num(d["wall_minutes"], ".1f")} |',
-        f'| real-time factor achieved (asked {_num(d["settings"].get("rtf"), "g")}) '
-        f'| {_num(d["real_time_factor_achieved"], ".2f")} |',
+        f'| real-time factor achieved | {_num(d["real_time_factor_achieved"], ".2f")} |',
         f'| node deaths | {", ".join(d["deaths"]) or "none"} |',
         f'| memory (RSS) growth after the warm-up | {growth} |',
-        f'| goals sent / reached | {d["goals_sent"]} / {d["goals_reached"]} |',
-        f'| controller period p99, median / max [ms] on {machine_label(d["meta"])} '
-        f'| {_num(d["controller_period_p99_ms_median"], ".1f")} / '
-        f'{_num(d["controller_period_p99_ms_max"], ".1f")} |',
-        f'| controller missed deadlines | {_num(d["controller_missed_deadlines_total"], "d")} |',
+        f'| goals sent / completed / missed | {d["goals_sent"]} / '
+        f'{d.get("goals_completed", "-")} / {d.get("goals_missed", "-")} |',
+        f'| controller tick lateness p99 / max [ms] on {machine_label(d["meta"])} '
+        f'| {_num(d.get("controller_lateness_p99_ms"), ".2f")} / '
+        f'{_num(d.get("controller_lateness_max_ms"), ".1f")} |',
+        f'| ticks late by more than 10 ms | {d.get("controller_ticks_late_over_10ms", "-")} of '
+        f'{d.get("controller_ticks", "-")} |',
         f'| track command gaps > 2 periods (simulated time) '
         f'| {d["command_gaps_over_2_periods_sim"]} of {d["track_commands_received"]} commands |',
         f'| planner solves / overruns / rejected | {d["planner_solves"]} / '
@@ -314,6 +333,9 @@ TABLES: dict[str, TableSpec] = {
     'demo_A': TableSpec('slq-mpc demo --experiment A --runs 3', render_demo),
     'demo_B': TableSpec('slq-mpc demo --experiment B --runs 10', render_demo),
     'demo_C': TableSpec('slq-mpc demo --experiment C --runs 3', render_demo),
+    'demo_R': TableSpec('slq-mpc demo --experiment R --runs 10', render_demo),
     'soak': TableSpec('slq-mpc soak --sim-minutes 30', render_soak),
     'estimator': TableSpec('slq-mpc bench estimator out/demo/B_seed*/bag', render_estimator),
+    'realtime': TableSpec('slq-mpc bench realtime --runs 3 --profile-s 20', render_realtime,
+                          {'summary': render_realtime_summary}),
 }

@@ -1,17 +1,18 @@
 """``slq-mpc demo``: the paper's IF1 experiments A, B, C in closed loop with the real nodes.
 
-``slq-mpc demo --experiment A|B|C [--runs N] [--seed S] [--json PATH] [--out DIR] [--rtf R]``
+``slq-mpc demo --experiment A|B|C|R [--runs N] [--seed S] [--sync realtime|lockstep]
+[--json PATH] [--out DIR] [--rtf R]``
 
 For every run: start the simulator, controller and planner as ROS 2 nodes in separate
 processes (DDS on loopback, ``use_sim_time``), plus a bag recorder process; send the
 experiment's goal (``goal_pose``, or ``goal_path`` for C); watch ground truth until the base
 has settled at the goal or the run times out; stop everything, validate the bag, and compute
-the summary from the simulator's ground-truth topics. Prints progress while it runs; writes
-the JSON summary (with a ``meta`` block: commit, command, settings, date, machine; default
-docs/results/demo_<experiment>.json) and the end-effector statistics plot (like Fig. 6) next
-to it, and each run's directory (logs, bag, overhead plot like Fig. 5) under ``--out``
-(default: next to ``--json`` when given, else ``out/demo``). Paths in the summary are
-relative to the JSON's directory.
+the summary from the simulator's ground-truth topics (final errors 5 s after the base first
+settles). Prints progress while it runs; writes the JSON summary (with a ``meta`` block:
+commit, command, settings, date, machine; default docs/results/demo_<experiment>.json) and
+the end-effector statistics plot (like Fig. 6) next to it, and each run's directory (logs,
+bag, overhead plot like Fig. 5) under ``--out`` (default: next to ``--json`` when given, else
+``out/demo``). Paths in the summary are relative to the JSON's directory.
 """
 from __future__ import annotations
 
@@ -31,15 +32,19 @@ from slq_mpc.bench.common import write_json
 from slq_mpc.bench.results import json_path
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.experiments.launcher import NodeProcesses, node_command, system_env
-from slq_mpc.experiments.metrics import settled, summarize
+from slq_mpc.experiments.metrics import (FINAL_AFTER_S, TARGET_EE_MINMAX_MM,
+                                         TARGET_HEADING_RAD, TARGET_POSITION_M,
+                                         SettleWatch, meets_targets, summarize)
 from slq_mpc.experiments.monitor import SystemLog, SystemMonitor
-from slq_mpc.experiments.plots import TARGET_EE_MINMAX_MM, plot_ee_stats, plot_overhead
-from slq_mpc.experiments.scenarios import EXPERIMENTS, Experiment, experiment
+from slq_mpc.experiments.plots import plot_ee_stats, plot_overhead
+from slq_mpc.experiments.scenarios import EXPERIMENTS, R_FIRST_SEED, Experiment, experiment
 from slq_mpc.models.planar import wrap_angle
 from slq_mpc.mpc.planning import Planner
 from slq_mpc.ros.foxglove_bridge import FoxgloveMissing, require_foxglove
 
-RECORD_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan', 'planned_path',
+# (not planned_path: the plan has the nominal path; ~55 large messages a second less for the
+# recorder)
+RECORD_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan',
                  '/diagnostics', 'track_controller/commands', 'arm_controller/commands',
                  'ground_truth/odom', 'ground_truth/ee_point', 'base_estimate')
 # plans are ~130 kB at up to 100 Hz: keep 2 consecutive of every 50 (warm-start pairs for
@@ -50,14 +55,25 @@ REFERENCE_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan', '/
                     'base_estimate')
 REFERENCE_EVERY = ('plan:100:2', 'joint_states:10')
 REFERENCE_DURATION_S = 8.0
-TARGET_POSITION_M = 0.01   # final base position error target (paper's robot: < 2 cm)
+REFERENCE_EXPERIMENTS = ('A', 'B', 'C')
+#: lockstep: the goal's stamp [s, sim]; the planner takes it from then on, whenever it arrives
+LOCKSTEP_GOAL_TIME_S = 10.0
+SYNC_MODES = ('realtime', 'lockstep')
 
 
-def _node_commands(exp: Experiment, rtf: float) -> dict[str, list[str]]:
-    sim = {'initial_state': [float(v) for v in exp.x0], 'seed': exp.seed,
-           'real_time_factor': float(rtf)}
-    return {'simulator': node_command('simulator', sim), 'controller': node_command('controller'),
-            'planner': node_command('planner')}
+def _node_commands(exp: Experiment, rtf: float, sync: str = 'realtime',
+                   node_params: dict | None = None) -> dict[str, list[str]]:
+    """The three nodes' commands: the experiment's start state and seed, the real-time
+    factor and sync mode, the controller waiting to be activated, plus ``node_params``
+    ({node: {parameter: value}})."""
+    extra = node_params or {}
+    common = {'sync.mode': sync}
+    ctrl = dict(common, autostart=False, **extra.get('controller', {}))
+    sim = dict(common, initial_state=[float(v) for v in exp.x0], seed=exp.seed,
+               real_time_factor=float(rtf), **extra.get('simulator', {}))
+    return {'simulator': node_command('simulator', sim),
+            'controller': node_command('controller', ctrl),
+            'planner': node_command('planner', dict(common, **extra.get('planner', {})))}
 
 
 def _recorder_command(bag: Path, topics, every) -> list[str]:
@@ -67,19 +83,30 @@ def _recorder_command(bag: Path, topics, every) -> list[str]:
 
 def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
              topics=RECORD_TOPICS, every=RECORD_EVERY, max_duration_s: float | None = None,
-             ready_timeout_s: float = 120.0, foxglove_port: int | None = None) -> dict:
+             ready_timeout_s: float = 120.0, foxglove_port: int | None = None,
+             sync: str = 'realtime', goal_time_s: float = LOCKSTEP_GOAL_TIME_S,
+             node_params: dict | None = None, probe=None) -> dict:
     """One closed-loop run with the node processes; returns its summary row.
 
-    Ends when the base settled at the goal, after the experiment's timeout, or after
-    ``max_duration_s`` of simulated time from the goal when given. With ``foxglove_port``,
-    ``slq-mpc live-view`` runs beside the nodes on that port (docs/visualisation.md).
+    Ends 5 s (simulated) after the base first settled at the goal, after the experiment's
+    timeout, or after ``max_duration_s`` of simulated time from the goal when given. With
+    ``foxglove_port``, ``slq-mpc live-view`` runs beside the nodes on that port
+    (docs/visualisation.md). ``sync='lockstep'``: the nodes run in lockstep and the goal is
+    stamped ``goal_time_s`` (sim time), so a run is deterministic for its seed. ``probe``
+    (optional) has ``started(kids, mon)``, called when the goal is sent, ``finished(kids,
+    mon)``, called before the nodes stop, and ``result()``, stored in the row as ``probe``.
     """
     if run_dir.exists():
         shutil.rmtree(run_dir)
     bag = run_dir / 'bag'
+    lockstep = sync == 'lockstep'
+    commands = _node_commands(exp, rtf, sync, node_params)
+    # lockstep: the simulator starts last, once the goal (stamped in sim time) is with the
+    # planner, so that when it arrived cannot change the run
+    first = [n for n in commands if not (lockstep and n == 'simulator')]
     with NodeProcesses(run_dir, system_env(domain_id)) as kids:
-        for name, args in _node_commands(exp, rtf).items():
-            kids.start(name, args)
+        for name in first:
+            kids.start(name, commands[name])
         kids.start('recorder', _recorder_command(bag, topics, every))
         if foxglove_port is not None:
             kids.start('live_view', ['live-view', '--port', str(foxglove_port)], nice=10)
@@ -87,21 +114,36 @@ def run_once(exp: Experiment, run_dir: Path, rtf: float, domain_id: int,
                   f'{foxglove_port}', flush=True)
         with SystemMonitor(domain_id) as mon:
             listeners = 2 if foxglove_port is None else 3    # planner, recorder, live view
-            _wait_ready(mon, kids, ready_timeout_s, goal_listeners=listeners)
-            mon.send_goal(exp.waypoints)
-            t_goal = mon.now()
-            print(f'[{exp.name}/seed {exp.seed}] goal sent at t = {t_goal:.2f} s: '
+            _wait_ready(mon, kids, ready_timeout_s, goal_listeners=listeners,
+                        inputs_only=lockstep)
+            mon.activate_controller()
+            t_goal = mon.send_goal(exp.waypoints, stamp=goal_time_s if lockstep else None)
+            print(f'[{exp.name}/seed {exp.seed}] goal sent, stamped t = {t_goal:.2f} s: '
                   f'{exp.description}', flush=True)
-            status = _monitor(exp, mon, kids, t_goal, max_duration_s)
+            if lockstep:
+                mon.spin(1.0)                    # delivered (reliable) before time starts
+                kids.start('simulator', commands['simulator'])
+            if probe is not None:
+                probe.started(kids, mon)
+            status, settled_at = _monitor(exp, mon, kids, t_goal, max_duration_s)
+            if probe is not None:
+                probe.finished(kids, mon)
         kids.stop(['recorder'])
-    return _summary_row(exp, mon.log, t_goal, status, bag, validate_bag(bag))
+    row = _summary_row(exp, mon.log, t_goal, status, bag, validate_bag(bag))
+    row['settle_time_s'] = None if settled_at is None else settled_at - t_goal
+    row['sync'] = sync
+    if probe is not None:
+        row['probe'] = probe.result()
+    return row
 
 
 def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
-                settle_s: float = 2.0, goal_listeners: int = 2) -> None:
+                settle_s: float = 2.0, goal_listeners: int = 2, inputs_only: bool = False) -> None:
     """Until the clock runs, the planner has a state and ``goal_listeners`` listen for goals
     (planner, recorder and a live view), the controller commands and the recorder is
-    subscribed; then ``settle_s`` more (start-up load)."""
+    subscribed; then ``settle_s`` more (start-up load). ``inputs_only`` (lockstep, before
+    the simulator starts): only until the goal's listeners are there and the recorder has
+    subscribed to the plan and the estimate."""
     t_end = time.monotonic() + timeout_s
     last_msg = 0.0
     while time.monotonic() < t_end:
@@ -119,8 +161,12 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
             'planner state': 'planner' in mon.log.status
             and 'no state' not in mon.log.status['planner'],
         }
+        if inputs_only:     # no simulator yet: the recorder cannot know its topics' types
+            checks = {'goal subscribers': checks['goal subscribers'],
+                      'recorder': mon.count_subscribers('plan') >= 2
+                      and mon.count_subscribers('base_estimate') >= 2}
         if all(checks.values()):
-            mon.spin(settle_s)
+            mon.spin(0.0 if inputs_only else settle_s)
             return
         if time.monotonic() - last_msg > 5.0:
             print('  waiting for nodes: ' + ', '.join(f'{k} {v}' for k, v in checks.items()),
@@ -130,26 +176,26 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
 
 
 def _monitor(exp: Experiment, mon: SystemMonitor, kids: NodeProcesses, t_goal: float,
-             max_duration_s: float | None = None) -> str:
-    since, last_print = None, -1e9
+             max_duration_s: float | None = None) -> tuple[str, float | None]:
+    """Watch the run until it ends; its status and the sim time the base first settled."""
+    watch, last_print = SettleWatch(exp.waypoints[-1]), -1e9
     log = mon.log
     while True:
         mon.spin(0.02)
         dead = kids.dead()
         if dead:
             print(f'  {dead[0]} died:\n{kids.log_tail(dead[0])}', flush=True)
-            return f'{dead[0]} died'
+            return f'{dead[0]} died', watch.settled_at
         t = mon.now()
         if not log.truth_pose or t < t_goal:
             continue
         pose = np.array(log.truth_pose[-1])
-        done, since = settled(t, pose, exp.waypoints[-1], since)
-        if done:
-            return 'settled'
+        if watch.update(t, pose):
+            return 'settled', watch.settled_at
         if t - t_goal > exp.timeout_s:
-            return 'timeout'
+            return 'timeout', watch.settled_at
         if max_duration_s is not None and t - t_goal > max_duration_s:
-            return 'time_limit'
+            return 'time_limit', watch.settled_at
         if t - last_print >= 5.0:
             last_print = t
             _print_progress(exp, log, t - t_goal, pose)
@@ -172,12 +218,18 @@ def rates_hz(walls: list) -> np.ndarray:
     return 1.0 / d if d.size else np.array([])
 
 
-def _controller_timing(log: SystemLog) -> tuple[float | None, int]:
-    reports = [kv for _, kv in log.reports.get('controller', []) if 'period_p99_ms' in kv]
+CONTROLLER_TIMING_KEYS = ('lateness_p50_ms', 'lateness_p99_ms', 'lateness_max_ms',
+                          'ticks', 'ticks_late_over_1ms', 'ticks_late_over_10ms',
+                          'plan_age_p50_ms', 'plan_age_p99_ms')
+
+
+def controller_timing(log: SystemLog) -> dict:
+    """The controller's newest tick statistics (diagnostics): lateness against the control
+    schedule [ms], tick counts, plan age when used [ms]; {} before its first report."""
+    reports = [kv for _, kv in log.reports.get('controller', []) if 'lateness_p99_ms' in kv]
     if not reports:
-        return None, 0
-    return (max(float(kv['period_p99_ms']) for kv in reports),
-            max(int(kv.get('missed_deadlines', 0)) for kv in reports))
+        return {}
+    return {k: float(reports[-1][k]) for k in CONTROLLER_TIMING_KEYS if k in reports[-1]}
 
 
 def _summary_row(exp: Experiment, log: SystemLog, t_goal: float, status: str, bag: Path,
@@ -187,7 +239,7 @@ def _summary_row(exp: Experiment, log: SystemLog, t_goal: float, status: str, ba
     kb, ke = bt >= t_goal, et >= t_goal
     m = summarize(exp.waypoints[-1], bt[kb], bp[kb], et[ke], ee[ke], exp.ee_hold)
     rates = rates_hz(log.path_wall)
-    p99, missed = _controller_timing(log)
+    timing = controller_timing(log)
     return {
         'experiment': exp.name, 'seed': exp.seed, 'status': status,
         'description': exp.description,
@@ -195,10 +247,12 @@ def _summary_row(exp: Experiment, log: SystemLog, t_goal: float, status: str, ba
         'final_heading_error_rad': m.final_heading_error_rad,
         'ee_minmax_mm': list(m.ee_minmax_mm), 'ee_std_mm': list(m.ee_std_mm),
         'ee_max_deviation_mm': m.ee_max_deviation_mm,
+        'meets_targets': status == 'settled' and meets_targets(m),
         'replan_hz_median': float(np.median(rates)) if rates.size else 0.0,
         'replan_hz_p5': float(np.percentile(rates, 5)) if rates.size else 0.0,
         'iterations_median': float(np.median(log.iterations)) if log.iterations else None,
-        'controller_period_p99_ms': p99, 'controller_missed_deadlines': missed,
+        'controller_lateness_p99_ms': timing.get('lateness_p99_ms'),
+        'controller_lateness_max_ms': timing.get('lateness_max_ms'),
         'replans': len(log.path_wall), 'duration_s': m.duration_s,
         'bag': str(bag), 'bag_valid': report.ok,
         'bag_errors': list(report.errors)[:5],
@@ -207,30 +261,40 @@ def _summary_row(exp: Experiment, log: SystemLog, t_goal: float, status: str, ba
 
 
 def _print_summary(rows: list[dict]) -> None:
-    print('\nrun  status    pos err [mm]  yaw err [mrad]  EE min-max x/y/z [mm]   EE std '
-          'x/y/z [mm]   replan Hz (med/p5)  iters  ctrl p99 [ms]')
+    print('\nseed  status    pos err [mm]  yaw err [mrad]  EE min-max x/y/z [mm]   EE std '
+          'x/y/z [mm]   replan Hz (med/p5)  iters  lateness p99 [ms]')
     for r in rows:
         mm, sd = r['ee_minmax_mm'], r['ee_std_mm']
-        p99 = r['controller_period_p99_ms']
-        print(f'{r["seed"]:3d}  {r["status"]:8s} {1e3 * r["final_position_error_m"]:9.1f}  '
+        p99 = r['controller_lateness_p99_ms']
+        print(f'{r["seed"]:4d}  {r["status"]:8s} {1e3 * r["final_position_error_m"]:9.1f}  '
               f'{1e3 * r["final_heading_error_rad"]:12.1f}    {mm[0]:5.1f}/{mm[1]:5.1f}/'
               f'{mm[2]:5.1f}      {sd[0]:4.1f}/{sd[1]:4.1f}/{sd[2]:4.1f}     '
               f'{r["replan_hz_median"]:6.1f}/{r["replan_hz_p5"]:5.1f}    '
               f'{r["iterations_median"] if r["iterations_median"] is not None else "-"}   '
-              f'{p99 if p99 is None else round(p99, 2)}')
+              f'{"-" if p99 is None else round(p99, 2)}')
+
+
+TARGETS = {'final_position_error_m': TARGET_POSITION_M,
+           'final_heading_error_rad': TARGET_HEADING_RAD,
+           'ee_minmax_mm': TARGET_EE_MINMAX_MM,
+           'final_errors_read_after_settling_s': FINAL_AFTER_S}
 
 
 def aggregate(rows: list[dict]) -> dict:
-    """Over all runs: worst final error, worst EE min-max per axis, target checks."""
+    """Over all runs: worst final errors, worst EE min-max per axis, target checks."""
     if not rows:
         return {}
     mm = np.array([r['ee_minmax_mm'] for r in rows])
     pos = max(r['final_position_error_m'] for r in rows)
+    yaw = max(r['final_heading_error_rad'] for r in rows)
     return {'runs': len(rows), 'max_final_position_error_m': pos,
+            'max_final_heading_error_rad': yaw,
             'max_ee_minmax_mm': mm.max(0).tolist(),
             'all_settled': all(r['status'] == 'settled' for r in rows),
             'all_bags_valid': all(r['bag_valid'] for r in rows),
+            'runs_meeting_targets': sum(bool(r['meets_targets']) for r in rows),
             'target_position_met': pos < TARGET_POSITION_M,
+            'target_heading_met': yaw < TARGET_HEADING_RAD,
             'target_ee_minmax_met': bool(mm.max() < TARGET_EE_MINMAX_MM)}
 
 
@@ -238,7 +302,11 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='slq-mpc demo', description=__doc__.split('\n')[0])
     ap.add_argument('--experiment', choices=EXPERIMENTS, default='B')
     ap.add_argument('--runs', type=int, default=1)
-    ap.add_argument('--seed', type=int, default=0, help='seed of the first run (+1 per run)')
+    ap.add_argument('--seed', type=int, default=None,
+                    help='seed of the first run (+1 per run; default 0, R: 1000)')
+    ap.add_argument('--sync', choices=SYNC_MODES, default='realtime',
+                    help='realtime (default) or lockstep: the nodes wait for each other and '
+                    'a run is deterministic for its seed')
     ap.add_argument('--json', type=Path, default=None,
                     help='summary JSON path (default: docs/results/demo_<experiment>.json)')
     ap.add_argument('--out', type=Path, default=None,
@@ -285,15 +353,18 @@ def main(argv: list[str]) -> int:
     summary_json, out = summary_paths(args)
     out.mkdir(parents=True, exist_ok=True)
     summary_json.parent.mkdir(parents=True, exist_ok=True)
-    _prebuild()
+    prebuild()
     rows = []
+    first_seed = args.seed if args.seed is not None else (
+        R_FIRST_SEED if args.experiment == 'R' else 0)
     for i in range(args.runs):
-        exp = experiment(args.experiment, args.seed + i)
+        exp = experiment(args.experiment, first_seed + i)
         print(f'== experiment {exp.name}, run {i + 1}/{args.runs} (seed {exp.seed}) ==',
               flush=True)
         run_dir = out / f'{exp.name}_seed{exp.seed}'
         row = run_once(exp, run_dir, args.rtf, args.domain_id,
-                       max_duration_s=args.max_duration, foxglove_port=args.foxglove)
+                       max_duration_s=args.max_duration, foxglove_port=args.foxglove,
+                       sync=args.sync)
         plot_overhead(row, exp, run_dir / 'overhead.png')
         row['overhead_png'] = str(run_dir / 'overhead.png')
         rows.append(row)
@@ -306,10 +377,9 @@ def main(argv: list[str]) -> int:
     base = summary_json.parent
     clean = [{k: (_relative(v, base) if k in ('bag', 'overhead_png') else v)
               for k, v in r.items() if not k.startswith('_')} for r in rows]
-    summary = {'experiment': args.experiment, 'runs': clean, 'aggregate': aggregate(clean),
-               'ee_stats_png': _relative(ee_png, base),
-               'targets': {'final_position_error_m': TARGET_POSITION_M,
-                           'ee_minmax_mm': TARGET_EE_MINMAX_MM}}
+    summary = {'experiment': args.experiment, 'sync': args.sync, 'runs': clean,
+               'aggregate': aggregate(clean), 'ee_stats_png': _relative(ee_png, base),
+               'targets': TARGETS}
     write_json(summary_json, summary, dict(options=vars(args)))
     print(f'\nsummary: {summary_json}\naggregate: {summary["aggregate"]}')
     ok = ('settled', 'time_limit') if args.max_duration is not None else ('settled',)
@@ -318,15 +388,17 @@ def main(argv: list[str]) -> int:
 
 def reference_bags(dest: Path, rtf: float, domain_id: int) -> int:
     """Record the small reference bags of experiments A, B, C (seed 0) into ``dest``."""
-    _prebuild()
+    prebuild()
     dest.mkdir(parents=True, exist_ok=True)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
-        for name in EXPERIMENTS:
+        for name in REFERENCE_EXPERIMENTS:
             exp = experiment(name, 0)
             print(f'== reference bag {name}: {exp.description} ==', flush=True)
+            # the whole horizon in each plan: the regression warm-starts from them
             row = run_once(exp, Path(tmp) / name, rtf, domain_id, REFERENCE_TOPICS,
-                           REFERENCE_EVERY, max_duration_s=REFERENCE_DURATION_S)
+                           REFERENCE_EVERY, max_duration_s=REFERENCE_DURATION_S,
+                           node_params={'planner': {'plan_window_s': 0.0}})
             target = dest / name
             if target.exists():
                 shutil.rmtree(target)
@@ -339,7 +411,7 @@ def reference_bags(dest: Path, rtf: float, domain_id: int) -> int:
     return 0 if ok else 1
 
 
-def _prebuild() -> None:
+def prebuild() -> None:
     """Compile the planner's problem once here so the planner node starts at once."""
     t0 = time.perf_counter()
     Planner.from_config()

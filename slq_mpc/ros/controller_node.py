@@ -11,17 +11,26 @@ under one short lock.
 
 Subscriptions:
   ``plan`` (std_msgs/Float64MultiArray, reliable + transient local, depth 1): the plan
-  ``pose`` (nav_msgs/Odometry, sensor-data QoS): absolute base pose, world frame
+  ``pose`` (geometry_msgs/PoseWithCovarianceStamped, sensor-data QoS): absolute base
+  pose in ``map_frame`` (REP-105: a fiducial or localisation fix, may jump)
+  ``odom`` (nav_msgs/Odometry, sensor-data QoS), with ``use_odometry``: wheel odometry in
+  the odom frame; its body twist drives the dead reckoning
   ``joint_states`` (sensor_msgs/JointState, sensor-data QoS): arm joints by the robot's joint
   names; with ``use_track_encoders``, the track encoders (``track_joint_names``, belt speed
   [m/s] as velocity) drive the estimator's dead reckoning instead of the commands
 Publishers (depth 1, reliable):
   ``track_controller/commands`` (Float64MultiArray): track speeds [m/s], ``track_order``
+  (``base_output`` track_commands or both)
+  ``cmd_vel`` (geometry_msgs/TwistStamped): the body twist (v_x, v_y, omega) in
+  ``base_frame``, stamped with the tick's time (``base_output`` cmd_vel or both)
   ``arm_controller/commands`` (Float64MultiArray): joint speeds [rad/s], robot joint order
-  ``base_estimate`` (nav_msgs/Odometry, depth 10): the filtered base pose, its covariance and
-  the estimated body twist at ``estimate_rate_hz``, while the last accepted pose is younger
-  than ``state_timeout_s`` (the planner plans from it)
+  ``base_estimate`` (nav_msgs/Odometry, depth 10, ``map_frame`` -> ``base_frame``): the
+  filtered base pose, the estimated body twist and both covariances at ``estimate_rate_hz``,
+  while the last accepted pose is younger than ``state_timeout_s`` (the planner plans from
+  it)
   ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): timing and safety counters, 1 Hz
+Services:
+  ``~/reset_statistics`` (std_srvs/Trigger): the tick statistics start again at the next tick
 
 The control law, estimator and safety rules are in :mod:`slq_mpc.mpc.control`.
 Measurements are time-stamped with the node clock at receipt (``use_sim_time`` aware).
@@ -29,97 +38,46 @@ Measurements are time-stamped with the node clock at receipt (``use_sim_time`` a
 from __future__ import annotations
 
 import math
-import re
 import sys
 import threading
 import time
-from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
+from std_srvs.srv import Trigger
 
 from slq_mpc.config import config_path
 from slq_mpc.core.errors import PolicyError
-from slq_mpc.models.if1 import TRACK_JOINTS, If1Params
-from slq_mpc.mpc.control import Controller, ControllerSettings
-from slq_mpc.mpc.gates import ClockWatch, GateSettings, InputGate
-from slq_mpc.mpc.scheduling import LatencyHistogram, make_realtime
+from slq_mpc.models.if1 import If1Params
+from slq_mpc.mpc.control import Controller
+from slq_mpc.mpc.gates import ClockWatch, InputGate
+from slq_mpc.mpc.scheduling import make_realtime
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import lockstep as ls
 from slq_mpc.ros.control_loop import Tick, TickClock
-from slq_mpc.ros.node_main import EXECUTORS, node_main
+from slq_mpc.ros.controller_lockstep import ControllerLockstep
+from slq_mpc.ros.controller_settings import ESTIMATE_TWIST_VARIANCE, ControllerNodeSettings
+from slq_mpc.ros.node_main import node_main
 from slq_mpc.ros.params import current_values, declare_settings, settings_validator
 from slq_mpc.ros.plan_message import plan_from_msg
+from slq_mpc.ros.reject_log import RejectLog
 from slq_mpc.ros.qos import COMMAND_QOS, PLAN_QOS, SENSOR_QOS
-from slq_mpc.settings import from_flat, section, setting, validate
+from slq_mpc.ros.tick_stats import TickStats
+
+__all__ = ['ControllerNode', 'ControllerNodeSettings', 'main']
+from slq_mpc.settings import from_flat
 
 NODE_NAME = 'controller'
 SWITCH_INTERVAL_S = 1e-4   #: sys.setswitchinterval: the control thread gets the GIL fast
 
 
-@dataclass(frozen=True)
-class ControllerNodeSettings:
-    """Parameters of the controller node: its own, the controller's and the input gates'."""
-
-    control_rate_hz: float = setting(250.0, 'control loop rate', 'Hz', 1.0, 2000.0,
-                                     read_only=True)
-    realtime_priority: int = setting(80, 'SCHED_FIFO priority of the control loop thread '
-                                     '(0: normal scheduling); refused without an rtprio '
-                                     'limit, with a warning', '', 0, 99, read_only=True)
-    cpu_affinity: tuple = setting((), 'CPUs the control loop thread may run on (empty: all)',
-                                  lo=0, hi=1023, kind='ints', read_only=True)
-    lock_memory: bool = setting(False, 'mlockall the process (no page faults in the loop)',
-                                read_only=True)
-    estimate_rate_hz: float = setting(50.0, 'base estimate publication rate (a divisor of '
-                                      'control_rate_hz is exact; 0 = off)', 'Hz', 0.0, 2000.0)
-    log_throttle_s: float = setting(1.0, 'minimum period of repeated zero-command logs', 's',
-                                    0.0, 60.0)
-    accepted_frames: tuple = setting(('world', 'odom', 'map'), 'pose header frames accepted '
-                                     '(others are dropped with a logged reason)',
-                                     read_only=True)
-    use_track_encoders: bool = setting(True, 'dead-reckon the base from the track encoder '
-                                       'speeds in joint_states (when present and fresh) '
-                                       'instead of the commands')
-    track_joint_names: tuple = setting(TRACK_JOINTS, 'names of the (left, right) track '
-                                       'encoders in joint_states (velocity = belt speed '
-                                       '[m/s])', length=2, read_only=True)
-    track_order: tuple = setting(('left', 'right'), 'order of the tracks in the track '
-                                 'command', length=2, read_only=True)
-    executor: str = setting('events', 'executor: events (EventsExecutor) or single '
-                            '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
-    controller: ControllerSettings = section(ControllerSettings, prefix='')
-    gates: GateSettings = section(GateSettings, 'input gates of the pose and joint streams')
-    sync: ls.SyncSettings = section(ls.SyncSettings, 'real time or lockstep')
-
-    def __post_init__(self):
-        validate(self)
-        if sorted(self.track_order) != ['left', 'right']:
-            raise PolicyError("track_order must contain 'left' and 'right'")
-
-
-class TickStats:
-    """What the control loop measured (written by the control thread only)."""
-
-    def __init__(self):
-        self.lateness = LatencyHistogram()        # [s] wall, see control_loop
-        self.duration = LatencyHistogram()        # tick's own work [s] wall
-        self.plan_age = LatencyHistogram(1e-4, 100.0)   # t - plan start when used [s]
-        self.ticks = self.skipped = self.lockstep_timeouts = 0
-
-    def values(self) -> dict:
-        out = {'ticks': self.ticks, 'ticks_skipped': self.skipped,
-               'lockstep_timeouts': self.lockstep_timeouts}
-        for name, h in (('lateness', self.lateness), ('tick_duration', self.duration),
-                        ('plan_age', self.plan_age)):
-            out.update({f'{name}_{k}_ms': v for k, v in h.summary().items() if k != 'count'})
-        return out
-
-
-class ControllerNode(Node):
-    """Runs :class:`slq_mpc.mpc.control.Controller` in a real-time control thread."""
+class ControllerNode(ControllerLockstep, LifecycleNode):
+    """Runs :class:`slq_mpc.mpc.control.Controller` in a real-time control thread; a
+    managed (lifecycle) node: it commands only while active, zero otherwise."""
 
     def __init__(self, model: If1Params | None = None, start_loop: bool = True, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -140,9 +98,10 @@ class ControllerNode(Node):
         self._make_interfaces()
         self.plan_seq = -1
         self.rejected_plans = 0
-        self._reject_log: dict = {}
+        self._reject_log = RejectLog(self.get_logger())
         self.last_command = None
         self.stats = TickStats()
+        self._reset_stats = threading.Event()   # set by ~/reset_statistics, read by a tick
         self._pending_plans: list = []          # lockstep: plans not yet active
         self._newest_seq = -1                   # lockstep: newest plan received
         self._received = {'joint_states': -1.0, 'pose': -1.0}   # newest stamps [s]
@@ -154,24 +113,35 @@ class ControllerNode(Node):
         self.get_logger().info(f'controller at {cfg.control_rate_hz} Hz, '
                                f'b={self.model.b} m, plan on {self.resolve_topic_name("plan")}'
                                f', sync {cfg.sync.mode}')
+        self._active = False
         if start_loop:
             self._thread.start()
+        if cfg.autostart:
+            self.trigger_configure()
+            self.trigger_activate()
 
     def _make_interfaces(self) -> None:
         cfg = self.cfg
-        self.track_pub = self.create_publisher(Float64MultiArray, 'track_controller/commands',
-                                               COMMAND_QOS)
+        self.track_pub = self.cmd_vel_pub = None
+        if cfg.base_output in ('track_commands', 'both'):
+            self.track_pub = self.create_publisher(Float64MultiArray,
+                                                   'track_controller/commands', COMMAND_QOS)
+        if cfg.base_output in ('cmd_vel', 'both'):
+            self.cmd_vel_pub = self.create_publisher(TwistStamped, 'cmd_vel', COMMAND_QOS)
+        self._twist_msg = TwistStamped()
         self.arm_pub = self.create_publisher(Float64MultiArray, 'arm_controller/commands',
                                              COMMAND_QOS)
         self._track_msg = cv.commands_to_msg([0.0, 0.0], list(cfg.track_order))
         self._arm_msg = cv.commands_to_msg([0.0] * len(self.joint_names), self.joint_names)
         self.create_subscription(Float64MultiArray, 'plan', self._on_plan, PLAN_QOS)
-        self.create_subscription(Odometry, 'pose', self._on_pose, SENSOR_QOS)
+        self.create_subscription(PoseWithCovarianceStamped, 'pose', self._on_pose, SENSOR_QOS)
+        if cfg.use_odometry:
+            self.create_subscription(Odometry, 'odom', self._on_odometry, SENSOR_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joints, SENSOR_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.estimate_pub = self.create_publisher(Odometry, 'base_estimate', 10)
         self.create_timer(1.0, self._publish_diagnostics)
-        self._pose_frame = 'world'
+        self.create_service(Trigger, '~/reset_statistics', self._on_reset_statistics)
         self._step_answers = ls.Answers()
         self._planner_answers = ls.Answers()
         if cfg.sync.lockstep:
@@ -181,6 +151,39 @@ class ControllerNode(Node):
                                      ls.LOCKSTEP_QOS)
             self.answer_pub = self.create_publisher(Header, ls.CONTROLLER_TOPIC,
                                                     ls.LOCKSTEP_QOS)
+
+    # ------------------------------------------------------------------ lifecycle
+    def _state_label(self) -> str:
+        """'inactive' / 'unconfigured' / ... (the lifecycle state, for zero-command reasons)."""
+        return self._state_machine.current_state[1]
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Configured: a fresh estimate and no plan (inputs arrive from now on)."""
+        with self._lock:
+            self.controller.reset()
+        self.get_logger().info('configured')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Active: the control loop commands from the next tick on."""
+        self._active = True
+        self.get_logger().info('active: commanding')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Inactive: zero commands from the next tick on (the loop keeps ticking)."""
+        self._active = False
+        self.get_logger().info('inactive: zero commands')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        with self._lock:
+            self.controller.reset()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._active = False
+        return TransitionCallbackReturn.SUCCESS
 
     # ------------------------------------------------------------------ internals
     def now_s(self) -> float:
@@ -212,13 +215,7 @@ class ControllerNode(Node):
     def _reject_input(self, what: str, why: str) -> None:
         with self._lock:
             self.controller.rejected_inputs += 1
-        # throttled per kind of reason (numbers stripped), so that one fault cannot hide
-        # the log of another
-        key = (what, re.sub(r'[-+.\de]+', '#', why))
-        now = time.monotonic()
-        if now - self._reject_log.get(key, -math.inf) >= 1.0:
-            self._reject_log[key] = now
-            self.get_logger().warning(f'rejected {what}: {why}')
+        self._reject_log.warn(what, why)
 
     def _mark_received(self, topic: str, stamp: float) -> None:
         with self._inputs:
@@ -247,16 +244,16 @@ class ControllerNode(Node):
             return
         self.plan_seq = pm.seq
 
-    def _on_pose(self, msg: Odometry) -> None:
+    def _on_pose(self, msg: PoseWithCovarianceStamped) -> None:
         try:
-            pose = cv.odometry_from_msg(msg)
+            pose = cv.pose_with_covariance_from_msg(msg)
         except cv.MessageError as e:
             self._reject_input('base pose', str(e))
             return
         self._mark_received('pose', pose.t)
-        if pose.frame_id not in self.cfg.accepted_frames:
-            self._reject_input('base pose', f'frame {pose.frame_id!r} is not one of '
-                               f'{list(self.cfg.accepted_frames)}')
+        if pose.frame_id != self.cfg.map_frame:
+            self._reject_input('base pose', f'frame {pose.frame_id!r} is not the map frame '
+                               f'{self.cfg.map_frame!r} (the absolute pose, REP-105)')
             return
         t = self._clock_now()
         why = self._pose_gate.check(t, pose.t, (pose.x, pose.y, pose.yaw))
@@ -266,9 +263,14 @@ class ControllerNode(Node):
         if self._pose_gate.note:
             self.get_logger().warning(f'base pose: {self._pose_gate.note}')
         with self._lock:
-            ok = self.controller.on_base_pose(t, pose.x, pose.y, pose.yaw, stamp=pose.t)
-        if ok:
-            self._pose_frame = pose.frame_id
+            self.controller.on_base_pose(self._input_time(t, pose.t), pose.x, pose.y, pose.yaw,
+                                         stamp=pose.t)
+
+    def _input_time(self, t_receipt: float, stamp: float) -> float:
+        """When an input counts for the controller [s]: its receipt on the node clock; in
+        lockstep its stamp (the step's sim time), so that when it arrived within the step
+        does not change the run."""
+        return stamp if self.cfg.sync.lockstep else t_receipt
 
     def _on_joints(self, msg: JointState) -> None:
         try:
@@ -282,14 +284,32 @@ class ControllerNode(Node):
         if why:
             self._reject_input('joint state', why)
         else:
+            t_in = self._input_time(t, stamp)
             with self._lock:
-                self.controller.on_joints(t, q)
-            self._on_track_encoders(t, msg)
+                self.controller.on_joints(t_in, q)
+            self._on_track_encoders(t_in, msg)
         self._mark_received('joint_states', stamp)
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        """Wheel odometry (``use_odometry``): its body twist as the dead-reckoning input."""
+        try:
+            stamp = cv.time_to_sec(msg.header.stamp)
+            tw = msg.twist.twist
+            v, w = float(tw.linear.x), float(tw.angular.z)
+            if not (math.isfinite(v) and math.isfinite(w)):
+                raise cv.MessageError('odometry twist contains NaN/Inf')
+        except cv.MessageError as e:
+            self._reject_input('odometry', str(e))
+            return
+        b = self.model.b
+        t_in = self._input_time(self._clock_now(), stamp)
+        with self._lock:
+            self.controller.on_wheels(t_in, v - b * w, v + b * w)
+        self._mark_received('odom', stamp)
 
     def _on_track_encoders(self, t: float, msg: JointState) -> None:
         """The belt speeds in a joint state (when it has them and they are used)."""
-        if not self.cfg.use_track_encoders:
+        if not self.cfg.use_track_encoders or self.cfg.use_odometry:
             return
         try:
             vt = cv.joint_velocities_from_msg(msg, list(self.cfg.track_joint_names))
@@ -327,19 +347,21 @@ class ControllerNode(Node):
 
     def _tick(self, tick: Tick, period: float) -> None:
         w0 = time.monotonic()
+        if self._reset_stats.is_set():
+            self._reset_stats.clear()
+            self.stats = TickStats()
         st = self.stats
-        st.ticks += 1
-        st.skipped += tick.skipped
-        st.lateness.add(tick.lateness_s)
+        st.add_tick(tick.lateness_s, tick.skipped)
         t = tick.t
         with self._lock:
             if self.cfg.sync.lockstep:
                 self._activate_plans(t)
-            cmd = self.controller.step(t, period)
+            cmd = (self.controller.step(t, period) if self._active else
+                   self.controller.hold(t, f'controller is {self._state_label()}'))
             plan = self.controller.plan
         if cmd.ok and plan is not None:
             st.plan_age.add(t - plan.t_start)
-        self._publish_commands(cmd)
+        self._publish_commands(t, cmd)
         self.last_command = cmd
         published = self._publish_estimate(t) if self._estimate_due(t) else ''
         if self.cfg.sync.lockstep:
@@ -347,12 +369,18 @@ class ControllerNode(Node):
         st.duration.add(time.monotonic() - w0)
         self._log_state(t, cmd)
 
-    def _publish_commands(self, cmd) -> None:
-        self._track_msg.data[0] = float(cmd.wheels[self._track_perm[0]])
-        self._track_msg.data[1] = float(cmd.wheels[self._track_perm[1]])
+    def _publish_commands(self, t: float, cmd) -> None:
+        """The tick's base command(s) (``base_output``) and arm command, reusing the
+        messages (no allocation per tick)."""
+        if self.track_pub is not None:
+            self._track_msg.data[0] = float(cmd.wheels[self._track_perm[0]])
+            self._track_msg.data[1] = float(cmd.wheels[self._track_perm[1]])
+            self.track_pub.publish(self._track_msg)
+        if self.cmd_vel_pub is not None:
+            self.cmd_vel_pub.publish(cv.twist_to_msg(t, self.cfg.base_frame, cmd.twist,
+                                                     self._twist_msg))
         for k in range(len(self.joint_names)):
             self._arm_msg.data[k] = float(cmd.joints[k])
-        self.track_pub.publish(self._track_msg)
         self.arm_pub.publish(self._arm_msg)
 
     # ------------------------------------------------------------------ lockstep
@@ -366,68 +394,12 @@ class ControllerNode(Node):
             return False
         return self.stats.ticks % max(1, round(cfg.control_rate_hz / cfg.estimate_rate_hz)) == 0
 
-    def _lockstep_inputs(self, t: float) -> bool:
-        """Wait until the step's manifest, the sensors it names and the planner's answer for
-        the newest instant a plan may come from (and that plan) are in; False after
-        ``timeout_s`` (logged)."""
-        s = self.cfg.sync
-        missing = self._wait_step(t, s.timeout_s)
-        if not missing and self._planner_answers.seen:
-            need = ls.latest_instant(t - s.plan_latency_s, s.replan_period_s)
-            if not self._planner_answers.wait_for(need, s.timeout_s, self._stop):
-                missing = f"the planner's answer for {need:.3f} s"
-            else:
-                seq = ls.parse_manifest(self._planner_answers.text_at(need)).get('plan')
-                if seq is not None and not self._wait_plan(seq, time.monotonic()
-                                                           + s.timeout_s):
-                    missing = f'plan {seq}'
-        if missing and not self._stop.is_set():
-            self.get_logger().error(f'lockstep: no {missing} for t = {t:.3f} s within '
-                                    f'{s.timeout_s} s; ticking without (the run is no longer '
-                                    'deterministic)', throttle_duration_sec=5.0)
-        return not missing
-
-    def _wait_step(self, t: float, timeout_s: float) -> str:
-        """Until the step's manifest and the sensor messages it names are in; '' or what
-        is missing."""
-        if not self._step_answers.wait_for(t, timeout_s, self._stop):
-            return 'step manifest'
-        want = ls.parse_manifest(self._step_answers.text_at(t))
-        end = time.monotonic() + timeout_s
-        with self._inputs:
-            while True:
-                late = [n for n, ns in want.items()
-                        if self._received.get(n, ns * 1e-9) < ns * 1e-9 - ls.STAMP_EPS_S]
-                if not late:
-                    return ''
-                if time.monotonic() > end or self._stop.is_set():
-                    return ', '.join(late)
-                self._inputs.wait(0.1)
-
-    def _wait_plan(self, seq: int, end: float) -> bool:
-        """Until the plan ``seq`` (named by the planner's answer) has arrived."""
-        with self._inputs:
-            while self._newest_seq < seq:
-                if time.monotonic() > end or self._stop.is_set():
-                    return False
-                self._inputs.wait(0.1)
-        return True
-
-    def _activate_plans(self, t: float) -> None:
-        """Lockstep: the newest plan that started at least ``plan_latency_s`` ago becomes the
-        controller's (call under the lock)."""
-        due = [pm for pm in self._pending_plans
-               if pm.policy.t_start + self.cfg.sync.plan_latency_s <= t + ls.STAMP_EPS_S]
-        if not due:
-            return
-        self._pending_plans = [pm for pm in self._pending_plans if pm not in due]
-        pm = max(due, key=lambda p: p.policy.t_start)
-        try:
-            self.controller.set_plan(pm.policy)
-            self.plan_seq = pm.seq
-        except PolicyError as e:
-            self.rejected_plans += 1
-            self.get_logger().error(f'rejected plan: {e}')
+    def _on_reset_statistics(self, request, response):
+        """``~/reset_statistics``: the timing histograms and counters start again at the
+        next tick (a benchmark measures from its own start)."""
+        self._reset_stats.set()
+        response.success, response.message = True, 'tick statistics reset at the next tick'
+        return response
 
     # ------------------------------------------------------------------ outputs
     def _publish_diagnostics(self) -> None:
@@ -460,9 +432,11 @@ class ControllerNode(Node):
             v = list(est.rate)      # estimated world velocity (slip included)
             var = est.var
         c, sn = math.cos(yaw), math.sin(yaw)
-        msg = cv.odometry_to_msg(cv.BasePose(t, self._pose_frame, x, y, yaw),
+        msg = cv.odometry_to_msg(cv.BasePose(t, self.cfg.map_frame, x, y, yaw),
+                                 self.cfg.base_frame,
                                  twist=(c * v[0] + sn * v[1], -sn * v[0] + c * v[1], v[2]))
         msg.pose.covariance = cv.planar_pose_covariance(*var)
+        msg.twist.covariance = cv.planar_pose_covariance(*ESTIMATE_TWIST_VARIANCE)
         self.estimate_pub.publish(msg)
         return f'base_estimate@{round(t * 1e9)}'
 

@@ -11,11 +11,15 @@ Subscriptions:
   ``joint_states`` (sensor_msgs/JointState, sensor-data QoS), by the robot's joint names
   ``goal_pose`` (geometry_msgs/PoseStamped, volatile reliable)
   ``goal_path`` (nav_msgs/Path, volatile reliable)
-  Goals and poses in a frame not in ``accepted_frames`` are rejected with a logged reason.
+  Goals and estimates in another frame than ``map_frame`` are rejected with the reason (the
+  planner has no transform to relate them: REP-105 goals are in map).
 Publishers:
   ``plan`` (std_msgs/Float64MultiArray, reliable + transient local, depth 1): the plan,
   layout in docs/ros_interface.md
   ``planned_path`` (nav_msgs/Path): nominal base path
+  ``plan_markers`` (visualization_msgs/MarkerArray, latched): planned end-effector path,
+  base footprint, end-effector hold point, at most ``markers_rate_hz``
+  ``goal_markers`` (visualization_msgs/MarkerArray, latched): one arrow per goal waypoint
   ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): solve statistics at
   ``diagnostics_rate_hz``
 
@@ -27,11 +31,9 @@ from __future__ import annotations
 
 import collections
 import math
-import re
 import sys
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -40,55 +42,32 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
+from visualization_msgs.msg import MarkerArray
 
 from slq_mpc.config import config_path
-from slq_mpc.models.if1 import If1Params
-from slq_mpc.mpc.gates import ClockWatch, GateSettings, InputGate
-from slq_mpc.mpc.planning import GoalError, Planner, PlannerSettings, robot_defaults
+from slq_mpc.models.if1 import If1Params, if1_robot
+from slq_mpc.mpc.gates import ClockWatch, InputGate
+from slq_mpc.mpc.planning import GoalError, Planner, robot_defaults
 from slq_mpc.ros import conversions as cv
-from slq_mpc.ros.node_main import EXECUTORS, node_main
+from slq_mpc.ros import markers as mk
+from slq_mpc.ros.node_main import node_main
 from slq_mpc.ros.params import current_values, declare_settings, settings_validator
 from slq_mpc.ros import lockstep as ls
-from slq_mpc.ros.control_loop import TickClock
 from slq_mpc.ros.plan_message import plan_to_msg
+from slq_mpc.ros.planner_lockstep import PlannerLockstep
+from slq_mpc.ros.planner_settings import PlannerNodeSettings
 from slq_mpc.ros.polled_topic import PolledTopic, input_node
+from slq_mpc.ros.reject_log import RejectLog
 from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS, SENSOR_QOS
-from slq_mpc.settings import from_flat, section, setting, validate
+from slq_mpc.settings import from_flat
+
+__all__ = ['PlannerNode', 'PlannerNodeSettings', 'main']
 
 NODE_NAME = 'planner'
-
-
 GIL_SWITCH_INTERVAL_S = 5e-4   #: sys.setswitchinterval of the planner process [s]
 
 
-@dataclass(frozen=True)
-class PlannerNodeSettings:
-    """Parameters of the planner node: its own, the planner's and the input gates'."""
-
-    replan_rate_hz: float = setting(100.0, 'upper bound of the replanning rate (real time)',
-                                    'Hz', 0.1, 1000.0)
-    plan_window_s: float = setting(2.0, 'the published plan covers its first this many '
-                                   "seconds (the controller's plan_timeout_s and some "
-                                   'margin; the planner keeps the whole horizon for its warm '
-                                   'start); 0: the whole horizon (e.g. to record plans for '
-                                   '`slq-mpc regress`, which warm-starts from them)', 's',
-                                   0.0, 1000.0)
-    accepted_frames: tuple = setting(('world', 'odom', 'map'), 'frames accepted for goals '
-                                     'and poses', read_only=True)
-    plan_frame: str = setting('world', 'frame id of the planned path', read_only=True)
-    planned_path_max_poses: int = setting(200, 'poses in the planned path', '', 2, 100000)
-    diagnostics_rate_hz: float = setting(2.0, 'rate of /diagnostics', 'Hz', 0.1, 100.0)
-    executor: str = setting('events', 'executor: events (EventsExecutor) or single '
-                            '(SingleThreadedExecutor)', choices=EXECUTORS, read_only=True)
-    planner: PlannerSettings = section(PlannerSettings, prefix='')
-    gates: GateSettings = section(GateSettings, 'input gates of the pose and joint streams')
-    sync: ls.SyncSettings = section(ls.SyncSettings, 'real time or lockstep')
-
-    def __post_init__(self):
-        validate(self)
-
-
-class PlannerNode(Node):
+class PlannerNode(PlannerLockstep, Node):
     """Runs :class:`slq_mpc.mpc.planning.Planner` on a worker thread."""
 
     def __init__(self, model: If1Params | None = None, start_worker: bool = True, **kwargs):
@@ -119,12 +98,33 @@ class PlannerNode(Node):
         self._time_reset = False     # set on a backwards clock jump; the worker resets
         self.rejected_inputs = 0
         self.rejected_goals = 0
-        self._reject_log: dict = {}
+        self._reject_log = RejectLog(self.get_logger())
         self.rejected_solves = 0
         self.overruns = 0
 
+        self._make_interfaces()
+        self._diag_timer = self.create_timer(1.0 / cfg.diagnostics_rate_hz,
+                                             self._publish_diagnostics)
+        self._worker = threading.Thread(target=self._run, name='slq_planner', daemon=True)
+        if start_worker:
+            self._worker.start()
+        self.get_logger().info(f'robot from {config_path("if1")}')
+        self.get_logger().info(
+            f'planner ready: horizon {cfg.planner.horizon_s} s, ee_mode '
+            f'{cfg.planner.ee_mode}, up to {cfg.replan_rate_hz} Hz, plan on '
+            f'{self.resolve_topic_name("plan")}')
+
+    def _make_interfaces(self) -> None:
+        """Publishers and subscriptions (topic names relative)."""
+        cfg = self.cfg
         self.plan_pub = self.create_publisher(Float64MultiArray, 'plan', PLAN_QOS)
         self.path_pub = self.create_publisher(Path, 'planned_path', PLAN_QOS)
+        self.plan_markers_pub = self.create_publisher(MarkerArray, mk.PLAN_MARKERS_TOPIC,
+                                                      mk.MARKER_QOS)
+        self.goal_markers_pub = self.create_publisher(MarkerArray, mk.GOAL_MARKERS_TOPIC,
+                                                      mk.MARKER_QOS)
+        self._robot = if1_robot(self.model)
+        self._markers_wall = self._path_wall = -math.inf
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Odometry, 'base_estimate', self._on_pose,
                                  SENSOR_QOS)
@@ -140,16 +140,6 @@ class PlannerNode(Node):
                                      self._controller_answers.on_message, ls.LOCKSTEP_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, GOAL_QOS)
         self.create_subscription(Path, 'goal_path', self._on_goal_path, GOAL_QOS)
-        self._diag_timer = self.create_timer(1.0 / cfg.diagnostics_rate_hz,
-                                             self._publish_diagnostics)
-        self._worker = threading.Thread(target=self._run, name='slq_planner', daemon=True)
-        if start_worker:
-            self._worker.start()
-        self.get_logger().info(f'robot from {config_path("if1")}')
-        self.get_logger().info(
-            f'planner ready: horizon {cfg.planner.horizon_s} s, ee_mode '
-            f'{cfg.planner.ee_mode}, up to {cfg.replan_rate_hz} Hz, plan on '
-            f'{self.resolve_topic_name("plan")}')
 
     def now_s(self) -> float:
         """Node clock time [s] (sim time when ``use_sim_time``)."""
@@ -171,10 +161,11 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ callbacks
     def _frame_ok(self, frame: str, what: str) -> bool:
-        if frame in self.cfg.accepted_frames:
+        if frame == self.cfg.map_frame:
             return True
-        self.get_logger().error(f'rejected {what}: frame {frame!r} is not one of '
-                                f'{list(self.cfg.accepted_frames)}', throttle_duration_sec=1.0)
+        self.get_logger().error(f'rejected {what}: frame {frame!r} cannot be related to the map '
+                                f'frame {self.cfg.map_frame!r} (no transform here; send it in '
+                                f'{self.cfg.map_frame!r})', throttle_duration_sec=1.0)
         return False
 
     def _clock_now(self) -> float:
@@ -196,13 +187,7 @@ class PlannerNode(Node):
 
     def _reject_input(self, what: str, why: str) -> None:
         self.rejected_inputs += 1
-        # throttled per kind of reason (numbers stripped), so that one fault cannot hide
-        # the log of another
-        key = (what, re.sub(r'[-+.\de]+', '#', why))
-        now = time.monotonic()
-        if now - self._reject_log.get(key, -math.inf) >= 1.0:
-            self._reject_log[key] = now
-            self.get_logger().warning(f'rejected {what}: {why}')
+        self._reject_log.warn(what, why)
 
     def _on_pose(self, msg: Odometry) -> None:
         try:
@@ -217,7 +202,8 @@ class PlannerNode(Node):
             t = self._clock_now()
             why = self._pose_gate.check(t, pose.t, (pose.x, pose.y, pose.yaw))
             if not why:
-                self._pose = (t, pose)
+                # lockstep: inputs count at their stamps (the run does not depend on arrival)
+                self._pose = (pose.t if self.cfg.sync.lockstep else t, pose)
             note = self._pose_gate.note
         if why:
             self._reject_input('base pose', why)
@@ -244,7 +230,7 @@ class PlannerNode(Node):
             t = self._clock_now()
             why = self._js_gate.check(t, stamp)
             if not why:
-                self._q = (t, q, stamp)
+                self._q = (stamp if self.cfg.sync.lockstep else t, q, stamp)
         if why:
             self._reject_input('joint state', why)
 
@@ -282,6 +268,7 @@ class PlannerNode(Node):
             self._goal = (goal.t if self.cfg.sync.lockstep else self._clock_now(), goal)
         self.get_logger().info(f'new {what} in {goal.frame_id!r}: '
                                f'{np.array2string(goal.waypoints, precision=3)}')
+        self.goal_markers_pub.publish(mk.goal_markers(goal.waypoints, goal.frame_id, goal.t))
         self._wake.set()
 
     # ------------------------------------------------------------------ worker
@@ -361,65 +348,6 @@ class PlannerNode(Node):
                 continue
             self._publish_result(res)
 
-    def _run_lockstep(self) -> None:
-        """Replan at every multiple of ``sync.replan_period_s`` of sim time, from the
-        estimate and joint state of that instant; answer each instant (slq_mpc.ros.lockstep).
-        Instants are taken in order once the clock has reached them, also when the clock
-        has run past several of them."""
-        s = self.cfg.sync
-        ticks = TickClock(self, s.replan_period_s)
-        t_next = None
-        try:
-            while not self._stop.is_set():
-                tick = ticks.wait(self._stop)
-                if tick is None:
-                    return
-                if t_next is None:
-                    t_next = ls.latest_instant(tick.t, s.replan_period_s)
-                    if t_next < tick.t - ls.STAMP_EPS_S:
-                        t_next += s.replan_period_s
-                while t_next <= tick.t + ls.STAMP_EPS_S and not self._stop.is_set():
-                    self._lockstep_instant(t_next)
-                    t_next = round((t_next + s.replan_period_s) * 1e9) * 1e-9
-        finally:
-            ticks.close()
-
-    def _lockstep_instant(self, t: float) -> None:
-        """Replan at instant ``t`` (lockstep) and answer it."""
-        if not self._wait_lockstep_state(t):
-            self.get_logger().error(
-                f'lockstep: no estimate and joint state stamped {t:.3f} s within '
-                f'{self.cfg.sync.timeout_s} s; planning from what there is (the run is no '
-                'longer deterministic)', throttle_duration_sec=5.0)
-        res = self._solve(t)
-        text = ''
-        if res is not None:
-            self._publish_result(res)
-            text = f'plan@{self.seq}' if self.planner.plan is res.policy else ''
-        self.answer_pub.publish(ls.header(t, text))
-
-    def _wait_lockstep_state(self, t: float) -> bool:
-        """Until the controller has answered instant ``t`` and the estimate it names and the
-        joint state stamped ``t`` are in (lockstep)."""
-        timeout = self.cfg.sync.timeout_s
-        if not self._controller_answers.wait_for(t, timeout, self._stop):
-            return False
-        want = ls.parse_manifest(self._controller_answers.text_at(t))
-        end = time.monotonic() + timeout
-        while not self._stop.is_set():
-            with self._lock:
-                pose = self._pose
-            have_pose = 'base_estimate' not in want or (
-                pose is not None
-                and abs(pose[1].t - want['base_estimate'] * 1e-9) < ls.STAMP_EPS_S)
-            if have_pose and self._joint_states.at(t) is not None:
-                return True
-            if time.monotonic() > end:
-                return False
-            self._wake.wait(0.002)
-            self._wake.clear()
-        return False
-
     def _publish_result(self, res) -> None:
         """Publish an accepted plan and its path; update the counters and statistics."""
         self._solve_ends.append(time.monotonic())
@@ -429,8 +357,8 @@ class PlannerNode(Node):
         if accepted:
             self.seq += 1
             self.plan_pub.publish(plan_to_msg(res.policy, self.seq, self.cfg.plan_window_s))
-            self.path_pub.publish(cv.planned_path_to_msg(
-                res.policy, self.cfg.plan_frame, self.cfg.planned_path_max_poses))
+            self._publish_path(res.policy)
+            self._publish_plan_markers(res.policy)
         else:
             self.rejected_solves += 1
             self.get_logger().error(f'{self.planner.skip_reason}; keeping the last good '
@@ -444,6 +372,27 @@ class PlannerNode(Node):
             overruns=self.overruns, rejected_solves=self.rejected_solves,
             rejected_inputs=self.rejected_inputs, rejected_goals=self.rejected_goals,
             clock_resets=self._clock_watch.jumps)
+
+    def _publish_path(self, policy) -> None:
+        """The nominal base path, at most ``planned_path_rate_hz`` (building its poses costs
+        more than the plan message itself)."""
+        rate, now = self.cfg.planned_path_rate_hz, time.monotonic()
+        if rate > 0.0 and now - self._path_wall < 1.0 / rate:
+            return
+        self._path_wall = now
+        self.path_pub.publish(cv.planned_path_to_msg(policy, self.cfg.map_frame,
+                                                     self.cfg.planned_path_max_poses))
+
+    def _publish_plan_markers(self, policy) -> None:
+        """The plan's markers, at most ``markers_rate_hz`` (their forward kinematics cost
+        a few ms: not with every plan)."""
+        rate = self.cfg.markers_rate_hz
+        now = time.monotonic()
+        if rate <= 0.0 or now - self._markers_wall < 1.0 / rate:
+            return
+        self._markers_wall = now
+        self.plan_markers_pub.publish(mk.plan_markers(policy, self._robot, self.cfg.map_frame,
+                                                      self.planner.ee_hold))
 
     def replan_rate(self) -> float:
         """Measured replanning rate over the last second of solves [Hz]."""
