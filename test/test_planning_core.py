@@ -85,7 +85,8 @@ def test_planning_warm_start_is_deterministic_and_cheaper(params):
     for k, w in enumerate(warm, start=1):       # each solve starts at the state it was given
         np.testing.assert_allclose(w.policy.x_nom[0], runs[1][k - 1].policy.nominal(0.05 * k)[0],
                                    atol=1e-12)
-    assert sum(w.wall_time_s for w in warm) / 3 < cold.wall_time_s
+    # cheaper in work, not timed (a pass/fail test does not time): fewer LQ iterations
+    assert max(w.lq_iterations for w in warm) < cold.lq_iterations
 
 
 def test_planning_goal_path_advances_by_the_documented_rule(params):
