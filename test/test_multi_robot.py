@@ -62,7 +62,8 @@ def test_two_robots_share_a_world_and_keep_to_themselves(tmp_path):
             for ns in ROBOTS:       # one planner and one controller per robot, no more
                 assert node.count_publishers(f'/{ns}/plan') == 1
                 assert node.count_publishers(f'/{ns}/track_controller/commands') == 1
-                assert node.count_subscribers(f'/{ns}/plan') == 1
+                # the robot's controller and this test's monitor of that robot
+                assert node.count_subscribers(f'/{ns}/plan') == 2
             assert node.count_publishers('/plan') == 0
             assert node.count_publishers('/clock') == 1
             for ns, (start, goal) in ROBOTS.items():

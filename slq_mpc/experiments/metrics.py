@@ -46,8 +46,8 @@ def summarize(goal: np.ndarray, base_t: np.ndarray, base_pose: np.ndarray, ee_t:
 #: construction).
 NEAR_POSITION_M = 0.05
 NEAR_HEADING_RAD = 0.1
-STILL_POSITION_M = 0.002
-STILL_HEADING_RAD = 0.002
+STILL_POSITION_M = 0.0005
+STILL_HEADING_RAD = 0.0005
 STILL_WINDOW_S = 1.0
 FINAL_AFTER_S = 5.0
 #: Closed-loop targets: final base error and heading, end-effector min-max per axis.

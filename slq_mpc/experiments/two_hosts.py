@@ -163,9 +163,9 @@ class TwoHostRun:
     def drive(self, mon, kids, t_goal: float) -> tuple[str, float | None]:
         """Until settled (or reached, with ``stop_when_reached``), a death or the time
         limit; returns (status, sim time to within :data:`REACHED_M` of the goal)."""
-        from slq_mpc.experiments.metrics import settled
+        from slq_mpc.experiments.metrics import SettleWatch
         exp, log, goal = self.exp, mon.log, self.exp.waypoints[-1]
-        since = reach_t = None
+        watch, reach_t = SettleWatch(goal), None
         limit = min(exp.timeout_s, self.spec['max_duration_s'])
         while True:
             mon.spin(0.02)
@@ -179,8 +179,7 @@ class TwoHostRun:
             if reach_t is None and np.hypot(*(pose[:2] - goal[:2])) < REACHED_M:
                 reach_t = t - t_goal
             healed = self.cond.partition_s <= 0.0 or 't1' in self.part
-            done, since = settled(t, pose, goal, since)
-            if done and healed:
+            if watch.update(t, pose) and healed:
                 return 'settled', reach_t
             if self.spec.get('stop_when_reached') and reach_t is not None and healed and \
                     time.monotonic() - self.part.get('t1', 0.0) > 2.0:
