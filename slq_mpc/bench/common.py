@@ -359,7 +359,9 @@ def run_metadata(settings: dict) -> dict:
     """Where a benchmark result came from: git commit and whether tracked files were modified
     (None outside a repository), the command line, ``settings``, UTC date and machine."""
     commit = _git('rev-parse', 'HEAD')
-    status = _git('status', '--porcelain', '--untracked-files=no')
+    # the published results themselves do not make the source tree modified
+    status = _git('status', '--porcelain', '--untracked-files=no', '--', ':/',
+                  ':(exclude,top)docs/results')
     return dict(
         git=dict(commit=commit.strip() if commit else None,
                  dirty=None if status is None else bool(status.strip())),
