@@ -22,6 +22,21 @@ DOMAIN = '47'
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _shut_down(executor, node, ctx, proc) -> str:
+    """Close the probe's rclpy context, then stop the simulator (SIGINT, killed after 15 s);
+    its output."""
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return out
+
+
 def _stamp(h) -> float:
     return h.stamp.sec + h.stamp.nanosec * 1e-9
 
@@ -89,15 +104,7 @@ def test_sim_node_publishes_and_obeys_commands():
             assert proc.poll() is None, proc.stdout.read()
         assert t_cmd_stop is not None, 'no /clock from the simulator'
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-        proc.send_signal(signal.SIGINT)
-        try:
-            out, _ = proc.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, _ = proc.communicate()
+        out = _shut_down(executor, node, ctx, proc)
     assert proc.returncode == 0, out
 
     # real_time_factor 1 (config default) is a ceiling: never faster; slower on a loaded
@@ -282,12 +289,4 @@ def test_sim_node_takes_cmd_vel_as_track_speeds():
         assert len(descriptions) == 1 and '<robot' in descriptions[0].data
         assert 'joint_6' in descriptions[0].data
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.communicate(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
+        _shut_down(executor, node, ctx, proc)
