@@ -380,8 +380,11 @@ def _drive_with_planner_process(proc, ctrl, robot, sp, plans: int) -> None:
         _run(sp, robot, 0.05)
 
 
-def test_reliability_planner_killed_controller_stops():
-    proc = _planner_process(88, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+def test_reliability_planner_killed_controller_stops(capfd):
+    """The controller's warning is read from its console output (written as it logs):
+    /rosout from this process was seen to stay undelivered after a participant of the
+    domain was killed."""
+    proc = _planner_process(88, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         with closed_loop(88, planner=False) as (ctrl, _, robot, sp):
             _drive_with_planner_process(proc, ctrl, robot, sp, 3)
@@ -394,8 +397,9 @@ def test_reliability_planner_killed_controller_stops():
             _assert_stops_at_the_timeout(ctrl, robot, last_start)
             assert all(not np.any(c) for t, c in robot.cmds if t > last_start + 1.01)
             assert not ctrl.last_command.ok and 'plan is' in ctrl.last_command.reason
-            # /rosout is delivered on its own: spin until the log is in (a loaded machine)
-            assert sp.until(lambda: 'plan_timeout_s=1.0' in robot.text('controller'), 10.0)
+            log = capfd.readouterr().err
+            assert '[controller]: zero commands: plan is' in log
+            assert '(> plan_timeout_s=1.0)' in log
     finally:
         if proc.poll() is None:
             proc.kill()
