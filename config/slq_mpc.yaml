@@ -4,6 +4,8 @@
 
 /**:
   ros__parameters:
+    # robot: a name in config/robots/ (if1, tiago, omni_panda) or the path of a robot YAML (docs/robots.md); the nodes of one system must agree; start-up only
+    robot: if1
     # a header stamp older than now - this is stale and rejected [s]; in (0, 60]
     gates.stamp_timeout_s: 0.5
     # a header stamp newer than now + this is rejected [s]; in (0, 60]
@@ -98,16 +100,16 @@ controller:
     use_odometry: false
     # dead-reckon the base from the track encoder speeds in joint_states (when present and fresh) instead of the commands
     use_track_encoders: true
-    # names of the (left, right) track encoders in joint_states (velocity = belt speed [m/s]); 2 values; start-up only
-    track_joint_names: [track_left, track_right]
+    # names of the (left, right) track / wheel encoders in joint_states (velocity = belt speed [m/s]); empty: the robot's drive_joints; start-up only
+    track_joint_names: []
     # order of the tracks in the track command; 2 values; start-up only
     track_order: [left, right]
     # executor: events (EventsExecutor) or single (SingleThreadedExecutor); one of events, single; start-up only
     executor: events
     # configure and activate at start-up (false: wait for the lifecycle services, as a lifecycle manager drives them; zero commands until active); start-up only
     autostart: true
-    # base commands published: track_commands (Float64MultiArray [v_left, v_right] on track_controller/commands), cmd_vel (geometry_msgs/TwistStamped, body frame, as diff_drive_controller takes) or both; one of track_commands, cmd_vel, both; start-up only
-    base_output: track_commands
+    # base commands published: track_commands (Float64MultiArray [v_left, v_right] on track_controller/commands), cmd_vel (geometry_msgs/TwistStamped, body frame, as diff_drive_controller takes), both, or auto: track_commands for a differential base, cmd_vel for an omnidirectional one; one of auto, track_commands, cmd_vel, both; start-up only
+    base_output: auto
     # frame of the robot base (cmd_vel, estimate child frame); start-up only
     base_frame: base_link
     # a plan whose start time is older than this is stale: zero commands [s]; in (0, 60]
@@ -189,8 +191,8 @@ simulator:
     command_timeout_s: 0.5
     # the controller's rate: track-command gaps longer than 2 of its periods count as missed deadlines [Hz]; in (0, 10000]
     command_rate_hz: 250.0
-    # initial robot state [x_c, y_c, theta, q_1..q_n] [[m, m, rad, rad...]]
-    initial_state: [0.0, 0.0, 0.0, 0.0, 0.3, -0.3, 0.0, 0.8, 0.0]
+    # initial robot state [x_c, y_c, theta, q_1..q_n]; the base pose alone: the arm at the robot's home posture [[m, m, rad, rad...]]
+    initial_state: [0.0, 0.0, 0.0]
     # fiducial pose estimate rate (RCARS-like, map frame) [Hz]; in (0, 10000]
     pose_rate_hz: 20.0
     # wheel odometry rate (the drive encoders integrated, odom frame) [Hz]; in (0, 10000]

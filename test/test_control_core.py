@@ -143,7 +143,7 @@ def _stalled_drive(stamped: bool, settings: EstimatorSettings, order: str,
             if meas:
                 queued.append(meas)
             continue
-        c.on_wheels(t, speed(t), speed(t))
+        c.on_drive_speeds(t, (speed(t), speed(t)))
         if order == 'poses_first':
             for m in queued:
                 pose(t, *m)

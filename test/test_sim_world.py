@@ -381,8 +381,9 @@ def test_sim_world_unreadable_meshes_fall_back_to_no_visual(tmp_path):
 
 
 def test_sim_world_checks_the_robot_before_it_starts(urdf_robot):
+    nine = (0.0,) * 9     # the IF1's state size
     with pytest.raises(SimConfigError, match=f'initial_state has 9 values.*{urdf_robot.nx}'):
-        RobotWorld(urdf_robot, SimConfig.ideal(), np.random.default_rng(0))
+        RobotWorld(urdf_robot, SimConfig.ideal(initial_state=nine), np.random.default_rng(0))
     with RobotWorld(urdf_robot, _exact_cfg(initial_state=(0.0, 0.0, 0.0)),
                     np.random.default_rng(0)) as w:
         with pytest.raises(SimConfigError, match=f'{urdf_robot.n_arm} finite'):

@@ -15,6 +15,11 @@ base:
   max_speed_mps: 0.5          # [P] soft bound on |xdot|, |ydot|
   max_yaw_rate_rad_s: 0.6     # [P]
   footprint_m: [1.35, 1.2]    # [P] track contact length x (2 b + shoe width)
+  drive_joints: [track_left, track_right]   # track encoders in joint_states [m/s]
+home:                         # [P] the start posture of experiments A-C
+  joint_2: 0.3
+  joint_3: -0.3
+  joint_5: 0.8
 planner:
   R_base: [1.0, 1.0, 1.0]     # [S] paper footnote 3
   R_joints: [0.1]             # [S]

@@ -15,6 +15,7 @@ base:
   max_speed_mps: 1.0          # [P] soft bound on |xdot|, |ydot|
   max_yaw_rate_rad_s: 1.0     # [P]
   footprint_m: [0.54, 0.54]   # [P] base diameter
+  drive_joints: [wheel_left_joint, wheel_right_joint]   # wheel surface speeds [m/s]
 home:                         # [P] arm raised in front of the robot, elbow bent
   torso_lift_joint: 0.15
   arm_1_joint: 0.8

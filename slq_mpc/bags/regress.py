@@ -307,7 +307,7 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Planner] | Non
                    joint_names: list[str] | None = None) -> RegressionReport:
     """Re-plan every recorded plan of ``bag`` and compare (see module doc)."""
     planner = (planner_factory or default_planner_factory())()
-    names = joint_names or list(planner.params.arm.names)
+    names = joint_names or list(planner.robot.joint_names)
     run = _read_run(bag, plan_topic)
     replay = _InputReplay(bag, planner, names, run)
     by_seq = {p.plan.seq: p.plan.policy for p in run.plans}

@@ -80,6 +80,12 @@ class DifferentialBase:
         the constraint holds)."""
         return world_to_body(theta, u_base)
 
+    def drive_from_body_twist(self, v_x: float, v_y: float, omega: float) -> tuple:
+        """Wheel speeds ``(v_left, v_right)`` [m/s] of a measured body twist (wheel odometry;
+        v_y is not a wheel motion and is left out)."""
+        b = self.half_gauge_m
+        return (v_x - b * omega, v_x + b * omega)
+
     def command(self, theta: float, u_base) -> np.ndarray:
         """The drive command for ``u_base``: the wheel speeds (2,) of eq. (10) [m/s]."""
         return self.wheel_speeds(theta, u_base)
@@ -143,6 +149,10 @@ class OmniBase:
     def base_velocity(self, theta: float, v_x: float, v_y: float, omega: float) -> np.ndarray:
         """Inverse of :meth:`command`: world-frame ``(xdot, ydot, thetadot)`` (3,)."""
         return body_to_world(theta, (v_x, v_y, omega))
+
+    def drive_from_body_twist(self, v_x: float, v_y: float, omega: float) -> tuple:
+        """The drive speeds of a measured body twist: the twist itself."""
+        return (v_x, v_y, omega)
 
     def speed_ratio(self, theta: float, u_base) -> tuple[np.ndarray, float]:
         """Body twist (3,) and its largest ratio to the limits (planar speed, yaw rate)."""

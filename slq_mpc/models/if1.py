@@ -71,6 +71,8 @@ EE_MODES = ocp.EE_MODES
 EE_FORMS = ocp.EE_FORMS
 #: URDF links of the IF1: the planar base frame and the end effector
 BASE_LINK, EE_LINK = 'base_link', 'tool0'
+#: start posture (config/robots/if1.yaml ``home``) [rad]
+HOME = {'joint_2': 0.3, 'joint_3': -0.3, 'joint_5': 0.8}
 _CACHE: OrderedDict = OrderedDict()
 _CACHE_SIZE = 16
 
@@ -81,7 +83,8 @@ def _spec(params: If1Params) -> RobotSpec:
                  2 * params.b + float(g.get('track_width', 0.25)))
     fields = DifferentialFields(
         half_gauge_m=params.b, cor_offset_m=params.d, max_wheel_speed_mps=params.max_track_speed,
-        max_speed_mps=params.v_max, max_yaw_rate_rad_s=params.w_max, footprint_m=footprint)
+        max_speed_mps=params.v_max, max_yaw_rate_rad_s=params.w_max, footprint_m=footprint,
+        drive_joints=TRACK_JOINTS)
     base = DifferentialBase(params.b, params.d, params.max_track_speed, params.v_max,
                             params.w_max)
     R, Qf = np.asarray(params.R_diag, float), np.asarray(params.Qf_diag, float)
@@ -91,7 +94,8 @@ def _spec(params: If1Params) -> RobotSpec:
         horizon_s=params.horizon_s, docking_weight=params.docking_weight,
         docking_eps_m=params.docking_eps_m)
     return RobotSpec('if1', 'IF1: tracked base + ABB IRB 4600-40/2.55', urdf_string(params),
-                     None, BASE_LINK, EE_LINK, base, fields, planner, where='config/if1.yaml')
+                     None, BASE_LINK, EE_LINK, base, fields, planner, home=dict(HOME),
+                     where='config/if1.yaml')
 
 
 @lru_cache(maxsize=1)

@@ -39,6 +39,7 @@ from slq_mpc.models.resources import resolve_uri, robot_yaml_path
 from slq_mpc.models.robot_config import (RobotSpec, parse_base, parse_home, parse_joints,
                                          parse_robot_file, read_yaml)
 from slq_mpc.models.spatial import rot_np, rot_sx
+from slq_mpc.settings import setting
 
 N_BASE = 3
 
@@ -60,7 +61,9 @@ class MobileManipulator:
     base_height_m: height of base_link above the ground [m]; footprint_m: (2,) support
     polygon length and width [m] (0: unknown); root_link: the URDF root; base_in_root:
     base_link in the root frame; link_masses: URDF inertial mass per link [kg];
-    urdf_path: the URDF file (None if generated); source: the robot YAML (or origin).
+    urdf_path: the URDF file (None if generated); source: the robot YAML (or origin);
+    drive_joints: names of the (left, right) drive encoders in joint_states (differential
+    bases; empty for omnidirectional ones, whose odometry is a body twist).
     """
 
     name: str
@@ -86,6 +89,7 @@ class MobileManipulator:
     link_masses: dict = field(default_factory=dict, repr=False)
     source: str = ''
     description: str = ''
+    drive_joints: tuple = ()
 
     # ------------------------------------------------------------------ sizes, names
     @property
@@ -273,7 +277,8 @@ def build_robot(spec: RobotSpec) -> MobileManipulator:
         docking_weight=pl.docking_weight, docking_eps_m=pl.docking_eps_m,
         base_height_m=bf.height_m, footprint_m=_frozen(bf.footprint_m), root_link=root,
         base_in_root=base_in_root, urdf_text=spec.urdf_text, urdf_path=spec.urdf_path,
-        link_masses=_masses(tree), source=spec.where, description=spec.description)
+        link_masses=_masses(tree), source=spec.where, description=spec.description,
+        drive_joints=tuple(getattr(bf, 'drive_joints', ())))
 
 
 def spec_from_yaml(path: Path) -> RobotSpec:
@@ -296,3 +301,11 @@ def load_robot(name_or_path: str | Path) -> MobileManipulator:
     """The robot named ``name_or_path`` in ``config/robots/`` or described by that YAML
     file; ConfigError (naming the element and the file) for any bad input."""
     return build_robot(spec_from_yaml(robot_yaml_path(name_or_path)))
+
+
+def robot_setting():
+    """The ``robot`` parameter of the planner, controller and simulator nodes (one
+    definition): a robot name in ``config/robots/`` or the path of a robot YAML."""
+    return setting('if1', 'robot: a name in config/robots/ (if1, tiago, omni_panda) or the '
+                   'path of a robot YAML (docs/robots.md); the nodes of one system must '
+                   'agree', read_only=True)

@@ -83,6 +83,9 @@ class DifferentialFields(BaseCommon):
                                   100.0)
     max_wheel_speed_mps: float = setting(0.5, 'wheel (track) speed limit of eq. (10)', 'm/s',
                                          0.0, 100.0, lo_open=True)
+    drive_joints: tuple = setting(('wheel_left', 'wheel_right'), 'names of the (left, right) '
+                                  'drive encoders in joint_states (velocity = belt or wheel '
+                                  'surface speed [m/s])', kind='strs', length=2)
 
     def __post_init__(self):
         validate(self)

@@ -15,7 +15,8 @@ Each control step:
 3. The whole ``u`` is scaled by one common factor ``s <= 1`` so that the wheel speeds and
    all joint speeds are within their limits (a common scale keeps ``u`` compliant with the
    linear-in-``u`` non-holonomic and end-effector velocity constraints).
-4. Wheel speeds by eq. (10) (:class:`slq_mpc.models.base.DifferentialBase`) and the
+4. Wheel speeds by eq. (10) (:class:`slq_mpc.models.base.DifferentialBase`; the body twist
+   for :class:`slq_mpc.models.base.OmniBase`) and the
    body-frame base twist (for ``cmd_vel``).
 
 Safety: no plan, a plan past its horizon, a plan older than ``plan_timeout_s`` (measured
@@ -31,7 +32,7 @@ import numpy as np
 
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.core.policy import POLICY_FORMS, Policy
-from slq_mpc.models.base import DifferentialBase
+from slq_mpc.models.base import DifferentialBase, OmniBase
 from slq_mpc.models.planar import wrap_angle
 from slq_mpc.mpc.estimation import BaseEstimator, EstimatorSettings
 from slq_mpc.settings import section, setting, validate
@@ -71,7 +72,8 @@ class ControllerSettings:
 class Command:
     """One control step's output.
 
-    wheels: (2,) [v_left, v_right] [m/s];  twist: (3,) body-frame base twist (v_x, v_y,
+    wheels: the drive command: (2,) [v_left, v_right] [m/s] of a differential base, the
+    body twist (3,) of an omnidirectional one;  twist: (3,) body-frame base twist (v_x, v_y,
     omega) [m/s, m/s, rad/s];  joints: (n,) joint speeds [rad/s or m/s]
     u: (3 + n,) the (limited) model input, zeros when stopped
     x: (3 + n,) the state estimate used, or None;  ok: False when stopped
@@ -93,12 +95,12 @@ class Controller:
 
     ``base``: the base model (wheel speeds, limit); ``joint_speed_limits`` (n,) [rad/s or
     m/s]. Feed it with :meth:`set_plan`, :meth:`on_base_pose`, :meth:`on_joints` (and
-    :meth:`on_wheels` if the robot has wheel / track encoders), then call :meth:`step` with
+    :meth:`on_drive_speeds` if the robot has wheel / track encoders), then call :meth:`step` with
     the current time; it never reads a clock. A plan is replaced as a whole (one reference
     assignment), never mutated.
     """
 
-    def __init__(self, base: DifferentialBase, joint_speed_limits,
+    def __init__(self, base: DifferentialBase | OmniBase, joint_speed_limits,
                  settings: ControllerSettings = ControllerSettings()):
         self.base = base
         self.joint_speed_limits = np.asarray(joint_speed_limits, float).reshape(-1)
@@ -191,15 +193,18 @@ class Controller:
         self._q, self._t_q = q.copy(), float(t)
         return True
 
-    def on_wheels(self, t: float, v_left: float, v_right: float) -> bool:
-        """Wheel / track encoder speeds [m/s] at ``t``; False if rejected (non-finite).
+    def on_drive_speeds(self, t: float, speeds) -> bool:
+        """Drive encoder speeds at ``t``: ``(v_left, v_right)`` [m/s] of a differential base,
+        the body twist ``(v_x, v_y, omega)`` of an omnidirectional one (as
+        ``base.command_names``); False if rejected (wrong size or non-finite).
 
         While fresh (``encoder_timeout_s``) they, not the commands, drive the estimator's
         dead reckoning: a command that takes effect late (or not at all) then does not move
         the estimate.
         """
-        v = (float(v_left), float(v_right))
-        if not (math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(t)):
+        v = tuple(float(a) for a in speeds)
+        if (len(v) != len(self.base.command_names) or not all(map(math.isfinite, v))
+                or not math.isfinite(t)):
             self.rejected_inputs += 1
             return False
         self._wheels, self._t_wheels = v, float(t)
@@ -217,7 +222,8 @@ class Controller:
     # ----------------------------------------------------------------- output
     def _zero(self, reason: str, x: np.ndarray | None = None) -> Command:
         self._u_last = np.zeros(self.nx)
-        return Command(np.zeros(2), np.zeros(3), np.zeros(self.n_arm), np.zeros(self.nx), x,
+        return Command(np.zeros(len(self.base.command_names)), np.zeros(3),
+                       np.zeros(self.n_arm), np.zeros(self.nx), x,
                        False, reason, 0.0)
 
     def _advance(self, t: float) -> str:

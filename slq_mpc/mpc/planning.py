@@ -6,7 +6,7 @@ deterministic for the same inputs.
 
 Per :meth:`Planner.replan` at time ``t``:
 
-* the problem is the robot factory's (``slq_mpc.models.if1.if1_problem``) with the
+* the problem is the robot's (:meth:`slq_mpc.models.robot.MobileManipulator.problem`) with the
   configured ``ee_mode`` (``hold``: the end effector keeps the world position it
   had when the goal arrived, as in the paper's experiments A-C; ``free``: no
   end-effector constraint) and weights (the robot's by default);
@@ -38,7 +38,8 @@ from slq_mpc.core.errors import PolicyError
 from slq_mpc.core.policy import Policy
 from slq_mpc.core.slq import SlqSettings, SlqSolver, SolveResult, Status
 from slq_mpc.errors import ConfigError
-from slq_mpc.models.if1 import NX, If1Params, ee_position, if1_parameters, if1_problem
+from slq_mpc.models.if1 import If1Params, if1_robot
+from slq_mpc.models.robot import MobileManipulator
 from slq_mpc.models.planar import unwrap_heading
 from slq_mpc.settings import setting, validate
 
@@ -100,17 +101,19 @@ class PlannerSettings:
 
     def __post_init__(self):
         validate(self)
-        for nm, n in (('R_diag', NX), ('Qf_diag', NX)):
+
+    def check_sizes(self, robot: MobileManipulator) -> None:
+        """ConfigError unless the weights fit ``robot`` (nx entries each, or none)."""
+        for nm in ('R_diag', 'Qf_diag'):
             v = getattr(self, nm)
-            if v and len(v) != n:
-                raise ConfigError(f'{nm} must have {n} entries (or none), got {len(v)}')
+            if v and len(v) != robot.nx:
+                raise ConfigError(f'{nm} must have {robot.nx} entries for robot '
+                                  f'{robot.name!r} (or none), got {len(v)}')
 
 
-def robot_defaults(model: If1Params) -> dict:
+def robot_defaults(robot: If1Params | MobileManipulator) -> dict:
     """The planner parameters whose defaults come from the robot (weights, gains, horizon)."""
-    return {'horizon_s': float(model.horizon_s), 'R_diag': tuple(map(float, model.R_diag)),
-            'Qf_diag': tuple(map(float, model.Qf_diag)), 'ee_hold_gain': float(model.k_ee),
-            'docking_weight': float(model.docking_weight)}
+    return if1_robot(robot).planner_defaults()
 
 
 class Planner:
@@ -121,14 +124,16 @@ class Planner:
     :attr:`skip_reason`); :attr:`plan` is the last accepted policy.
     """
 
-    def __init__(self, params: If1Params, settings: PlannerSettings = PlannerSettings()):
-        self.params = params
+    def __init__(self, robot: MobileManipulator | If1Params,
+                 settings: PlannerSettings = PlannerSettings()):
+        self.robot = if1_robot(robot)
+        settings.check_sizes(self.robot)
         self.settings = settings
         self._build()
         self.plan: Policy | None = None
         self.last_result: SolveResult | None = None
         self.skip_reason = 'no state'
-        self.state: np.ndarray | None = None        # (9,) continuous heading
+        self.state: np.ndarray | None = None        # (nx,) continuous heading
         self.t_state: float | None = None
         self.waypoints: np.ndarray | None = None    # (M, 3) x, y, unwrapped yaw
         self.active = 0
@@ -141,7 +146,7 @@ class Planner:
     @staticmethod
     def from_config(settings: PlannerSettings | None = None) -> 'Planner':
         """IF1 model from config/if1.yaml, settings :class:`PlannerSettings` (defaults)."""
-        return Planner(If1Params.from_config(), settings or PlannerSettings())
+        return Planner(if1_robot(), settings or PlannerSettings())
 
     def _build(self) -> None:
         s = self.settings
@@ -150,8 +155,8 @@ class Planner:
             weights['R_diag'] = np.asarray(s.R_diag, float)
         if s.Qf_diag:
             weights['Qf_diag'] = np.asarray(s.Qf_diag, float)
-        problem = if1_problem(self.params, ee_mode=s.ee_mode, ee_form=s.ee_form,
-                              weights=weights or None)
+        problem = self.robot.problem(ee_mode=s.ee_mode, ee_form=s.ee_form,
+                                     weights=weights or None)
         self._set_solver_settings()
         # one solver (one compiled problem); its settings are swapped per solve
         self._solver = SlqSolver(problem, self._cold_settings)
@@ -166,6 +171,7 @@ class Planner:
     def update_settings(self, settings: PlannerSettings) -> None:
         """Apply new settings; rebuilds the problem (compiled code) only when needed."""
         old = self.settings
+        settings.check_sizes(self.robot)
         self.settings = settings
         rebuild = (old.ee_mode, old.ee_form, old.R_diag, old.Qf_diag) != (
             settings.ee_mode, settings.ee_form, settings.R_diag, settings.Qf_diag)
@@ -175,14 +181,15 @@ class Planner:
         else:
             self._set_solver_settings()
         if old.ee_mode != settings.ee_mode and self.state is not None:
-            self.ee_hold = ee_position(self.params, self.state)
+            self.ee_hold = self.robot.ee_position(self.state)
 
     # ------------------------------------------------------------------ inputs
     def set_state(self, t: float, x: np.ndarray) -> None:
-        """Current state (9,) [m, m, rad, rad x6] at ``t`` [s]; the yaw may be wrapped."""
+        """Current state (nx,) [m, m, rad, joints] at ``t`` [s]; the yaw may be wrapped."""
         x = np.asarray(x, float).reshape(-1).copy()
-        if x.shape != (NX,) or not np.all(np.isfinite(x)) or not math.isfinite(t):
-            raise PolicyError(f'state must be {NX} finite values at a finite time')
+        nx = self.robot.nx
+        if x.shape != (nx,) or not np.all(np.isfinite(x)) or not math.isfinite(t):
+            raise PolicyError(f'state must be {nx} finite values at a finite time')
         if self.state is not None:
             x[2] = unwrap_heading(self.state[2], x[2])
         self.state, self.t_state = x, float(t)
@@ -256,7 +263,7 @@ class Planner:
 
     # ------------------------------------------------------------------ solve
     def goal_state(self) -> np.ndarray:
-        """x_goal (9,): the active waypoint, arm joints at their current values (Qf = 0)."""
+        """x_goal (nx,): the active waypoint, arm joints at their current values (Qf = 0)."""
         xg = self.state.copy()
         xg[:3] = self.waypoints[self.active]
         return xg
@@ -265,12 +272,12 @@ class Planner:
         """The problem's parameter vector for the current goal and hold point."""
         ee = self.ee_hold if self.settings.ee_mode == 'hold' else None
         w = self.settings.docking_weight
-        w = self.params.docking_weight if w < 0 else w
+        w = self.robot.docking_weight if w < 0 else w
         if self.goal_reached:
             w = 0.0
         k_ee = self.settings.ee_hold_gain
-        return if1_parameters(self.goal_state(), ee, k_ee=None if k_ee < 0 else k_ee,
-                              params=self.params, docking=(w, self.params.docking_eps_m))
+        return self.robot.parameters(self.goal_state(), ee, k_ee=None if k_ee < 0 else k_ee,
+                                     docking=(w, self.robot.docking_eps_m))
 
     def _advance_waypoint(self) -> bool:
         if self.active >= len(self.waypoints) - 1:
@@ -299,7 +306,7 @@ class Planner:
                                 f'max_goal_distance_m={s.max_goal_distance_m})')
             return None
         if self.ee_hold is None:
-            self.ee_hold = ee_position(self.params, self.state)
+            self.ee_hold = self.robot.ee_position(self.state)
         while self._advance_waypoint():
             pass
         if self.active == len(self.waypoints) - 1 and not self.goal_reached:

@@ -16,8 +16,11 @@ Subscriptions:
   ``odom`` (nav_msgs/Odometry, sensor-data QoS), with ``use_odometry``: wheel odometry in
   the odom frame; its body twist drives the dead reckoning
   ``joint_states`` (sensor_msgs/JointState, sensor-data QoS): arm joints by the robot's joint
-  names; with ``use_track_encoders``, the track encoders (``track_joint_names``, belt speed
-  [m/s] as velocity) drive the estimator's dead reckoning instead of the commands
+  names; with ``use_track_encoders``, the track encoders (``track_joint_names``, default the
+  robot's ``drive_joints``, belt speed [m/s] as velocity) drive the estimator's dead
+  reckoning instead of the commands
+  ``robot_identity`` (std_msgs/String): the peers' robots (:mod:`slq_mpc.ros.robot_identity`;
+  a different robot: zero commands)
 Publishers (depth 1, reliable):
   ``track_controller/commands`` (Float64MultiArray): track speeds [m/s], ``track_order``
   (``base_output`` track_commands or both)
@@ -50,9 +53,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
-from slq_mpc.config import config_path
 from slq_mpc.core.errors import PolicyError
-from slq_mpc.models.if1 import If1Params
 from slq_mpc.mpc.control import Controller
 from slq_mpc.mpc.gates import ClockWatch, InputGate
 from slq_mpc.mpc.scheduling import make_realtime
@@ -62,9 +63,10 @@ from slq_mpc.ros.control_loop import Tick, TickClock
 from slq_mpc.ros.controller_lockstep import ControllerLockstep
 from slq_mpc.ros.controller_settings import ESTIMATE_TWIST_VARIANCE, ControllerNodeSettings
 from slq_mpc.ros.node_main import node_main
-from slq_mpc.ros.params import current_values, declare_settings, settings_validator
+from slq_mpc.ros.params import current_values, declare_robot, declare_settings, settings_validator
 from slq_mpc.ros.plan_message import plan_from_msg
 from slq_mpc.ros.reject_log import RejectLog
+from slq_mpc.ros.robot_identity import RobotIdentity
 from slq_mpc.ros.qos import COMMAND_QOS, PLAN_QOS, SENSOR_QOS
 from slq_mpc.ros.tick_stats import TickStats
 
@@ -79,15 +81,16 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
     """Runs :class:`slq_mpc.mpc.control.Controller` in a real-time control thread; a
     managed (lifecycle) node: it commands only while active, zero otherwise."""
 
-    def __init__(self, model: If1Params | None = None, start_loop: bool = True, **kwargs):
+    def __init__(self, start_loop: bool = True, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self.model = model or If1Params.from_config()
+        self.robot = declare_robot(self, ControllerNodeSettings)
         self.cfg: ControllerNodeSettings = declare_settings(self, ControllerNodeSettings)
         cfg = self.cfg
-        self.controller = Controller(self.model.base_model(), self.model.arm.qd_max,
-                                     cfg.controller)
+        self.base_output = cfg.resolved_base_output(self.robot.base.kind)
+        self.drive_joints = cfg.track_joint_names or self.robot.drive_joints
+        self.controller = Controller(self.robot.base, self.robot.qd_max, cfg.controller)
         self._lock = threading.Lock()          # the controller core, shared by the threads
-        self.joint_names = list(self.model.arm.names)
+        self.joint_names = list(self.robot.joint_names)
         self._pose_gate = InputGate(cfg.gates)
         self._js_gate = InputGate(cfg.gates)
         self._clock_watch = ClockWatch()
@@ -109,10 +112,12 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         self._stop = threading.Event()
         self._ticks = TickClock(self, 1.0 / cfg.control_rate_hz)
         self._thread = threading.Thread(target=self._loop, name='control_loop', daemon=True)
-        self.get_logger().info(f'robot from {config_path("if1")}')
-        self.get_logger().info(f'controller at {cfg.control_rate_hz} Hz, '
-                               f'b={self.model.b} m, plan on {self.resolve_topic_name("plan")}'
-                               f', sync {cfg.sync.mode}')
+        self.identity = RobotIdentity(self, self.robot)
+        self.get_logger().info(f'robot {self.robot.name!r} from {self.robot.source} '
+                               f'({self.robot.base.kind} base, {self.robot.n_arm} joints)')
+        self.get_logger().info(f'controller at {cfg.control_rate_hz} Hz, plan on '
+                               f'{self.resolve_topic_name("plan")}, base output '
+                               f'{self.base_output}, sync {cfg.sync.mode}')
         self._active = False
         if start_loop:
             self._thread.start()
@@ -123,10 +128,10 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
     def _make_interfaces(self) -> None:
         cfg = self.cfg
         self.track_pub = self.cmd_vel_pub = None
-        if cfg.base_output in ('track_commands', 'both'):
+        if self.base_output in ('track_commands', 'both'):
             self.track_pub = self.create_publisher(Float64MultiArray,
                                                    'track_controller/commands', COMMAND_QOS)
-        if cfg.base_output in ('cmd_vel', 'both'):
+        if self.base_output in ('cmd_vel', 'both'):
             self.cmd_vel_pub = self.create_publisher(TwistStamped, 'cmd_vel', COMMAND_QOS)
         self._twist_msg = TwistStamped()
         self.arm_pub = self.create_publisher(Float64MultiArray, 'arm_controller/commands',
@@ -295,30 +300,30 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         try:
             stamp = cv.time_to_sec(msg.header.stamp)
             tw = msg.twist.twist
-            v, w = float(tw.linear.x), float(tw.angular.z)
-            if not (math.isfinite(v) and math.isfinite(w)):
+            v = (float(tw.linear.x), float(tw.linear.y), float(tw.angular.z))
+            if not all(map(math.isfinite, v)):
                 raise cv.MessageError('odometry twist contains NaN/Inf')
         except cv.MessageError as e:
             self._reject_input('odometry', str(e))
             return
-        b = self.model.b
+        speeds = self.robot.base.drive_from_body_twist(*v)
         t_in = self._input_time(self._clock_now(), stamp)
         with self._lock:
-            self.controller.on_wheels(t_in, v - b * w, v + b * w)
+            self.controller.on_drive_speeds(t_in, speeds)
         self._mark_received('odom', stamp)
 
     def _on_track_encoders(self, t: float, msg: JointState) -> None:
         """The belt speeds in a joint state (when it has them and they are used)."""
-        if not self.cfg.use_track_encoders or self.cfg.use_odometry:
+        if not self.cfg.use_track_encoders or self.cfg.use_odometry or not self.drive_joints:
             return
         try:
-            vt = cv.joint_velocities_from_msg(msg, list(self.cfg.track_joint_names))
+            vt = cv.joint_velocities_from_msg(msg, list(self.drive_joints))
         except cv.MessageError as e:
             self._reject_input('track encoders', str(e))
             return
         if vt is not None:
             with self._lock:
-                self.controller.on_wheels(t, vt[0], vt[1])
+                self.controller.on_drive_speeds(t, vt)
 
     # ------------------------------------------------------------------ control loop
     def _loop(self) -> None:
@@ -356,8 +361,11 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         with self._lock:
             if self.cfg.sync.lockstep:
                 self._activate_plans(t)
-            cmd = (self.controller.step(t, period) if self._active else
-                   self.controller.hold(t, f'controller is {self._state_label()}'))
+            conflict = self.identity.conflict
+            if conflict or not self._active:
+                cmd = self.controller.hold(t, conflict or f'controller is {self._state_label()}')
+            else:
+                cmd = self.controller.step(t, period)
             plan = self.controller.plan
         if cmd.ok and plan is not None:
             st.plan_age.add(t - plan.t_start)

@@ -6,14 +6,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from slq_mpc.core.errors import PolicyError
-from slq_mpc.models.if1 import TRACK_JOINTS
+from slq_mpc.errors import ConfigError
 from slq_mpc.mpc.control import ControllerSettings
 from slq_mpc.mpc.gates import GateSettings
 from slq_mpc.ros import lockstep as ls
 from slq_mpc.ros.node_main import EXECUTORS
 from slq_mpc.settings import section, setting, validate
+from slq_mpc.models.robot import robot_setting
 
-BASE_OUTPUTS = ('track_commands', 'cmd_vel', 'both')
+BASE_OUTPUTS = ('auto', 'track_commands', 'cmd_vel', 'both')
 #: the estimate's body-twist variances (v_x, v_y, omega): the estimator tracks the pose,
 #: its rate is the dead-reckoning input with the slip it estimates; this is the spread of
 #: that input (a few percent of the speeds) [m^2/s^2, m^2/s^2, rad^2/s^2]
@@ -24,6 +25,7 @@ ESTIMATE_TWIST_VARIANCE = (0.01 ** 2, 0.01 ** 2, 0.02 ** 2)
 class ControllerNodeSettings:
     """Parameters of the controller node: its own, the controller's and the input gates'."""
 
+    robot: str = robot_setting()
     control_rate_hz: float = setting(250.0, 'control loop rate', 'Hz', 1.0, 2000.0,
                                      read_only=True)
     realtime_priority: int = setting(80, 'SCHED_FIFO priority of the control loop thread '
@@ -46,9 +48,10 @@ class ControllerNodeSettings:
     use_track_encoders: bool = setting(True, 'dead-reckon the base from the track encoder '
                                        'speeds in joint_states (when present and fresh) '
                                        'instead of the commands')
-    track_joint_names: tuple = setting(TRACK_JOINTS, 'names of the (left, right) track '
+    track_joint_names: tuple = setting((), 'names of the (left, right) track / wheel '
                                        'encoders in joint_states (velocity = belt speed '
-                                       '[m/s])', length=2, read_only=True)
+                                       "[m/s]); empty: the robot's drive_joints", kind='strs',
+                                       read_only=True)
     track_order: tuple = setting(('left', 'right'), 'order of the tracks in the track '
                                  'command', length=2, read_only=True)
     executor: str = setting('events', 'executor: events (EventsExecutor) or single '
@@ -56,11 +59,13 @@ class ControllerNodeSettings:
     autostart: bool = setting(True, 'configure and activate at start-up (false: wait for the '
                               'lifecycle services, as a lifecycle manager drives them; '
                               'zero commands until active)', read_only=True)
-    base_output: str = setting('track_commands', 'base commands published: track_commands '
+    base_output: str = setting('auto', 'base commands published: track_commands '
                                '(Float64MultiArray [v_left, v_right] on '
                                'track_controller/commands), cmd_vel (geometry_msgs/'
-                               'TwistStamped, body frame, as diff_drive_controller takes) or '
-                               'both', choices=BASE_OUTPUTS, read_only=True)
+                               'TwistStamped, body frame, as diff_drive_controller takes), '
+                               'both, or auto: track_commands for a differential base, '
+                               'cmd_vel for an omnidirectional one', choices=BASE_OUTPUTS,
+                               read_only=True)
     base_frame: str = setting('base_link', 'frame of the robot base (cmd_vel, estimate '
                               'child frame)', read_only=True)
     controller: ControllerSettings = section(ControllerSettings, prefix='')
@@ -71,3 +76,15 @@ class ControllerNodeSettings:
         validate(self)
         if sorted(self.track_order) != ['left', 'right']:
             raise PolicyError("track_order must contain 'left' and 'right'")
+        if len(self.track_joint_names) not in (0, 2):
+            raise ConfigError('track_joint_names needs 2 names (left, right) or none, got '
+                              f'{len(self.track_joint_names)}')
+
+    def resolved_base_output(self, base_kind: str) -> str:
+        """``base_output`` for a base of ``base_kind`` (ConfigError if it has no tracks)."""
+        if self.base_output == 'auto':
+            return 'track_commands' if base_kind == 'differential' else 'cmd_vel'
+        if base_kind != 'differential' and self.base_output != 'cmd_vel':
+            raise ConfigError(f'base_output={self.base_output!r}: a {base_kind} base has no '
+                              'tracks; use cmd_vel or auto')
+        return self.base_output

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import yaml
 
-from slq_mpc.models.if1 import If1Params
+from slq_mpc.models.if1 import if1_robot
 from slq_mpc.mpc.planning import robot_defaults
 from slq_mpc.ros.controller_node import ControllerNodeSettings
 from slq_mpc.ros.planner_node import PlannerNodeSettings
@@ -35,7 +35,7 @@ def node_settings() -> dict[str, type]:
 
 def node_defaults() -> dict[str, dict]:
     """Defaults that come from the robot (IF1) instead of the settings class."""
-    return {'planner': robot_defaults(If1Params.from_config())}
+    return {'planner': robot_defaults(if1_robot())}
 
 
 def _value(spec: Spec, defaults: dict):

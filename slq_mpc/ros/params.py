@@ -18,6 +18,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.parameter import Parameter
 
 from slq_mpc.errors import ConfigError
+from slq_mpc.models.robot import MobileManipulator, load_robot
 from slq_mpc.settings import Spec, from_flat, specs
 
 _TYPES = {'bool': ParameterType.PARAMETER_BOOL, 'int': ParameterType.PARAMETER_INTEGER,
@@ -55,6 +56,20 @@ def _plain(value: Any) -> Any:
     return list(value) if hasattr(value, '__len__') and not isinstance(value, str) else value
 
 
+ROBOT_PARAMETER = 'robot'   #: the node parameter naming the robot (robot_setting)
+
+
+def declare_robot(node, cls: type) -> MobileManipulator:
+    """Declare the ``robot`` parameter of ``cls`` on ``node`` and load that robot
+    (ConfigError naming the file and the element for a bad robot description)."""
+    spec = next(s for s in specs(cls) if s.name == ROBOT_PARAMETER)
+    try:
+        p = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+    except (InvalidParameterValueException, InvalidParameterTypeException):
+        raise ConfigError(_override_reason(node, spec)) from None
+    return load_robot(p.value)
+
+
 def declare_settings(node, cls: type, defaults: dict | None = None) -> Any:
     """Declare every parameter of ``cls`` on ``node`` (``defaults`` replaces some default
     values, e.g. the robot's weights) and return the settings built from their values.
@@ -66,7 +81,8 @@ def declare_settings(node, cls: type, defaults: dict | None = None) -> Any:
     for spec in specs(cls):
         value = _ros_value(defaults.get(spec.name, spec.default))
         try:
-            p = node.declare_parameter(spec.name, value, descriptor(spec))
+            p = (node.get_parameter(spec.name) if node.has_parameter(spec.name) else
+                 node.declare_parameter(spec.name, value, descriptor(spec)))
         except (InvalidParameterValueException, InvalidParameterTypeException):
             raise ConfigError(_override_reason(node, spec)) from None
         # an empty list in a params file has no type in ROS: it reads as not set
@@ -89,17 +105,19 @@ def _override_reason(node, spec: Spec) -> str:
     return why or f'{spec.name}={value!r} is not {spec.range_text()}'
 
 
-def settings_validator(cls: type, current: Callable[[], dict]
+def settings_validator(cls: type, current: Callable[[], dict],
+                       check: Callable[[Any], None] = lambda settings: None
                        ) -> Callable[[list[Parameter]], SetParametersResult]:
     """An ``add_on_set_parameters_callback`` that accepts a change only if the settings
-    built from the current values plus the change are valid (any rule, ranges included)."""
+    built from the current values plus the change are valid (any rule, ranges included,
+    and ``check(settings)``, which raises ConfigError, e.g. for the robot's sizes)."""
     names = {s.name for s in specs(cls)}
 
     def _cb(params: list[Parameter]) -> SetParametersResult:
         flat = dict(current())
         flat.update({p.name: _plain(p.value) for p in params if p.name in names})
         try:
-            from_flat(cls, flat)
+            check(from_flat(cls, flat))
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)

@@ -44,20 +44,21 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from visualization_msgs.msg import MarkerArray
 
-from slq_mpc.config import config_path
-from slq_mpc.models.if1 import If1Params, if1_robot
+from slq_mpc.models.if1 import if1_robot
 from slq_mpc.mpc.gates import ClockWatch, InputGate
 from slq_mpc.mpc.planning import GoalError, Planner, robot_defaults
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import markers as mk
 from slq_mpc.ros.node_main import node_main
-from slq_mpc.ros.params import current_values, declare_settings, settings_validator
+from slq_mpc.ros.params import (current_values, declare_robot, declare_settings,
+                                settings_validator)
 from slq_mpc.ros import lockstep as ls
 from slq_mpc.ros.plan_message import plan_to_msg
 from slq_mpc.ros.planner_lockstep import PlannerLockstep
 from slq_mpc.ros.planner_settings import PlannerNodeSettings
 from slq_mpc.ros.polled_topic import PolledTopic, input_node
 from slq_mpc.ros.reject_log import RejectLog
+from slq_mpc.ros.robot_identity import RobotIdentity
 from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS, SENSOR_QOS
 from slq_mpc.settings import from_flat
 
@@ -70,16 +71,17 @@ GIL_SWITCH_INTERVAL_S = 5e-4   #: sys.setswitchinterval of the planner process [
 class PlannerNode(PlannerLockstep, Node):
     """Runs :class:`slq_mpc.mpc.planning.Planner` on a worker thread."""
 
-    def __init__(self, model: If1Params | None = None, start_worker: bool = True, **kwargs):
+    def __init__(self, start_worker: bool = True, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self.model = model or If1Params.from_config()
+        self.robot = declare_robot(self, PlannerNodeSettings)
         self.cfg: PlannerNodeSettings = declare_settings(self, PlannerNodeSettings,
-                                                         robot_defaults(self.model))
+                                                         robot_defaults(self.robot))
         cfg = self.cfg
-        self.joint_names = list(self.model.arm.names)
-        self.planner = Planner(self.model, cfg.planner)
+        self.joint_names = list(self.robot.joint_names)
+        self.planner = Planner(self.robot, cfg.planner)
         self.add_on_set_parameters_callback(settings_validator(
-            PlannerNodeSettings, lambda: current_values(self, PlannerNodeSettings)))
+            PlannerNodeSettings, lambda: current_values(self, PlannerNodeSettings),
+            lambda settings: settings.planner.check_sizes(self.robot)))
         self.add_post_set_parameters_callback(self._on_params_set)
 
         self._lock = threading.Lock()
@@ -108,7 +110,8 @@ class PlannerNode(PlannerLockstep, Node):
         self._worker = threading.Thread(target=self._run, name='slq_planner', daemon=True)
         if start_worker:
             self._worker.start()
-        self.get_logger().info(f'robot from {config_path("if1")}')
+        self.get_logger().info(f'robot {self.robot.name!r} from {self.robot.source} '
+                               f'({self.robot.base.kind} base, {self.robot.n_arm} joints)')
         self.get_logger().info(
             f'planner ready: horizon {cfg.planner.horizon_s} s, ee_mode '
             f'{cfg.planner.ee_mode}, up to {cfg.replan_rate_hz} Hz, plan on '
@@ -123,7 +126,7 @@ class PlannerNode(PlannerLockstep, Node):
                                                       mk.MARKER_QOS)
         self.goal_markers_pub = self.create_publisher(MarkerArray, mk.GOAL_MARKERS_TOPIC,
                                                       mk.MARKER_QOS)
-        self._robot = if1_robot(self.model)
+        self.identity = RobotIdentity(self, self.robot)
         self._markers_wall = self._path_wall = -math.inf
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Odometry, 'base_estimate', self._on_pose,
@@ -316,6 +319,10 @@ class PlannerNode(PlannerLockstep, Node):
             self._sync_inputs(t_solve)
             if self.planner.waypoints is None or self.planner.state is None:
                 return None
+            if self.identity.conflict:
+                self.get_logger().error(f'not replanning: {self.identity.conflict}',
+                                        throttle_duration_sec=1.0)
+                return None
             with self._lock:
                 t = self._clock_now() if t_solve is None else t_solve
                 reset, self._time_reset = self._time_reset, False
@@ -391,7 +398,7 @@ class PlannerNode(PlannerLockstep, Node):
         if rate <= 0.0 or now - self._markers_wall < 1.0 / rate:
             return
         self._markers_wall = now
-        self.plan_markers_pub.publish(mk.plan_markers(policy, self._robot, self.cfg.map_frame,
+        self.plan_markers_pub.publish(mk.plan_markers(policy, self.robot, self.cfg.map_frame,
                                                       self.planner.ee_hold))
 
     def replan_rate(self) -> float:
@@ -444,7 +451,7 @@ def main(argv: list[str] | None = None) -> int:
     # isolated time when the inputs are busy (docs/ros_interface.md).
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     return node_main(argv, 'slq-mpc planner', __doc__.splitlines()[0], PlannerNodeSettings,
-                     PlannerNode, lambda: robot_defaults(If1Params.from_config()))
+                     PlannerNode, lambda: robot_defaults(if1_robot()))
 
 
 if __name__ == '__main__':

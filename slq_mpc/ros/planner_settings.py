@@ -10,12 +10,14 @@ from slq_mpc.mpc.planning import PlannerSettings
 from slq_mpc.ros import lockstep as ls
 from slq_mpc.ros.node_main import EXECUTORS
 from slq_mpc.settings import section, setting, validate
+from slq_mpc.models.robot import robot_setting
 
 
 @dataclass(frozen=True)
 class PlannerNodeSettings:
     """Parameters of the planner node: its own, the planner's and the input gates'."""
 
+    robot: str = robot_setting()
     replan_rate_hz: float = setting(100.0, 'upper bound of the replanning rate (real time)',
                                     'Hz', 0.1, 1000.0)
     plan_window_s: float = setting(2.0, 'the published plan covers its first this many '

@@ -6,6 +6,8 @@ the wheel odometry in ``odom`` (continuous, drifts), both of ``base_link``.
 """
 from __future__ import annotations
 
+import numpy as np
+
 import math
 
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
@@ -96,9 +98,11 @@ class SensorPublishers:
             q, qd = world.joint_states()
         if ev.joint_states:
             set_stamp(self._joints.header.stamp, t_ns)
-            travel, belt = world.track_states()
-            self._joints.position = q.tolist() + travel.tolist()
-            self._joints.velocity = qd.tolist() + belt.tolist()
+            if world.robot.drive_joints:    # the drive encoders (left, right)
+                travel, belt = world.drive_states()
+                q, qd = np.concatenate([q, travel]), np.concatenate([qd, belt])
+            self._joints.position = q.tolist()
+            self._joints.velocity = qd.tolist()
             self.joints.publish(self._joints)
             out.append(f'joint_states@{t_ns}')
         if ev.pose:

@@ -12,9 +12,10 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, String
 
-from slq_mpc.models.if1 import TRACK_JOINTS, If1Params, if1_robot
+from slq_mpc.models.robot import MobileManipulator
 from slq_mpc.ros import conversions as cv
 from slq_mpc.ros import markers as mk
+from slq_mpc.ros.robot_identity import RobotIdentity
 from slq_mpc.ros.sim_sensors import SensorPublishers, robot_topic
 from slq_mpc.sim.config import SimConfig
 from slq_mpc.sim.errors import SimConfigError
@@ -32,15 +33,15 @@ class SimulatedRobot:
     is called after every accepted command (the lockstep wait wakes on it); the robot with
     ``clock`` publishes /clock for all."""
 
-    def __init__(self, node, model: If1Params, cfg: SimConfig, prefix: str = '',
+    def __init__(self, node, robot: MobileManipulator, cfg: SimConfig, prefix: str = '',
                  lockstep: bool = False, on_command=lambda: None, clock: bool = True):
-        self.node, self.model, self.prefix = node, model, prefix
+        self.node, self.robot, self.prefix = node, robot, prefix
         self.cfg = cfg
-        self.sim = Simulation(model, cfg)
+        self.sim = Simulation(robot, cfg)
         self.sensors = SensorPublishers(node, self.sim,
-                                        list(model.arm.names) + list(TRACK_JOINTS), prefix,
-                                        clock)
-        self._base = model.base_model()
+                                        list(robot.joint_names) + list(robot.drive_joints),
+                                        prefix, clock)
+        self._base = robot.base
         self._on_command = on_command
         qos = command_qos(lockstep)
         node.create_subscription(Float64MultiArray, self.topic('track_controller/commands'),
@@ -50,7 +51,8 @@ class SimulatedRobot:
                                  self._on_arm_cmd, qos)
         self.pub_description = node.create_publisher(
             String, self.topic(mk.ROBOT_DESCRIPTION_TOPIC), mk.ROBOT_DESCRIPTION_QOS)
-        self.pub_description.publish(mk.robot_description_msg(if1_robot(model)))
+        self.pub_description.publish(mk.robot_description_msg(robot))
+        self.identity = RobotIdentity(node, robot, self.topic('robot_identity'))
         self.cmd_stats = {'track_commands': 0, 'arm_commands': 0, 'command_gaps': 0,
                           'max_command_gap_s': 0.0, 'control_steps': 0, 'fresh_steps': 0,
                           'lockstep_timeouts': 0}
@@ -68,6 +70,8 @@ class SimulatedRobot:
     # --- commands (executor thread); no lock: the world swaps in new command arrays
     # (atomic under the GIL), so the executor never waits for a physics step
     def _on_track_cmd(self, msg: Float64MultiArray) -> None:
+        if self._refused('track_controller/commands'):
+            return
         if len(msg.data) != 2:
             self._warn(f'track_controller/commands needs 2 values, got {len(msg.data)}')
             return
@@ -78,17 +82,21 @@ class SimulatedRobot:
             self._warn(str(exc))
 
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
-        """A body twist (v_x, v_y, omega) for the base, converted to track speeds with
-        eq. (10) as a diff_drive_controller would."""
+        """A body twist (v_x, v_y, omega) for the base: the drive command of an
+        omnidirectional base; converted to track speeds with eq. (10) for a differential one,
+        as a diff_drive_controller would."""
+        if self._refused('cmd_vel'):
+            return
         try:
             _, twist = cv.twist_from_msg(msg)
-            v_left, v_right = self._base.wheel_speeds(0.0, twist)   # body = world at yaw 0
-            self.sim.world.set_track_command(v_left, v_right)
+            self.sim.world.set_base_command(self._base.command(0.0, twist))  # body = world
             self._count_command(self.sim.world.t)
         except (cv.MessageError, SimConfigError) as exc:
             self._warn(f'cmd_vel dropped: {exc}')
 
     def _on_arm_cmd(self, msg: Float64MultiArray) -> None:
+        if self._refused('arm_controller/commands'):
+            return
         n = self.sim.world.robot.n_arm
         if len(msg.data) != n:
             self._warn(f'arm_controller/commands needs {n} values, got {len(msg.data)}')
@@ -99,6 +107,14 @@ class SimulatedRobot:
             self._on_command()
         except SimConfigError as exc:
             self._warn(str(exc))
+
+    def _refused(self, topic: str) -> bool:
+        """Commands from a system whose robot differs are dropped (the robot stays still:
+        its commands time out)."""
+        if self.identity.conflict:
+            self._warn(f'{topic} dropped: {self.identity.conflict}')
+            return True
+        return False
 
     def _count_command(self, t: float) -> None:
         st = self.cmd_stats

@@ -1,4 +1,4 @@
-"""``simulator``: the PyBullet IF1 simulator as a ROS 2 node (thin layer over slq_mpc.sim).
+"""``simulator``: the PyBullet simulator of the ``robot`` as a ROS 2 node (over slq_mpc.sim).
 
 The physics runs on a dedicated stepping thread, paced against the wall clock by
 ``real_time_factor``; ``/clock`` is published at ``clock_rate_hz`` so nodes with
@@ -16,9 +16,9 @@ Publishers (reliable, depth 10):
       base_link at pose_rate_hz (nothing during dropouts)
   odom (nav_msgs/Odometry, odom -> base_link): wheel odometry at odom_rate_hz, the drive
       encoders integrated (the drives' lag shows, ground slip does not)
-  joint_states (sensor_msgs/JointState): arm encoders [rad, rad/s] and track encoders
-      track_left, track_right: belt travel [m] and belt speed [m/s] (the drives' lag and
-      clip show, ground slip does not)
+  joint_states (sensor_msgs/JointState): arm encoders [rad, rad/s] and, for a differential
+      base, its drive encoders (the robot's drive_joints, e.g. track_left, track_right):
+      belt travel [m] and belt speed [m/s] (the drives' lag and clip show, slip does not)
   ground_truth/odom (nav_msgs/Odometry): true base pose and body twist
   ground_truth/ee_point (geometry_msgs/PointStamped, map): true tool0 origin [m]
   /diagnostics (diagnostic_msgs/DiagnosticArray): once per wall second: sim_time_s,
@@ -28,10 +28,13 @@ Publishers (reliable, depth 10):
       fresh_steps (control steps during which a new track command arrived)
   lockstep/step (std_msgs/Header), with ``sync.mode: lockstep``: see slq_mpc.ros.lockstep
   robot_description (std_msgs/String, reliable + transient local): the robot's URDF, once
+  robot_identity (std_msgs/String): the robot simulated (slq_mpc.ros.robot_identity);
+      commands from a system with another robot are dropped
 
 Subscriptions (best effort, depth 1; stale after command_timeout_s):
   track_controller/commands (std_msgs/Float64MultiArray): [v_left, v_right] [m/s]
-  cmd_vel (geometry_msgs/TwistStamped): body twist, converted to track speeds by eq. (10)
+  cmd_vel (geometry_msgs/TwistStamped): body twist (an omnidirectional base's command;
+      converted to track speeds by eq. (10) for a differential base)
   arm_controller/commands (std_msgs/Float64MultiArray): joint velocities [rad/s]
 """
 from __future__ import annotations
@@ -46,21 +49,22 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from std_msgs.msg import Header
 
-from slq_mpc.models.if1 import If1Params
 from slq_mpc.mpc.scheduling import make_realtime
 from slq_mpc.ros import lockstep as ls
 from slq_mpc.ros.node_main import EXECUTORS, node_main
-from slq_mpc.ros.params import declare_settings
+from slq_mpc.ros.params import declare_robot, declare_settings
 from slq_mpc.ros.simulated_robot import SimulatedRobot, robot_configs
 from slq_mpc.settings import section, setting, validate
 from slq_mpc.sim.config import SimConfig
 from slq_mpc.sim.errors import SimConfigError
+from slq_mpc.models.robot import robot_setting
 
 
 @dataclass(frozen=True)
 class SimulatorNodeSettings:
     """Parameters of the simulator node: the executor and every simulator setting."""
 
+    robot: str = robot_setting()
     executor: str = setting('events', 'executor: events (EventsExecutor: less CPU per '
                             'command message) or single (SingleThreadedExecutor)',
                             choices=EXECUTORS, read_only=True)
@@ -87,22 +91,22 @@ class SimulatorNodeSettings:
 
 
 class SimulatorNode(Node):
-    """PyBullet IF1 simulator node; see the module docstring for topics and parameters."""
+    """PyBullet simulator node of the ``robot``; see the module docstring."""
 
-    def __init__(self, params: If1Params | None = None, **node_kwargs):
+    def __init__(self, **node_kwargs):
         super().__init__('simulator', **node_kwargs)
+        self.robot = declare_robot(self, SimulatorNodeSettings)
         node_cfg = declare_settings(self, SimulatorNodeSettings)
         self.cfg: SimConfig = node_cfg.sim
         self.sync: ls.SyncSettings = node_cfg.sync
         self._priority = node_cfg.realtime_priority
-        self.model = params or If1Params.from_config()
         self._lock = threading.Lock()
         self._running = threading.Event()
         self.failed = False
         self.controller_answers = ls.Answers()
         prefixes = tuple(node_cfg.robots) or ('',)
         configs = robot_configs(self.cfg, node_cfg.robots, tuple(node_cfg.robot_start_poses))
-        self.robots = [SimulatedRobot(self, self.model, c, prefix, self.sync.lockstep,
+        self.robots = [SimulatedRobot(self, self.robot, c, prefix, self.sync.lockstep,
                                       self.controller_answers.notify, clock=i == 0)
                        for i, (prefix, c) in enumerate(zip(prefixes, configs))]
         self.sim = self.robots[0].sim                 # the clock's (and lockstep's) robot
@@ -117,7 +121,8 @@ class SimulatorNode(Node):
                                      self.controller_answers.on_message, ls.LOCKSTEP_QOS)
         self._thread = threading.Thread(target=self._run, name='sim_step', daemon=True)
         self.get_logger().info(
-            f'IF1 simulator: {self.cfg.physics_rate_hz:g} Hz physics, real_time_factor '
+            f'{self.robot.name} simulator ({self.robot.source}): '
+            f'{self.cfg.physics_rate_hz:g} Hz physics, real_time_factor '
             f'{self.cfg.real_time_factor:g}, seed {self.cfg.seed}, noise '
             f'{"on" if self.cfg.noise_enabled else "off"}, slip chi {self.cfg.slip.chi:g}, '
             f'sync {self.sync.mode}'

@@ -79,9 +79,9 @@ class SimConfig:
     command_rate_hz: float = setting(250.0, "the controller's rate: track-command gaps longer "
                                      'than 2 of its periods count as missed deadlines', 'Hz',
                                      0.0, 10000.0, lo_open=True)
-    initial_state: tuple = setting((0.0, 0.0, 0.0, 0.0, 0.3, -0.3, 0.0, 0.8, 0.0),
-                                   'initial robot state [x_c, y_c, theta, q_1..q_n]',
-                                   '[m, m, rad, rad...]', kind='floats')
+    initial_state: tuple = setting((0.0, 0.0, 0.0), 'initial robot state [x_c, y_c, theta, '
+                                   "q_1..q_n]; the base pose alone: the arm at the robot's "
+                                   'home posture', '[m, m, rad, rad...]', kind='floats')
     pose_rate_hz: float = setting(20.0, 'fiducial pose estimate rate (RCARS-like, map frame)',
                                   'Hz', 0.0, 10000.0, lo_open=True)
     odom_rate_hz: float = setting(50.0, 'wheel odometry rate (the drive encoders integrated, '
