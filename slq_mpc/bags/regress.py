@@ -35,6 +35,7 @@ K 1e-2 + 5e-2 (1/s). The exit code is 1 if any plan fails (or none could be comp
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,12 +47,13 @@ import yaml
 from slq_mpc.bags.bagfile import BagMessage, BagReader
 from slq_mpc.bags.errors import BagError
 from slq_mpc.core.errors import PolicyError
-from slq_mpc.models.if1 import If1Params
 from slq_mpc.errors import ConfigError
+from slq_mpc.models.robot import load_robot
 from slq_mpc.mpc.planning import GoalError, Planner, PlannerSettings, robot_defaults
 from slq_mpc.ros.conversions import (MessageError, goal_path_from_msg, goal_pose_from_msg,
                                      joint_positions_from_msg, odometry_from_msg, time_to_sec)
 from slq_mpc.ros.plan_message import PlanMessage, plan_from_msg
+from slq_mpc.ros.robot_identity import IDENTITY_TOPIC
 from slq_mpc.settings import from_flat
 
 #: plan topic, first one found (bags recorded before the names became relative used
@@ -183,14 +185,33 @@ def compare_policies(replayed: Any, recorded: Any, tol: Tolerances, index: int =
     return PlanComparison(index, seq, recorded.t_start, int(ts.size), ex, eu, eK, dx, du, dK)
 
 
-def default_planner_factory(overrides: dict | None = None) -> Callable[[], Planner]:
-    """A factory of planners as the planner node builds them (its default parameters and
-    the robot's), with planner parameter ``overrides`` (``{'horizon_s': 10.0}``)."""
+def default_planner_factory(overrides: dict | None = None,
+                            robot: str = 'if1') -> Callable[[], Planner]:
+    """A factory of planners as the planner node builds them for ``robot`` (its default
+    parameters and the robot's), with planner parameter ``overrides``
+    (``{'horizon_s': 10.0}``)."""
     def make() -> Planner:
-        model = If1Params.from_config()
+        model = load_robot(robot)
         values = dict(robot_defaults(model), **(overrides or {}))
         return Planner(model, from_flat(PlannerSettings, values, where='regression overrides'))
     return make
+
+
+def bag_robot(bag: str | Path) -> str:
+    """The robot the bag's planner ran (its ``robot_identity``; ``if1`` for bags without
+    one). BagError if config/robots no longer describes that robot the same way."""
+    with BagReader(bag) as reader:
+        topic = next((t for t in reader.topics if t.endswith(IDENTITY_TOPIC)), None)
+        stated = [json.loads(m.data) for _, m in reader.decoded([topic])] if topic else []
+    planner = [d for d in stated if str(d.get('node', '')).endswith('/planner')]
+    if not planner:
+        return 'if1'
+    name, fp = str(planner[0]['robot']), planner[0].get('fingerprint')
+    now = load_robot(name).fingerprint
+    if fp != now:
+        raise BagError(f'bag {bag}: recorded with robot {name!r} of fingerprint {fp}; '
+                       f'config/robots/{name}.yaml now gives {now} (the robot changed)')
+    return name
 
 
 @dataclass(frozen=True)
@@ -306,7 +327,7 @@ def run_regression(bag: str | Path, planner_factory: Callable[[], Planner] | Non
                    tol: Tolerances = Tolerances(), plan_topic: str | None = None,
                    joint_names: list[str] | None = None) -> RegressionReport:
     """Re-plan every recorded plan of ``bag`` and compare (see module doc)."""
-    planner = (planner_factory or default_planner_factory())()
+    planner = (planner_factory or default_planner_factory(robot=bag_robot(bag)))()
     names = joint_names or list(planner.robot.joint_names)
     run = _read_run(bag, plan_topic)
     replay = _InputReplay(bag, planner, names, run)
@@ -351,7 +372,8 @@ def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     tol = Tolerances(**{f: getattr(args, f) for f in Tolerances.__dataclass_fields__})
     try:
-        report = run_regression(args.bag, default_planner_factory(dict(args.overrides)), tol,
+        report = run_regression(args.bag, default_planner_factory(dict(args.overrides),
+                                                                 bag_robot(args.bag)), tol,
                                 args.plan_topic)
     except (BagError, ConfigError) as exc:
         print(f'slq-mpc regress: {exc}', file=sys.stderr)

@@ -11,16 +11,17 @@ import numpy as np
 
 from slq_mpc.experiments.metrics import RunMetrics, SettleWatch, summarize
 from slq_mpc.experiments.scenarios import Experiment
-from slq_mpc.models.if1 import If1Params
+from slq_mpc.models.if1 import If1Params, if1_robot
+from slq_mpc.models.robot import MobileManipulator, load_robot
 from slq_mpc.mpc.control import Controller, ControllerSettings
-from slq_mpc.mpc.planning import Planner
+from slq_mpc.mpc.planning import Planner, PlannerSettings
 from slq_mpc.sim.config import SimConfig
 from slq_mpc.sim.simulation import Simulation
 
 
 def run_closed_loop(exp: Experiment, sim_config=None, planner_settings=None,
                     controller_settings=None, replan_period_s: float = 0.02,
-                    params: If1Params | None = None,
+                    params: If1Params | MobileManipulator | None = None,
                     planner_uses_estimate: bool = True) -> tuple[RunMetrics, dict]:
     """Planner + controller + PyBullet simulation in simulated time (no ROS).
 
@@ -29,20 +30,19 @@ def run_closed_loop(exp: Experiment, sim_config=None, planner_settings=None,
     controller's fused estimate when ``planner_uses_estimate``). Returns the metrics and
     a log (times, truth poses, end-effector positions, replan count, iterations, the sim
     time the base first settled or None); the run ends 5 s after the base settles.
+    ``params``: the robot (default: the experiment's).
     """
-    params = params or If1Params.from_config()
+    robot = if1_robot(params) if params is not None else load_robot(exp.robot)
     cfg = sim_config or SimConfig()
     cfg = replace(cfg, initial_state=tuple(exp.x0), seed=exp.seed)
-    planner = (Planner(params, planner_settings) if planner_settings is not None
-               else Planner.from_config())
-    ctrl = Controller(params.base_model(), params.arm.qd_max,
-                      controller_settings or ControllerSettings())
+    planner = Planner(robot, planner_settings or PlannerSettings())
+    ctrl = Controller(robot.base, robot.qd_max, controller_settings or ControllerSettings())
     n_ctrl = cfg.decimation('joint_state_rate_hz')
     n_replan = max(1, int(round(replan_period_s * cfg.physics_rate_hz)))
     log = {'t': [], 'pose': [], 'ee': [], 'iterations': [], 'replans': 0, 'stops': 0}
     goal_sent, done = False, False
     watch = SettleWatch(exp.waypoints[-1])
-    with Simulation(params, cfg) as sim:
+    with Simulation(robot, cfg) as sim:
         while sim.t < exp.timeout_s and not done:
             ev = sim.step()
             k = sim.world.step_count
@@ -65,7 +65,7 @@ def run_closed_loop(exp: Experiment, sim_config=None, planner_settings=None,
             if k % n_ctrl == 0:
                 cmd = ctrl.step(t, n_ctrl * cfg.dt)
                 log['stops'] += (not cmd.ok) and goal_sent
-                sim.world.set_track_command(*cmd.wheels)
+                sim.world.set_base_command(cmd.wheels)
                 sim.world.set_arm_command(cmd.joints)
             if ev.ground_truth:
                 tr = sim.world.truth()

@@ -39,20 +39,22 @@ from slq_mpc.experiments.monitor import SystemLog, SystemMonitor
 from slq_mpc.experiments.plots import plot_ee_stats, plot_overhead
 from slq_mpc.experiments.scenarios import EXPERIMENTS, R_FIRST_SEED, Experiment, experiment
 from slq_mpc.models.planar import wrap_angle
+from slq_mpc.models.robot import load_robot
 from slq_mpc.mpc.planning import Planner
 from slq_mpc.ros.foxglove_bridge import FoxgloveMissing, require_foxglove
 
 # (not planned_path: the plan has the nominal path; ~55 large messages a second less for the
 # recorder)
 RECORD_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan',
-                 '/diagnostics', 'track_controller/commands', 'arm_controller/commands',
-                 'ground_truth/odom', 'ground_truth/ee_point', 'base_estimate')
+                 '/diagnostics', 'track_controller/commands', 'cmd_vel',
+                 'arm_controller/commands', 'ground_truth/odom', 'ground_truth/ee_point',
+                 'base_estimate', 'robot_identity')
 # plans are ~130 kB at up to 100 Hz: keep 2 consecutive of every 50 (warm-start pairs for
 # the regression, see slq_mpc/bags/regress.py)
 RECORD_EVERY = ('plan:50:2',)
 # small reference bags (bags/A, bags/B, bags/C): inputs, goals and sampled plan pairs
 REFERENCE_TOPICS = ('pose', 'joint_states', 'goal_pose', 'goal_path', 'plan', '/diagnostics',
-                    'base_estimate')
+                    'base_estimate', 'robot_identity')
 REFERENCE_EVERY = ('plan:100:2', 'joint_states:10')
 REFERENCE_DURATION_S = 8.0
 REFERENCE_EXPERIMENTS = ('A', 'B', 'C')
@@ -67,7 +69,7 @@ def _node_commands(exp: Experiment, rtf: float, sync: str = 'realtime',
     factor and sync mode, the controller waiting to be activated, plus ``node_params``
     ({node: {parameter: value}})."""
     extra = node_params or {}
-    common = {'sync.mode': sync}
+    common = {'sync.mode': sync, 'robot': exp.robot}
     ctrl = dict(common, autostart=False, **extra.get('controller', {}))
     sim = dict(common, initial_state=[float(v) for v in exp.x0], seed=exp.seed,
                real_time_factor=float(rtf), **extra.get('simulator', {}))
@@ -300,6 +302,9 @@ def aggregate(rows: list[dict]) -> dict:
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='slq-mpc demo', description=__doc__.split('\n')[0])
+    ap.add_argument('--robot', default='if1',
+                    help='robot: a name in config/robots (if1, tiago, omni_panda) or a robot '
+                    'YAML path (docs/robots.md); other robots than the IF1 have A, B and C')
     ap.add_argument('--experiment', choices=EXPERIMENTS, default='B')
     ap.add_argument('--runs', type=int, default=1)
     ap.add_argument('--seed', type=int, default=None,
@@ -327,7 +332,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def summary_paths(args: argparse.Namespace) -> tuple[Path, Path]:
     """(summary JSON, directory of the run directories) of parsed demo options."""
-    summary = json_path(args.json, f'demo_{args.experiment}')
+    prefix = '' if args.robot == 'if1' else f'{Path(args.robot).stem}_'
+    summary = json_path(args.json, f'demo_{prefix}{args.experiment}')
     if args.out is not None:
         return summary, args.out
     return summary, args.json.parent if args.json is not None else Path('out') / 'demo'
@@ -349,16 +355,16 @@ def main(argv: list[str]) -> int:
             print(f'slq-mpc demo --foxglove: {exc}', file=sys.stderr)
             return 2
     if args.reference_bags is not None:
-        return reference_bags(args.reference_bags, args.rtf, args.domain_id)
+        return reference_bags(args.reference_bags, args.rtf, args.domain_id, args.robot)
     summary_json, out = summary_paths(args)
     out.mkdir(parents=True, exist_ok=True)
     summary_json.parent.mkdir(parents=True, exist_ok=True)
-    prebuild()
+    prebuild(args.robot)
     rows = []
     first_seed = args.seed if args.seed is not None else (
         R_FIRST_SEED if args.experiment == 'R' else 0)
     for i in range(args.runs):
-        exp = experiment(args.experiment, first_seed + i)
+        exp = experiment(args.experiment, first_seed + i, robot=args.robot)
         print(f'== experiment {exp.name}, run {i + 1}/{args.runs} (seed {exp.seed}) ==',
               flush=True)
         run_dir = out / f'{exp.name}_seed{exp.seed}'
@@ -377,7 +383,8 @@ def main(argv: list[str]) -> int:
     base = summary_json.parent
     clean = [{k: (_relative(v, base) if k in ('bag', 'overhead_png') else v)
               for k, v in r.items() if not k.startswith('_')} for r in rows]
-    summary = {'experiment': args.experiment, 'sync': args.sync, 'runs': clean,
+    summary = {'robot': args.robot, 'experiment': args.experiment, 'sync': args.sync,
+               'runs': clean,
                'aggregate': aggregate(clean), 'ee_stats_png': _relative(ee_png, base),
                'targets': TARGETS}
     write_json(summary_json, summary, dict(options=vars(args)))
@@ -386,14 +393,15 @@ def main(argv: list[str]) -> int:
     return 0 if all(r['status'] in ok and r['bag_valid'] for r in clean) else 1
 
 
-def reference_bags(dest: Path, rtf: float, domain_id: int) -> int:
-    """Record the small reference bags of experiments A, B, C (seed 0) into ``dest``."""
-    prebuild()
+def reference_bags(dest: Path, rtf: float, domain_id: int, robot: str = 'if1') -> int:
+    """Record the small reference bags of experiments A, B, C (seed 0) of ``robot`` into
+    ``dest``."""
+    prebuild(robot)
     dest.mkdir(parents=True, exist_ok=True)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         for name in REFERENCE_EXPERIMENTS:
-            exp = experiment(name, 0)
+            exp = experiment(name, 0, robot=robot)
             print(f'== reference bag {name}: {exp.description} ==', flush=True)
             # the whole horizon in each plan: the regression warm-starts from them
             row = run_once(exp, Path(tmp) / name, rtf, domain_id, REFERENCE_TOPICS,
@@ -411,10 +419,11 @@ def reference_bags(dest: Path, rtf: float, domain_id: int) -> int:
     return 0 if ok else 1
 
 
-def prebuild() -> None:
-    """Compile the planner's problem once here so the planner node starts at once."""
+def prebuild(robot: str = 'if1') -> None:
+    """Compile the planner's problem of ``robot`` once here so the planner node starts at
+    once."""
     t0 = time.perf_counter()
-    Planner.from_config()
+    Planner(load_robot(robot))
     print(f'planner problem ready ({time.perf_counter() - t0:.1f} s)', flush=True)
 
 

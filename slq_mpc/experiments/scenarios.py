@@ -6,19 +6,27 @@
 * R: an evaluation set no tuning has seen (seeds >= 1000): a random reachable goal 1-2.5 m
   ahead with a lateral offset up to 1 m and a heading change up to 60 deg, end effector held.
 
+For another robot of ``config/robots`` (:func:`robot_experiment`), A, B and C are scaled by
+its *reach* ``r``, the horizontal distance from the arm mount to the end effector at the
+home posture; it starts at home at the origin with its end effector held where it starts:
+A rotates the base by 90 deg, B drives it forward by ``(0.5 .. 1.0) r`` (from the seed), C
+goes through ``(0.5 r, 0.2 r)`` to ``(r, 0)``. The hold point is checked to be reachable
+(inverse kinematics within the joint limits) from base poses along the motion.
+
 The end effector starts at ``EE_HEIGHT_M`` above ground at a hold point chosen so that it
 stays within the arm's reach along the whole motion; the start arm pose comes from a small
 inverse-kinematics solve.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from slq_mpc.errors import ConfigError
 from slq_mpc.models.if1 import If1Params, ee_position
+from slq_mpc.models.robot import MobileManipulator, load_robot
 
 EE_HEIGHT_M = 1.8
 EXPERIMENTS = ('A', 'B', 'C', 'R')
@@ -29,11 +37,12 @@ R_MAX_HEADING_RAD = np.pi / 3
 R_DISTANCE_M = (1.0, 2.5)
 HOLD_SIDE_M = 1.0        #: the hold point lies this far left of the mount's straight path
 IK_TOLERANCE_M = 1e-4
+PATH_CHECKS = 5          #: base poses checked along each leg of a scaled motion
 
 
 @dataclass(frozen=True)
 class Experiment:
-    """One run's set-up: start state x0 (9,), base waypoints (K, 3) [x, y, yaw] in the world
+    """One run's set-up: the robot, start state x0 (nx,), base waypoints (K, 3) [x, y, yaw] in the world
     frame, the end-effector hold point (3,) [m], and a time limit [s] (simulated)."""
 
     name: str
@@ -43,6 +52,7 @@ class Experiment:
     ee_hold: np.ndarray
     timeout_s: float
     description: str
+    robot: str = 'if1'      #: robot name in config/robots (or robot YAML path)
 
 
 def arm_ik(params: If1Params, base: np.ndarray, target: np.ndarray,
@@ -66,8 +76,12 @@ def arm_ik(params: If1Params, base: np.ndarray, target: np.ndarray,
     return q
 
 
-def experiment(name: str, seed: int = 0, params: If1Params | None = None) -> Experiment:
-    """The set-up of experiment ``name`` (A, B or C) for run ``seed``."""
+def experiment(name: str, seed: int = 0, params: If1Params | None = None,
+               robot: str = 'if1') -> Experiment:
+    """The set-up of experiment ``name`` (A, B, C or R) for run ``seed``: the paper's for the
+    IF1, :func:`robot_experiment` for another ``robot``."""
+    if robot != 'if1':
+        return replace(robot_experiment(load_robot(robot), name, seed), robot=robot)
     params = params or If1Params.from_config()
     base0 = np.zeros(3)
     q_guess = np.array([0.0, 0.3, -0.3, 0.0, 0.8, 0.0])
@@ -141,3 +155,68 @@ def _reachable(params: If1Params, bases, hold: np.ndarray) -> np.ndarray | None:
         except ConfigError:
             return None
     return qs[0]
+
+
+# ------------------------------------------------------------------ other robots
+def reach_m(robot: MobileManipulator) -> float:
+    """Horizontal mount -> end-effector distance at the home posture [m]."""
+    x = robot.home_state()
+    mount = robot.mount.xyz[:2]     # base_link frame = world at the origin, yaw 0
+    return float(np.hypot(*(robot.ee_position(x)[:2] - mount)))
+
+
+def robot_ik(robot: MobileManipulator, base: np.ndarray, target: np.ndarray,
+       q_guess: np.ndarray) -> np.ndarray | None:
+    """Joint positions (n,) placing ee_link at ``target`` (world, m) from the base pose
+    (x, y, yaw), regularised towards ``q_guess``; None if out of reach."""
+    lb, ub = robot.q_lower, robot.q_upper
+    lo = np.where(np.isfinite(lb), lb + 1e-6, -10.0)
+    hi = np.where(np.isfinite(ub), ub - 1e-6, 10.0)
+
+    def res(q):
+        x = np.concatenate([base, q])
+        return np.concatenate([(robot.ee_position(x) - target) * 10.0, 0.01 * (q - q_guess)])
+
+    q = least_squares(res, np.clip(q_guess, lo, hi), bounds=(lo, hi), xtol=1e-12,
+                      ftol=1e-12, gtol=1e-12).x
+    err = np.linalg.norm(robot.ee_position(np.concatenate([base, q])) - target)
+    return q if err <= IK_TOLERANCE_M else None
+
+
+def check_reachable(robot: MobileManipulator, x0: np.ndarray, waypoints: np.ndarray,
+                    hold: np.ndarray, name: str) -> None:
+    """ConfigError unless ``hold`` is reachable along the straight legs from x0's base
+    through ``waypoints`` (each leg checked at PATH_CHECKS poses, IK continued)."""
+    q, start = x0[3:].copy(), x0[:3].copy()
+    for wp in waypoints:
+        for s in np.linspace(0.0, 1.0, PATH_CHECKS + 1)[1:]:
+            base = start + s * (wp - start)
+            q = robot_ik(robot, base, hold, q)
+            if q is None:
+                raise ConfigError(f'experiment {name} for robot {robot.name!r}: the held end '
+                                  f'effector {np.round(hold, 3).tolist()} is out of reach '
+                                  f'from base pose {np.round(base, 3).tolist()}')
+        start = wp
+
+
+def robot_experiment(robot: MobileManipulator, name: str, seed: int = 0):
+    """The set-up of experiment ``name`` (A, B or C) for ``robot`` and run ``seed``."""
+    r = reach_m(robot)
+    x0 = robot.home_state()
+    hold = robot.ee_position(x0)
+    if name == 'A':
+        wps = np.array([[0.0, 0.0, np.pi / 2]])
+        desc = 'rotate the base by 90 deg on the spot, end effector held'
+    elif name == 'B':
+        dist = float(np.random.default_rng(seed).uniform(0.5, 1.0)) * r
+        wps = np.array([[dist, 0.0, 0.0]])
+        desc = f'reposition the base by {dist:.2f} m, end effector held'
+    elif name == 'C':
+        wps = np.array([[0.5 * r, 0.2 * r, 0.0], [r, 0.0, 0.0]])
+        desc = 'V-shaped base motion through two waypoints, end effector held'
+    else:
+        raise ConfigError(f'experiment {name!r} is defined for the IF1 only; robot '
+                          f'{robot.name!r} has A, B and C')
+    check_reachable(robot, x0, wps, hold, name)
+    timeout = 60.0 + 30.0 * float(np.hypot(*wps[-1, :2])) + (60.0 if name == 'A' else 0.0)
+    return Experiment(name, seed, x0, wps, hold, timeout, desc, robot=robot.name)
