@@ -157,7 +157,7 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
             'clock': bool(mon.log.truth_t),
             'goal subscribers': mon.count_subscribers('goal_pose') >= goal_listeners
             and mon.count_subscribers('goal_path') >= goal_listeners,
-            'controller': mon.count_publishers('track_controller/commands') >= 1,
+            'controller': mon.count_publishers('arm_controller/commands') >= 1,
             'recorder': mon.count_subscribers('plan') >= 2 and mon.count_subscribers('pose') >= 2
             and mon.count_subscribers('base_estimate') >= 2,
             'planner state': 'planner' in mon.log.status
