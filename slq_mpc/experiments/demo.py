@@ -324,6 +324,9 @@ def _parser() -> argparse.ArgumentParser:
                     help='end each run this many simulated seconds after the goal')
     ap.add_argument('--reference-bags', type=Path, default=None, metavar='DIR',
                     help='regenerate the small reference bags DIR/A, DIR/B, DIR/C instead')
+    ap.add_argument('--reference-experiments', nargs='+', choices=REFERENCE_EXPERIMENTS,
+                    default=list(REFERENCE_EXPERIMENTS), metavar='NAME',
+                    help='with --reference-bags: these experiments only')
     ap.add_argument('--foxglove', type=int, nargs='?', const=8765, default=None,
                     metavar='PORT', help='also run slq-mpc live-view on ws://127.0.0.1:PORT '
                     '(default 8765) for the Foxglove app; needs foxglove-sdk')
@@ -355,7 +358,8 @@ def main(argv: list[str]) -> int:
             print(f'slq-mpc demo --foxglove: {exc}', file=sys.stderr)
             return 2
     if args.reference_bags is not None:
-        return reference_bags(args.reference_bags, args.rtf, args.domain_id, args.robot)
+        return reference_bags(args.reference_bags, args.rtf, args.domain_id, args.robot,
+                              tuple(args.reference_experiments))
     summary_json, out = summary_paths(args)
     out.mkdir(parents=True, exist_ok=True)
     summary_json.parent.mkdir(parents=True, exist_ok=True)
@@ -393,14 +397,15 @@ def main(argv: list[str]) -> int:
     return 0 if all(r['status'] in ok and r['bag_valid'] for r in clean) else 1
 
 
-def reference_bags(dest: Path, rtf: float, domain_id: int, robot: str = 'if1') -> int:
-    """Record the small reference bags of experiments A, B, C (seed 0) of ``robot`` into
+def reference_bags(dest: Path, rtf: float, domain_id: int, robot: str = 'if1',
+                   names: tuple = REFERENCE_EXPERIMENTS) -> int:
+    """Record the small reference bags of experiments ``names`` (seed 0) of ``robot`` into
     ``dest``."""
     prebuild(robot)
     dest.mkdir(parents=True, exist_ok=True)
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
-        for name in REFERENCE_EXPERIMENTS:
+        for name in names:
             exp = experiment(name, 0, robot=robot)
             print(f'== reference bag {name}: {exp.description} ==', flush=True)
             # the whole horizon in each plan: the regression warm-starts from them
