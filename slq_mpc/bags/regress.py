@@ -372,9 +372,8 @@ def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     tol = Tolerances(**{f: getattr(args, f) for f in Tolerances.__dataclass_fields__})
     try:
-        report = run_regression(args.bag, default_planner_factory(dict(args.overrides),
-                                                                 bag_robot(args.bag)), tol,
-                                args.plan_topic)
+        factory = default_planner_factory(dict(args.overrides), bag_robot(args.bag))
+        report = run_regression(args.bag, factory, tol, args.plan_topic)
     except (BagError, ConfigError) as exc:
         print(f'slq-mpc regress: {exc}', file=sys.stderr)
         return 2

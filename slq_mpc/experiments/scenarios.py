@@ -42,7 +42,7 @@ PATH_CHECKS = 5          #: base poses checked along each leg of a scaled motion
 
 @dataclass(frozen=True)
 class Experiment:
-    """One run's set-up: the robot, start state x0 (nx,), base waypoints (K, 3) [x, y, yaw] in the world
+    """One run's set-up: start state x0 (nx,), base waypoints (K, 3) [x, y, yaw] in the world
     frame, the end-effector hold point (3,) [m], and a time limit [s] (simulated)."""
 
     name: str
@@ -166,7 +166,7 @@ def reach_m(robot: MobileManipulator) -> float:
 
 
 def robot_ik(robot: MobileManipulator, base: np.ndarray, target: np.ndarray,
-       q_guess: np.ndarray) -> np.ndarray | None:
+             q_guess: np.ndarray) -> np.ndarray | None:
     """Joint positions (n,) placing ee_link at ``target`` (world, m) from the base pose
     (x, y, yaw), regularised towards ``q_guess``; None if out of reach."""
     lb, ub = robot.q_lower, robot.q_upper
