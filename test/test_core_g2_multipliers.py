@@ -60,7 +60,7 @@ def test_if1_hold_position_form_matches_ipopt():
     assert res.ise_g2 < 1e-6
     ref = solve_nlp(prob, HOLD_X0, 0.0, HOLD_HORIZON_S, n=300, p=p)
     assert ref.success
-    assert res.cost == pytest.approx(ref.cost, rel=2e-4)
+    assert res.cost == pytest.approx(ref.cost, rel=5e-5)   # achieved 1.1e-5
     x_slq = np.array([res.policy.nominal(t)[0] for t in ref.t])
     assert np.max(np.abs(x_slq[:, :3] - ref.x[:, :3])) < 1.5e-3
 
@@ -89,8 +89,8 @@ def test_rollout_multiplier_term_matches_an_ode_solve():
     y = np.r_[x0, 0.0]
     for a, b in zip(t[:-1], t[1:]):
         y = solve_ivp(rhs, (a, b), y, method='DOP853', rtol=1e-13, atol=1e-14).y[:, -1]
-    assert abs(traj.multiplier_term - y[3]) < 5e-11
-    np.testing.assert_allclose(traj.x[-1], y[:3], rtol=0, atol=1e-11)
+    assert abs(traj.multiplier_term - y[3]) < 2e-11                      # achieved 4.9e-12
+    np.testing.assert_allclose(traj.x[-1], y[:3], rtol=0, atol=4e-12)   # achieved 8.8e-13
 
 
 def test_warm_start_continues_from_the_shifted_multipliers():

@@ -70,10 +70,11 @@ def test_unconstrained_lq_one_iteration_matches_riccati_ode():
     for k in range(0, len(pol.times), 7):
         S = sol.sol(pol.times[k]).reshape(2, 2)
         K_ref = -Ri @ B.T @ S
-        np.testing.assert_allclose(pol.K[k], K_ref, rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(pol.K[k], K_ref, rtol=1e-9, atol=0)  # achieved 1.3e-10
     # optimal cost = x0' S(0) x0 / 2
     S0 = sol.sol(0.0).reshape(2, 2)
-    assert res.cost == pytest.approx(0.5 * np.array([1, 0]) @ S0 @ np.array([1, 0]), rel=1e-6)
+    J_ref = 0.5 * np.array([1, 0]) @ S0 @ np.array([1, 0])
+    assert res.cost == pytest.approx(J_ref, rel=5e-7)   # achieved 6.8e-8
 
 
 def test_long_horizon_gain_matches_care():
@@ -81,7 +82,8 @@ def test_long_horizon_gain_matches_care():
     res = SlqSolver(prob, TIGHT).solve([1.0, 0.0], 0.0, 30.0)
     P = sla.solve_continuous_are(A, B, Q, R)
     K_inf = -np.linalg.solve(R, B.T @ P)
-    np.testing.assert_allclose(res.policy.K[0], K_inf, rtol=1e-4)
+    # achieved 1.2e-15 (round-off), bound at 100x of it for other BLAS builds
+    np.testing.assert_allclose(res.policy.K[0], K_inf, rtol=1e-13)
 
 
 def _constrained_lq(kind):
@@ -109,15 +111,15 @@ def test_equality_constrained_lq_matches_kkt():
     x0 = np.array([1.0, 0.5, -0.5])
     T = 3.0
     res = SlqSolver(prob, TIGHT.replace(max_iterations=30)).solve(x0, 0.0, T)
-    assert res.status in (Status.CONVERGED, Status.MAX_ITERATIONS), res.reason
+    assert res.status is Status.CONVERGED, res.reason
     # terminal cost 5|x|^2 = 0.5 x' (10 I) x in the reference
     Qf = 10 * np.eye(3)
     J_ref, x_ref, u_ref = _kkt_reference(A, B, Q, R, C, D, e, F, h, x0, T, 600, Qf)
-    assert res.cost == pytest.approx(J_ref, rel=5e-3)
+    assert res.cost == pytest.approx(J_ref, rel=1e-4)     # achieved 1.4e-5
     ts = np.linspace(0, T, 601)
     x_slq = np.array([res.policy.nominal(t)[0] for t in ts])
-    assert np.max(np.abs(x_slq - x_ref)) < 2e-2
-    assert res.ise_g1 < 1e-10
+    assert np.max(np.abs(x_slq - x_ref)) < 6e-3           # achieved 2.0e-3
+    assert res.ise_g1 < 1e-20                             # achieved 2e-30 (projected)
 
 
 def _kkt_reference(A, B, Q, R, C, D, e, F, h, x0, T, n, Qf):
@@ -167,17 +169,17 @@ def test_nonholonomic_matches_ipopt_and_satisfies_constraint():
     prob = unicycle_problem()
     res = SlqSolver(prob, SlqSettings()).solve([0, 0, 0], 0.0, 5.0)
     assert res.converged, res.reason
-    assert res.ise_g1 < 1e-6
+    assert res.ise_g1 < 1e-7                               # achieved 2.5e-8
     ref = solve_nlp(prob, [0, 0, 0], 0.0, 5.0, n=400)
     assert ref.success
-    assert res.cost == pytest.approx(ref.cost, rel=1e-2)
+    assert res.cost == pytest.approx(ref.cost, rel=1e-3)   # achieved 2.5e-4
     # trajectories agree
     x_slq = np.array([res.policy.nominal(t)[0] for t in ref.t])
-    assert np.max(np.abs(x_slq - ref.x)) < 1e-2
+    assert np.max(np.abs(x_slq - ref.x)) < 6e-3            # achieved 1.9e-3
     # independent check of the constraint along the nominal
     xs, us = res.policy.x_nom, res.policy.u_nom
     g = us[:, 1] * np.cos(xs[:, 2]) - us[:, 0] * np.sin(xs[:, 2]) - 0.1 * us[:, 2]
-    assert np.max(np.abs(g)) < 1e-3
+    assert np.max(np.abs(g)) < 5e-4                        # achieved 1.4e-4
 
 
 def test_projected_rollout_rolls_exactly_and_matches_ipopt():
@@ -189,9 +191,9 @@ def test_projected_rollout_rolls_exactly_and_matches_ipopt():
     assert res.ise_g1 < 1e-20 and all(it.ise_g1 < 1e-20 for it in res.iterations)
     xs, us = res.policy.x_nom, res.policy.u_nom
     g = us[:, 1] * np.cos(xs[:, 2]) - us[:, 0] * np.sin(xs[:, 2]) - 0.1 * us[:, 2]
-    assert np.max(np.abs(g)) < 1e-12
+    assert np.max(np.abs(g)) < 1e-14                       # achieved 5.3e-16
     ref = solve_nlp(prob, [0, 0, 0], 0.0, 5.0, n=400)
-    assert res.cost == pytest.approx(ref.cost, rel=1e-2)
+    assert res.cost == pytest.approx(ref.cost, rel=5e-4)   # achieved 1.2e-4
 
 
 def test_projected_rollout_is_a_second_order_correction():

@@ -34,7 +34,8 @@ def _central(fun, z, h=1e-6):
     return J
 
 
-def _check_problem(prob, x, u, t, p, tol=1e-6):
+def _check_problem(prob, x, u, t, p, tol=2e-9):
+    """AD vs central differences, relative to max(1, |J|) (achieved 3.1e-10 worst)."""
     for which, jf in _jac_funcs(prob):
         if which == 'g1':
             Jx, Ju = (np.asarray(a) for a in jf(x, u, t, p))
@@ -76,7 +77,7 @@ def test_models_if1_velocity_constraint_is_ee_velocity():
         v_ref = -2.0 * (if1.ee_position(P1, x) - hold)
         g = np.asarray(prob.g1(x, u, 0.0, p)).ravel()
         assert abs(g[0] - P1.base_model().constraint_residual(x[2], u)) < 1e-12
-        np.testing.assert_allclose(g[1:], v_fd - v_ref, atol=1e-7)
+        np.testing.assert_allclose(g[1:], v_fd - v_ref, atol=1e-9)   # achieved 1.5e-10
 
 
 def test_models_if1_track_reference_feedforward():
@@ -99,7 +100,7 @@ def test_models_if1_track_reference_feedforward():
         h = 1e-6
         dref = (if1.figure_eight_np(t + h, p) - if1.figure_eight_np(t - h, p))[0] / (2 * h)
         np.testing.assert_allclose(np.asarray(probv.g1(x, u, t, pv)).ravel()[1:], -dref,
-                                   atol=1e-7)
+                                   atol=2e-9)   # achieved 3.9e-10
 
 
 def test_models_if2_constraint_jacobians_fd():
@@ -174,8 +175,8 @@ def test_models_if2_leg_motion_with_rolling_wheel():
     # disc too: angular velocity 0.2 about y)
     u[if2.leg_index(0, if2.J_SPIN)] = dC[0] / P2.wheel_radius - 0.2
     g = np.asarray(prob.g1(x, u, 0.0, x)).reshape(4, 3)
-    assert np.max(np.abs(g[0, :2])) < 1e-8
-    assert abs(g[0, 2] - dC[2]) < 1e-8         # vertical: the wheel centre moves up/down
+    assert np.max(np.abs(g[0, :2])) < 1e-10    # achieved 1.9e-11
+    assert abs(g[0, 2] - dC[2]) < 1e-12        # the wheel centre moves up/down (achieved 0)
     assert np.max(np.abs(g[1:])) < 1e-12       # other legs untouched
 
 
@@ -195,7 +196,7 @@ def test_models_if2_dynamics_euler_rates():
         W = R.T @ dR
         w = u[:3]
         np.testing.assert_allclose(W, [[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]],
-                                   atol=1e-7)
+                                   atol=5e-10)   # achieved 1.0e-10
         np.testing.assert_allclose(xd[3:6], R @ u[3:6], atol=1e-12)
         np.testing.assert_allclose(xd[6:], u[6:], atol=0)
 

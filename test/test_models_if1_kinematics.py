@@ -46,7 +46,8 @@ def test_models_fk_zero_pose_matches_reference():
     np.testing.assert_allclose(frames[4][0], [1.445, 0, 1.765], atol=1e-12)  # wrist centre
 
 
-def test_models_fk_hand_chain_oracle_1e9():
+def test_models_fk_matches_the_hand_chain():
+    """Achieved 8.9e-16 m in position, 3.9e-16 in the rotation matrix (round-off)."""
     rng = np.random.default_rng(1)
     xs = _random_states(rng, 200)
     fun = if1.ee_position_function(P)
@@ -54,10 +55,10 @@ def test_models_fk_hand_chain_oracle_1e9():
     for x, pb in zip(xs, batch):
         T = _hand_chain(x)
         p, R = if1.ee_pose(P, x)
-        assert np.max(np.abs(p - T[:3, 3])) < 1e-9
-        assert np.max(np.abs(R - T[:3, :3])) < 1e-9
-        assert np.max(np.abs(np.asarray(fun(x)).ravel() - T[:3, 3])) < 1e-9
-        assert np.max(np.abs(pb - T[:3, 3])) < 1e-9
+        assert np.max(np.abs(p - T[:3, 3])) < 1e-14
+        assert np.max(np.abs(R - T[:3, :3])) < 1e-14
+        assert np.max(np.abs(np.asarray(fun(x)).ravel() - T[:3, 3])) < 1e-14
+        assert np.max(np.abs(pb - T[:3, 3])) < 1e-14
 
 
 def test_models_fk_against_pybullet(tmp_path):
@@ -95,7 +96,7 @@ def test_models_fk_against_pybullet(tmp_path):
             worst_p = max(worst_p, np.max(np.abs(p - p_pb)))
             worst_r = max(worst_r, np.max(np.abs(R - R_pb)))
         # PyBullet's link states carry single-precision round-off (measured worst case
-        # ~2.4e-7 m over these poses), so the hand chain above is the 1e-9 oracle and
+        # ~2.4e-7 m over these poses), so the hand chain above is the round-off oracle and
         # PyBullet is checked at 1e-6 m / 1e-6.
         assert worst_p < 1e-6, worst_p
         assert worst_r < 1e-6, worst_r
