@@ -37,7 +37,7 @@ def test_models_table1_task_converges_within_paper_iterations(name):
 @pytest.mark.slow
 def test_models_table1_if2b_descends_to_a_local_minimum():
     """IF2-B with the projected forward pass: every iterate rolls (ISE(g1) is round-off), the
-    cost falls at every iteration, and no convergence is claimed on a backtracked step (a
+    cost falls at every iteration, and only the LQ model's predicted decrease ends it (a
     rule that stops on a small cost change stops at 23 iterations, at 43.195)."""
     task, res = _solve('IF2-B')
     assert res.ise_g1 < 1e-20
@@ -45,7 +45,8 @@ def test_models_table1_if2b_descends_to_a_local_minimum():
     costs = [it.cost for it in res.iterations]
     assert all(b < a for a, b in zip(costs, costs[1:]))
     assert res.converged, res.reason
-    assert 'predicted' in res.reason or res.iterations[-1].alpha == 1.0, res.reason
+    assert res.reason.startswith('predicted cost decrease below cost_tol'), res.reason
+    assert res.n_iterations > 23, res.n_iterations
     # which local minimum of IF2-B's rugged landscape it reaches depends on the CPU's
     # floating point (the kernels are built with -march=native and FMA contraction):
     # 41.901 after 166 iterations on one CPU, 43.131 after 61 on another; both below
