@@ -9,6 +9,7 @@ import pytest
 
 from robot_support import make_controller
 
+from slq_mpc.core.errors import PolicyError
 from slq_mpc.core.policy import Policy
 from slq_mpc.errors import ConfigError
 from slq_mpc.models.if1 import If1Params
@@ -209,3 +210,103 @@ def test_control_policy_form_is_a_setting():
     assert u['tracking'] != pytest.approx(u['affine'], abs=1e-6)   # spline vs straight line
     with pytest.raises(ConfigError, match='policy_form'):
         ControllerSettings(policy_form='cubic')
+
+
+def test_control_stale_joint_state_alone_gives_zero():
+    """Base pose and plan fresh, joint states stopped at t = 0: commands until the joint
+    state is older than state_timeout_s (0.5 s), then zero commands saying so."""
+    ctrl = make_controller(ControllerSettings(plan_timeout_s=5.0, state_timeout_s=0.5))
+    ctrl.set_plan(_const_plan(0.0, 10.0, np.full(9, 0.01)))
+    _ready(ctrl, 0.0)
+    for t in np.arange(0.02, 0.8, 0.02):
+        ctrl.on_base_pose(t, *ctrl.estimator.pose)
+        c = ctrl.step(t)
+        if t <= 0.5:
+            assert c.ok, (t, c.reason)
+            continue
+        assert not c.ok and c.reason.startswith('joint state is'), (t, c.reason)
+        assert 'state_timeout_s=0.5' in c.reason
+        assert not np.any(c.wheels) and not np.any(c.joints) and not np.any(c.u)
+        assert not np.any(c.twist)
+
+
+def _encoder_drive(t_lost: float, t_end: float, v_enc: float = 0.3, v_cmd: float = 0.1):
+    """Straight drive commanded at ``v_cmd`` [m/s] while the encoders read ``v_enc`` [m/s]
+    until ``t_lost`` [s], then nothing; one pose at t = 0, 250-Hz steps to ``t_end``.
+    Returns the controller and the (t, x estimate, command) of each step."""
+    est = EstimatorSettings(command_lag_s=0.0)
+    ctrl = make_controller(ControllerSettings(plan_timeout_s=5.0, estimator=est))
+    u_ff = np.zeros(9)
+    u_ff[0] = v_cmd
+    ctrl.set_plan(_const_plan(0.0, 10.0, u_ff))
+    _ready(ctrl, 0.0)
+    ctrl.step(0.0)
+    out = []
+    for k in range(1, int(round(t_end * 250)) + 1):
+        t = k / 250.0
+        if t <= t_lost + 1e-9:
+            ctrl.on_drive_speeds(t, (v_enc, v_enc))
+        c = ctrl.step(t)
+        out.append((t, float(ctrl.estimator.pose[0]), c))
+    return ctrl, out
+
+
+def test_control_lost_encoders_fall_back_to_the_last_command():
+    """Encoder speeds drive the dead reckoning while fresh; once older than
+    encoder_timeout_s (0.05 s) the last command does (the stale speed is not held), and the
+    commands go on."""
+    ctrl, out = _encoder_drive(t_lost=0.1, t_end=0.448)
+    x = {round(t, 3): xe for t, xe, _ in out}
+    assert x[0.1] == pytest.approx(0.3 * 0.1, abs=1e-9)                # encoders
+    assert x[0.148] - x[0.1] == pytest.approx(0.3 * 0.048, abs=1e-9)   # within the timeout
+    assert x[0.448] - x[0.2] == pytest.approx(0.1 * 0.248, abs=1e-9)   # the last command
+    assert ctrl.encoder_steps == 37 and ctrl.command_steps == len(out) - 37
+    assert all(c.ok for _, _, c in out)
+
+
+def _overflowing_plan(theta: float, u_ff, K) -> Policy:
+    """A plan with finite but huge gains, nominal at (2, 2, theta) and zero joints."""
+    x_nom = np.zeros((2, 9))
+    x_nom[:, :3] = 2.0, 2.0, theta
+    return Policy(np.array([0.0, 10.0]), x_nom, np.zeros((2, 9)), np.tile(u_ff, (2, 1)),
+                  np.tile(K, (2, 1, 1)))
+
+
+def _huge_step(form: str, theta: float, u_ff, K=np.zeros((9, 9))):
+    """One step at the nominal of :func:`_overflowing_plan` in ``form``."""
+    ctrl = make_controller(ControllerSettings(policy_form=form))
+    ctrl.set_plan(_overflowing_plan(theta, np.asarray(u_ff, float), K))
+    _ready(ctrl, 0.0, (2.0, 2.0, theta))
+    with np.errstate(over='ignore', invalid='ignore'):
+        return ctrl, ctrl.step(0.0)
+
+
+def _assert_zero(ctrl, c, reason):
+    assert not c.ok and c.reason == reason
+    for a in (c.wheels, c.twist, c.joints, c.u):
+        assert np.all(a == 0.0), (reason, a)
+    assert not np.any(ctrl._u_last)              # no NaN left for the dead reckoning
+
+
+@pytest.mark.parametrize('form', ['affine', 'tracking'])
+def test_control_non_finite_policy_output_gives_zero(form):
+    """u_ff + K x overflowing to NaN (inf - inf) or inf: zero commands, none non-finite
+    (a plan with NaN/Inf in u_ff or K is refused before it reaches the controller)."""
+    big = 1.7e308
+    with pytest.raises(PolicyError, match='u_ff contains NaN'):
+        _overflowing_plan(0.0, np.full(9, np.nan), np.zeros((9, 9)))
+    with pytest.raises(PolicyError, match='K contains NaN'):
+        _overflowing_plan(0.0, np.zeros(9), np.full((9, 9), np.inf))
+    K = np.zeros((9, 9))
+    K[0, 0], K[0, 1] = big, -big           # K x = 2 big - 2 big: inf - inf = NaN
+    K[3, 0] = big                          # a joint: 2 big = inf
+    ctrl, c = _huge_step(form, 0.0, np.zeros(9), K)
+    _assert_zero(ctrl, c, 'non-finite policy output')
+
+
+def test_control_non_finite_command_gives_zero():
+    """A finite u whose wheel speeds overflow (limit scale 0, inf * 0 = NaN): zero
+    commands."""
+    big = 1.7e308
+    ctrl, c = _huge_step('affine', math.pi / 4, [big, big] + [0.0] * 7)
+    _assert_zero(ctrl, c, 'non-finite command')
