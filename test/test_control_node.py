@@ -1,6 +1,6 @@
 """Controller node over real rclpy/DDS, driven by /clock (use_sim_time) for exact times.
 
-Domains 10-14, 18.
+Domains 10-14, 18-19.
 """
 from __future__ import annotations
 
@@ -418,6 +418,42 @@ def test_control_node_dead_reckons_from_track_encoders(params_file_args, use_enc
             assert sp.until(lambda: abs(c._t_q - (T0 + 0.2)) < 1e-9, 5.0)
             np.testing.assert_array_equal(c._q, np.full(6, 0.1))
             assert c.rejected_inputs == n + use_encoders
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def _odometry_msg(t: float, v: float) -> Odometry:
+    """Wheel odometry at stamp ``t`` [s] with body speed ``v`` [m/s] (no turning)."""
+    return cv.odometry_to_msg(cv.BasePose(t, 'odom', 0.0, 0.0, 0.0), 'base_link', (v, 0.0, 0.0))
+
+
+def test_control_node_dead_reckons_from_odometry_until_it_stops(params_file_args):
+    """With use_odometry the odometry twist moves the estimate (no plan: zero commands);
+    once the odometry stops for more than encoder_timeout_s (0.05 s) the last command (zero,
+    without lag here) does, so the estimate stops instead of coasting on the stale speed."""
+    with ros_context(19, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx, estimate_rate_hz=250.0, use_odometry=True,
+                             **{'estimator.command_lag_s': 0.0})
+        try:
+            pub = h.create_publisher(Odometry, '/odom', 10)
+            assert sp.until(lambda: pub.get_subscription_count() > 0, 10.0)
+            c = ctrl.controller
+            _tick(sp, h, ctrl, T0)
+            _send_state(sp, h, ctrl, T0, (0.4, -0.2, 0.0), np.zeros(6))
+            for k in range(1, 26):                  # 0.1 s at 250 Hz, 0.2 m/s
+                t = T0 + 0.004 * k
+                _tick(sp, h, ctrl, t)               # predicts with the speed received so far
+                pub.publish(_odometry_msg(t, 0.2))
+                assert sp.until(lambda: c._t_wheels is not None
+                                and abs(c._t_wheels - t) < 1e-9, 5.0)
+            assert c.estimator.pose[0] - 0.4 == pytest.approx(0.2 * 0.096, abs=1e-9)
+            x_lost = c.estimator.pose[0]
+            for k in range(26, 51):                 # no odometry: 0.2 m/s held for 0.048 s
+                _tick(sp, h, ctrl, T0 + 0.004 * k)
+            assert c.estimator.pose[0] - x_lost == pytest.approx(0.2 * 0.048, abs=1e-9)
+            assert all(np.all(v == 0.0) for v in h.tracks), 'commands without a plan'
         finally:
             sp.shutdown()
             ctrl.destroy_node()

@@ -107,7 +107,7 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         self._reset_stats = threading.Event()   # set by ~/reset_statistics, read by a tick
         self._pending_plans: list = []          # lockstep: plans not yet active
         self._newest_seq = -1                   # lockstep: newest plan received
-        self._received = {'joint_states': -1.0, 'pose': -1.0}   # newest stamps [s]
+        self._received = {'joint_states': -1.0, 'pose': -1.0, 'odom': -1.0}   # newest stamps [s]
         self._inputs = threading.Condition()
         self._stop = threading.Event()
         self._ticks = TickClock(self, 1.0 / cfg.control_rate_hz)
