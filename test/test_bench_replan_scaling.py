@@ -1,0 +1,100 @@
+"""``slq-mpc bench replan`` and ``bench scaling`` on small settings (a few replans, one run
+per horizon): the JSON's keys, times that are positive and ordered, rates and ratios that
+follow from the recorded times, and the recorded settings."""
+import json
+
+import numpy as np
+import pytest
+
+from slq_mpc.bench import replan, scaling
+from slq_mpc.core.slq import SlqSettings
+from slq_mpc.models.tasks import SCALING_HORIZONS_S
+
+REPLANS = 3
+RUN_KEYS = {'problem', 'horizon_s', 'replans', 'period_s', 'nodes', 'cold_solve_s',
+            'cold_iterations', 'replan_wall_median_s', 'replan_wall_p95_s',
+            'replan_wall_max_s', 'replan_rate_hz_median', 'replan_rate_hz_p5',
+            'iterations_median', 'iterations_max', 'status_counts', 'speedup_vs_cold',
+            'line_search_failures'}
+PLANNER_KEYS = {'ee_form', 'replans', 'cold_status', 'cold_iterations', 'cold_ise_g2',
+                'status_counts', 'replan_wall_median_s', 'replan_wall_p95_s',
+                'line_search_failures'}
+
+
+def _check_run(r: dict, problem: str) -> None:
+    """One form's warm replans: times [s] > 0 and ordered, rates [Hz] = 1 / time."""
+    max_it = SlqSettings.from_config(section='receding_horizon').max_iterations
+    assert RUN_KEYS <= set(r), RUN_KEYS - set(r)
+    assert r['problem'] == problem and r['replans'] == REPLANS
+    assert r['horizon_s'] == 15.0 and r['period_s'] == 0.01 and r['nodes'] > 100
+    med, p95, top = r['replan_wall_median_s'], r['replan_wall_p95_s'], r['replan_wall_max_s']
+    assert 0.0 < med <= p95 <= top < 10.0 and 0.0 < r['cold_solve_s'] < 60.0
+    assert r['replan_rate_hz_median'] == pytest.approx(1.0 / med, rel=1e-12)
+    assert r['replan_rate_hz_p5'] == pytest.approx(1.0 / p95, rel=1e-12)
+    assert r['speedup_vs_cold'] == pytest.approx(r['cold_solve_s'] / med, rel=1e-12)
+    assert 0 <= r['iterations_median'] <= r['iterations_max'] <= max_it
+    assert 1 <= r['cold_iterations'] <= max_it
+    assert sum(r['status_counts'].values()) == REPLANS
+    assert r['line_search_failures'] == r['status_counts'].get('line_search_failed', 0)
+
+
+def _check_planner(q: dict) -> None:
+    """The planner core's replans of IF1-reposition in one form (node settings)."""
+    assert set(q) == PLANNER_KEYS
+    assert q['replans'] == REPLANS and q['cold_status'] == 'converged'
+    assert 0.0 < q['replan_wall_median_s'] <= q['replan_wall_p95_s'] < 10.0
+    assert sum(q['status_counts'].values()) == REPLANS
+    assert q['cold_ise_g2'] >= 0.0 and (q['ee_form'] == 'position') == (q['cold_ise_g2'] > 0)
+
+
+def test_bench_replan_cli_json(tmp_path):
+    out = tmp_path / 'replan.json'
+    assert replan.main(['--json', str(out), '--replans', str(REPLANS), '--seed', '3']) == 0
+    d = json.loads(out.read_text())
+    _check_run(d, 'if1_hold_velocity')
+    pos = d['position_form']
+    _check_run(pos, 'if1_hold_position')
+    assert pos['median_vs_velocity'] == pytest.approx(
+        pos['replan_wall_median_s'] / d['replan_wall_median_s'], rel=1e-12)
+    assert pos['p95_vs_velocity'] == pytest.approx(
+        pos['replan_wall_p95_s'] / d['replan_wall_p95_s'], rel=1e-12)
+    pl = d['planner']
+    assert set(pl) == {'velocity', 'position', 'median_vs_velocity'}
+    for form in ('velocity', 'position'):
+        assert pl[form]['ee_form'] == form
+        _check_planner(pl[form])
+    assert pl['median_vs_velocity'] == pytest.approx(
+        pl['position']['replan_wall_median_s'] / pl['velocity']['replan_wall_median_s'],
+        rel=1e-12)
+    meta = d['meta']['settings']
+    assert meta['options'] == {'json': str(out), 'replans': REPLANS, 'seed': 3}
+    rh = SlqSettings.from_config(section='receding_horizon')
+    assert meta['solver']['receding_horizon']['max_iterations'] == rh.max_iterations
+    assert meta['solver']['receding_horizon']['rtol_forward'] == rh.rtol_forward
+
+
+def test_bench_scaling_cli_json(tmp_path):
+    out, png = tmp_path / 'scaling.json', tmp_path / 'scaling.png'
+    assert scaling.main(['--json', str(out), '--runs', '1', '--png', str(png)]) == 0
+    d = json.loads(out.read_text())
+    assert {'problem', 'horizons_s', 'nodes', 'time_per_iteration_s', 'loglog_slope',
+            'nodes_loglog_slope', 'iterations', 'status', 'runs', 'settings'} <= set(d)
+    h = np.array(d['horizons_s'])
+    assert d['problem'] == 'if1_hold_velocity' and d['runs'] == 1
+    assert list(h) == list(SCALING_HORIZONS_S)
+    tpi, nodes = np.array(d['time_per_iteration_s']), np.array(d['nodes'])
+    assert len(tpi) == len(nodes) == len(d['iterations']) == len(d['status']) == len(h)
+    assert np.all((tpi > 0) & (tpi < 10.0)) and np.all(np.diff(nodes) > 0)
+    # the slopes are those of the recorded times and nodes
+    assert d['loglog_slope'] == pytest.approx(np.polyfit(np.log(h), np.log(tpi), 1)[0],
+                                              rel=1e-9)
+    assert d['nodes_loglog_slope'] == pytest.approx(
+        np.polyfit(np.log(h), np.log(nodes), 1)[0], rel=1e-9)
+    assert 0.9 < d['nodes_loglog_slope'] < 1.1          # max_step_s bounds the node spacing
+    assert all(1 <= k <= 30 for k in d['iterations'])
+    rh = SlqSettings.from_config(section=scaling.SECTION)
+    assert d['settings'] == {'rtol_forward': rh.rtol_forward, 'max_step_s': rh.max_step_s}
+    solver = d['meta']['settings']['solver'][scaling.SECTION]
+    assert solver['max_iterations'] == max(rh.max_iterations, 30)
+    assert d['meta']['settings']['options']['runs'] == 1
+    assert png.stat().st_size > 1000
