@@ -50,20 +50,24 @@ def test_bench_peers_ipopt_fatrop_slq_agree_in_cost(entry):
         assert 'error' not in r, r
         assert r['converged'], r
     ip, fa, slq = rows['ipopt-ms-sx'], rows['fatrop-ms-sx'], rows['slq_mpc']
-    # the same NLP solved by two different interior-point codes: same optimum
-    assert fa['cost_native'] == pytest.approx(ip['cost_native'], rel=1e-6)
+    # the same NLP solved by two different interior-point codes: same optimum (achieved
+    # 2.2e-16; bound below the solvers' tol 1e-8)
+    assert fa['cost_native'] == pytest.approx(ip['cost_native'], rel=1e-9)
     assert rows['fatrop-foh-sx']['cost_native'] == pytest.approx(
-        rows['ipopt-foh-sx']['cost_native'], rel=1e-6)
+        rows['ipopt-foh-sx']['cost_native'], rel=1e-9)
     # inputs linear between nodes meet the state-input constraint between them far better
     # than held ones (second against first order in the spacing)
-    assert rows['ipopt-foh-sx']['constraint_ise'] < 0.05 * ip['constraint_ise']
-    # fine-grid costs of four independent discretisations agree within 1 %
-    for name in ('ipopt-ms-sx', 'fatrop-ms-sx', 'ipopt-foh-sx', 'ipopt-trap-sx'):
-        assert rows[name]['cost'] == pytest.approx(slq['cost'], rel=1e-2), name
+    assert rows['ipopt-foh-sx']['constraint_ise'] < 5e-3 * ip['constraint_ise']  # 6.8e-4
+    # fine-grid costs of four independent discretisations agree with SLQ's (achieved:
+    # 4.7e-3 with held inputs, 4.4e-5 linear, 3.0e-5 trapezoidal)
+    bounds = {'ipopt-ms-sx': 1e-2, 'fatrop-ms-sx': 1e-2, 'ipopt-foh-sx': 3e-4,
+              'ipopt-trap-sx': 3e-4}
+    for name, rel in bounds.items():
+        assert rows[name]['cost'] == pytest.approx(slq['cost'], rel=rel), name
         assert rows[name]['cost_ratio_to_slq'] == pytest.approx(
             rows[name]['cost'] / slq['cost'])
     # SLQ's own rollout cost and the fine-grid re-simulation agree
-    assert slq['cost'] == pytest.approx(slq['cost_native'], rel=2e-3)
+    assert slq['cost'] == pytest.approx(slq['cost_native'], rel=2e-3)   # achieved 3.3e-4
 
 
 def test_bench_peers_json_has_required_keys(entry, tmp_path):
@@ -88,9 +92,10 @@ def test_bench_peers_grid_evaluation_matches_closed_form():
         ev = common.evaluate_on_grid(prob, X0, 0.0, T, p,
                                      lambda t, u=u: np.tile(u, (len(t), 1)), 400)
         xf = X0 + u * T
-        assert ev.x_final == pytest.approx(xf, abs=1e-12)
-        assert ev.cost == pytest.approx(T * u @ u + 30 * np.sum((xf - p) ** 2), rel=1e-12)
-        assert ev.ise_g1 == pytest.approx(ise, abs=1e-12)
+        # achieved 1.0e-14, 2.2e-16 and 8.3e-17 (round-off)
+        assert ev.x_final == pytest.approx(xf, abs=1e-13)
+        assert ev.cost == pytest.approx(T * u @ u + 30 * np.sum((xf - p) ** 2), rel=1e-14)
+        assert ev.ise_g1 == pytest.approx(ise, abs=1e-15)
 
 
 def test_bench_peers_zoh_signal_is_exact_on_a_multiple_grid():
@@ -106,9 +111,9 @@ def test_bench_peers_zoh_signal_is_exact_on_a_multiple_grid():
         x = np.asarray(F(x, us[k], tn[k], prob.p_default)[0]).reshape(-1)
     ev = common.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, common.zoh_signal(tn, us),
                                  N * 7)
-    assert ev.x_final == pytest.approx(x, abs=1e-10)
+    assert ev.x_final == pytest.approx(x, abs=1e-14)      # achieved 4.2e-16 (round-off)
     assert ev.cost == pytest.approx(T / N * np.sum(us ** 2) + 30 * np.sum(
-        (x - prob.p_default) ** 2), rel=1e-10)
+        (x - prob.p_default) ** 2), rel=1e-14)              # achieved 0
 
 
 def test_bench_peers_ms_transcription_matches_collocation_reference():
@@ -117,8 +122,8 @@ def test_bench_peers_ms_transcription_matches_collocation_reference():
     ref = solve_nlp(prob, X0, 0.0, T, n=400, solver='ipopt')
     ms = NlpPeer(prob, X0, 0.0, T, 200, solver='fatrop', transcription='ms', tol=1e-9).solve()
     assert ref.success and ms.success
-    assert ms.cost == pytest.approx(ref.cost, rel=2e-3)
-    assert np.max(np.abs(ms.x - ref.x[::2])) < 2e-2
+    assert ms.cost == pytest.approx(ref.cost, rel=2e-3)    # achieved 9.2e-4
+    assert np.max(np.abs(ms.x - ref.x[::2])) < 5e-3       # achieved 1.5e-3
 
 
 def test_bench_peers_foh_transcription_converges_to_collocation_reference():
@@ -131,13 +136,13 @@ def test_bench_peers_foh_transcription_converges_to_collocation_reference():
         sol = NlpPeer(prob, X0, 0.0, T, n, solver='fatrop', transcription='foh',
                       tol=1e-10).solve()
         assert sol.success and sol.u.shape == (n + 1, 3) and sol.x.shape == (n + 1, 3)
-        assert np.max(np.abs(sol.x - ref.x[::800 // n])) < 5e-3
+        assert np.max(np.abs(sol.x - ref.x[::800 // n])) < 5e-3      # achieved 1.0e-3
         err.append(abs(sol.cost - ref.cost))
     assert err[2] < err[1] < err[0]
     assert err[0] / err[2] > 8.0          # ~16 for second order; first order would give 4
     ev = common.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default,
                                  common.linear_signal(sol.t, sol.u), 1000)
-    assert ev.cost == pytest.approx(sol.cost, rel=1e-3)   # the re-simulation is consistent
+    assert ev.cost == pytest.approx(sol.cost, rel=3e-6)   # re-simulation: achieved 4.4e-7
 
 
 def test_bench_peers_closed_loop_evaluation_matches_exponential():
@@ -150,11 +155,11 @@ def test_bench_peers_closed_loop_evaluation_matches_exponential():
     pol = Policy(ts, np.zeros((5, 3)), uff, uff, K)
     f_ff, f_k = common.policy_signals(pol)
     ev = common.evaluate_on_grid(prob, X0, 0.0, T, prob.p_default, f_ff, 2000, f_k)
-    assert ev.x_final == pytest.approx(c + (X0 - c) * np.exp(-a * T), abs=1e-10)
+    assert ev.x_final == pytest.approx(c + (X0 - c) * np.exp(-a * T), abs=3e-14)  # 2.9e-15
     # running cost int |a (c - x)|^2 dt = a |c - x0|^2 (1 - exp(-2 a T)) / 2
     run = a * np.sum((c - X0) ** 2) * (1 - np.exp(-2 * a * T)) / 2
     term = 30 * np.sum((ev.x_final - prob.p_default) ** 2)
-    assert ev.cost == pytest.approx(run + term, rel=1e-6)
+    assert ev.cost == pytest.approx(run + term, rel=5e-9)     # achieved 7.1e-10
 
 
 def test_bench_peers_crocoddyl_penalty_solution_matches_ipopt():
