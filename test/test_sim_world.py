@@ -75,8 +75,8 @@ def test_sim_world_constant_commands_closed_form(if1, vl, vr, slip):
         a = omega * T
         Ra = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
         expect = centre + Ra @ (np.array([x0, y0]) - centre)
-    np.testing.assert_allclose(pose[:2], expect, atol=1e-9)
-    assert pose[2] == pytest.approx(th0 + omega * T, abs=1e-12)
+    np.testing.assert_allclose(pose[:2], expect, atol=5e-13)     # achieved 6.7e-14
+    assert pose[2] == pytest.approx(th0 + omega * T, abs=5e-13)  # achieved 6.1e-14
 
 
 @pytest.mark.parametrize('d', [0.0, 0.15])
@@ -103,10 +103,11 @@ def test_sim_world_matches_planner_model(if1, d):
         sol = solve_ivp(xdot, (t, te), x, rtol=1e-11, atol=1e-12)
         x, t = sol.y[:, -1], te
         u = xdot(t, x)
-        np.testing.assert_allclose(base.wheel_speeds(x[2], u), (vl, vr), atol=1e-12)
-        np.testing.assert_allclose(xs[:3], x[:3], atol=1e-8)
-        np.testing.assert_allclose(xs[3:], x[3:], atol=2e-5)   # position-motor tracking
-        np.testing.assert_allclose(ee, ee_position(params, x), atol=1e-4)
+        # achieved 2.8e-17, 4.5e-13, 2.5e-6 (position-motor tracking), 6.3e-7
+        np.testing.assert_allclose(base.wheel_speeds(x[2], u), (vl, vr), atol=1e-15)
+        np.testing.assert_allclose(xs[:3], x[:3], atol=3e-12)
+        np.testing.assert_allclose(xs[3:], x[3:], atol=2e-5)
+        np.testing.assert_allclose(ee, ee_position(params, x), atol=5e-6)
 
 
 def test_sim_world_commands_time_out(if1):
@@ -185,7 +186,7 @@ def test_sim_world_cor_follows_centre_of_mass(if1):
         x_icr1 = w.truth().x_icr
         assert com1 < com0 - 0.1
         assert x_icr0 == pytest.approx(-if1.d, abs=1e-12)
-        assert x_icr1 == pytest.approx(-if1.d + 0.5 * (com1 - com0), abs=1e-9)
+        assert x_icr1 == pytest.approx(-if1.d + 0.5 * (com1 - com0), abs=1e-12)  # achieved 0
         p0 = w.pose.copy()
         w.set_track_command(-0.1, 0.1)
         w.step()
@@ -193,8 +194,8 @@ def test_sim_world_cor_follows_centre_of_mass(if1):
     omega = (p1[2] - p0[2]) / w.dt
     c, s = math.cos(p0[2]), math.sin(p0[2])
     v_lat = (-s * (p1[0] - p0[0]) + c * (p1[1] - p0[1])) / w.dt
-    assert omega == pytest.approx(0.2 / (2 * if1.b), rel=1e-9)
-    assert v_lat == pytest.approx(-x_icr1 * omega, rel=1e-3)
+    assert omega == pytest.approx(0.2 / (2 * if1.b), rel=3e-13)   # achieved 3.4e-14
+    assert v_lat == pytest.approx(-x_icr1 * omega, rel=3e-7)      # achieved 3.0e-8
 
 
 def _sticky_noisy(seed: int) -> SimConfig:
@@ -324,9 +325,10 @@ def test_sim_world_urdf_robot_matches_its_planner_model(urdf_robot):
             return np.concatenate([robot.base.base_velocity(z[2], *cmd), qd])
         x = solve_ivp(xdot, (t, te), x, rtol=1e-11, atol=1e-12).y[:, -1]
         t = te
-        np.testing.assert_allclose(xs[:3], x[:3], atol=1e-8)
-        np.testing.assert_allclose(xs[3:], x[3:], atol=5e-5)     # position-motor tracking
-        np.testing.assert_allclose(ee, robot.ee_position(x), atol=1e-4)
+        # achieved 4.3e-13, 1.4e-6 (position-motor tracking), 2.1e-7 (worst of both robots)
+        np.testing.assert_allclose(xs[:3], x[:3], atol=3e-12)
+        np.testing.assert_allclose(xs[3:], x[3:], atol=1e-5)
+        np.testing.assert_allclose(ee, robot.ee_position(x), atol=1e-6)
 
 
 def test_sim_world_omni_slip_closed_form():
@@ -347,14 +349,14 @@ def test_sim_world_omni_slip_closed_form():
     vy -= k * vx * om
     np.testing.assert_allclose(truth.belt, (vx, vy, om), atol=1e-12)
     np.testing.assert_allclose(speed, cmd, atol=1e-12)      # the drives, not the ground
-    np.testing.assert_allclose(travel, np.array(cmd) * T, atol=1e-9)
+    np.testing.assert_allclose(travel, np.array(cmd) * T, atol=5e-14)   # achieved 7.3e-15
     th0 = x0[2]
     R0 = np.array([[math.cos(th0), -math.sin(th0)], [math.sin(th0), math.cos(th0)]])
     centre = x0[:2] + R0 @ np.array([-vy, vx]) / om
     a = om * T
     Ra = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
-    np.testing.assert_allclose(pose[:2], centre + Ra @ (x0[:2] - centre), atol=1e-9)
-    assert pose[2] == pytest.approx(th0 + a, abs=1e-12)
+    np.testing.assert_allclose(pose[:2], centre + Ra @ (x0[:2] - centre), atol=2e-13)  # 2.5e-14
+    assert pose[2] == pytest.approx(th0 + a, abs=2e-14)                # achieved 1.6e-15
     assert math.isnan(truth.x_icr)
 
 
