@@ -107,7 +107,10 @@ def test_models_bench_table1_cli(tmp_path):
     assert (tmp_path / 'if1_inf_top.png').stat().st_size > 1000
     assert (tmp_path / 'if1_inf_singularity.png').stat().st_size > 1000
     o = r['original_rule']
-    assert o['iterations'] is None or 2 <= o['iterations'] <= r['iterations']
+    # the C++ original's looser rule fires on IF1-inf (measured: at 4 of 6 iterations)
+    assert o['iterations'] is not None and 2 <= o['iterations'] < r['iterations']
+    assert 0.0 < o['wall_fraction'] < 1.0
+    assert o['cpu_time_s'] == pytest.approx(r['cpu_time_s'] * o['wall_fraction'])
     meta = data['meta']
     assert meta['settings']['options']['tasks'] == ['IF1-inf']
     assert meta['settings']['solver']['table1_if1_inf']['max_step_s'] == 0.025
