@@ -340,6 +340,36 @@ def test_control_node_missing_state_gives_zero(params_file_args):
             h.destroy_node()
 
 
+def test_control_node_stale_joint_state_alone_gives_zero(params_file_args):
+    """Plan and base pose fresh, joint states stopped: zero commands published once the
+    joint state is older than state_timeout_s (0.5 s)."""
+    plan = synthetic_plan()
+    with ros_context(19, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx)
+        try:
+            _tick(sp, h, ctrl, T0 + 0.1)
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=1))
+            assert sp.until(lambda: ctrl.plan_seq == 1, 5.0)
+            _send_state(sp, h, ctrl, T0 + 0.1, (0.0, 0.0, 0.3), np.zeros(6))
+            _tick(sp, h, ctrl, T0 + 0.15)
+            assert ctrl.last_command.ok and np.max(np.abs(h.tracks[-1])) > 0.05
+            _tick(sp, h, ctrl, T0 + 0.7)
+            h.odom_pub.publish(cv.pose_with_covariance_to_msg(
+                cv.BasePose(T0 + 0.7, 'map', 0.0, 0.0, 0.3)))
+            est = ctrl.controller.estimator
+            assert sp.until(lambda: abs(est.t_meas - (T0 + 0.7)) < 1e-9, 5.0)
+            _tick(sp, h, ctrl, T0 + 0.71)
+            assert not ctrl.last_command.ok
+            assert ctrl.last_command.reason.startswith('joint state is'), \
+                ctrl.last_command.reason
+            np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
+            np.testing.assert_array_equal(h.arm[-1], np.zeros(6))
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
 def test_control_node_publishes_estimate_while_fresh(params_file_args):
     """The filtered pose goes out on /slq_mpc/base_estimate (the planner's input) with the
     node-clock stamp, variances and body twist; none once the last pose is stale."""
