@@ -56,7 +56,7 @@ def test_planning_goal_pose_plan_holds_ee_and_respects_nonholonomy(params):
     assert (pol.t_start, pol.t_end) == (2.0, 17.0)
     assert np.max(np.abs(_nh(pol, d))) < 1e-3
     hold = _ee_world(X0)
-    np.testing.assert_allclose(pl.ee_hold, hold, atol=1e-9)   # model FK == independent FK
+    np.testing.assert_allclose(pl.ee_hold, hold, atol=1e-12)  # independent FK: achieved 0
     drift = max(np.linalg.norm(_ee_world(x) - hold) for x in pol.x_nom)
     assert drift < 0.02, drift
     assert np.hypot(pol.x_nom[-1, 0] - 1.5, pol.x_nom[-1, 1] - 0.3) < 0.3
