@@ -1,6 +1,6 @@
 """Controller node over real rclpy/DDS, driven by /clock (use_sim_time) for exact times.
 
-Domains 10-14, 18.
+Domains 10-14, 18-19.
 """
 from __future__ import annotations
 
@@ -340,6 +340,36 @@ def test_control_node_missing_state_gives_zero(params_file_args):
             h.destroy_node()
 
 
+def test_control_node_stale_joint_state_alone_gives_zero(params_file_args):
+    """Plan and base pose fresh, joint states stopped: zero commands published once the
+    joint state is older than state_timeout_s (0.5 s)."""
+    plan = synthetic_plan()
+    with ros_context(19, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx)
+        try:
+            _tick(sp, h, ctrl, T0 + 0.1)
+            h.plan_pub.publish(pmsg.plan_to_msg(plan, seq=1))
+            assert sp.until(lambda: ctrl.plan_seq == 1, 5.0)
+            _send_state(sp, h, ctrl, T0 + 0.1, (0.0, 0.0, 0.3), np.zeros(6))
+            _tick(sp, h, ctrl, T0 + 0.15)
+            assert ctrl.last_command.ok and np.max(np.abs(h.tracks[-1])) > 0.05
+            _tick(sp, h, ctrl, T0 + 0.7)
+            h.odom_pub.publish(cv.pose_with_covariance_to_msg(
+                cv.BasePose(T0 + 0.7, 'map', 0.0, 0.0, 0.3)))
+            est = ctrl.controller.estimator
+            assert sp.until(lambda: abs(est.t_meas - (T0 + 0.7)) < 1e-9, 5.0)
+            _tick(sp, h, ctrl, T0 + 0.71)
+            assert not ctrl.last_command.ok
+            assert ctrl.last_command.reason.startswith('joint state is'), \
+                ctrl.last_command.reason
+            np.testing.assert_array_equal(h.tracks[-1], [0.0, 0.0])
+            np.testing.assert_array_equal(h.arm[-1], np.zeros(6))
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
 def test_control_node_publishes_estimate_while_fresh(params_file_args):
     """The filtered pose goes out on /slq_mpc/base_estimate (the planner's input) with the
     node-clock stamp, variances and body twist; none once the last pose is stale."""
@@ -418,6 +448,42 @@ def test_control_node_dead_reckons_from_track_encoders(params_file_args, use_enc
             assert sp.until(lambda: abs(c._t_q - (T0 + 0.2)) < 1e-9, 5.0)
             np.testing.assert_array_equal(c._q, np.full(6, 0.1))
             assert c.rejected_inputs == n + use_encoders
+        finally:
+            sp.shutdown()
+            ctrl.destroy_node()
+            h.destroy_node()
+
+
+def _odometry_msg(t: float, v: float) -> Odometry:
+    """Wheel odometry at stamp ``t`` [s] with body speed ``v`` [m/s] (no turning)."""
+    return cv.odometry_to_msg(cv.BasePose(t, 'odom', 0.0, 0.0, 0.0), 'base_link', (v, 0.0, 0.0))
+
+
+def test_control_node_dead_reckons_from_odometry_until_it_stops(params_file_args):
+    """With use_odometry the odometry twist moves the estimate (no plan: zero commands);
+    once the odometry stops for more than encoder_timeout_s (0.05 s) the last command (zero,
+    without lag here) does, so the estimate stops instead of coasting on the stale speed."""
+    with ros_context(19, params_file_args) as ctx:
+        ctrl, h, sp = _setup(ctx, estimate_rate_hz=250.0, use_odometry=True,
+                             **{'estimator.command_lag_s': 0.0})
+        try:
+            pub = h.create_publisher(Odometry, '/odom', 10)
+            assert sp.until(lambda: pub.get_subscription_count() > 0, 10.0)
+            c = ctrl.controller
+            _tick(sp, h, ctrl, T0)
+            _send_state(sp, h, ctrl, T0, (0.4, -0.2, 0.0), np.zeros(6))
+            for k in range(1, 26):                  # 0.1 s at 250 Hz, 0.2 m/s
+                t = T0 + 0.004 * k
+                _tick(sp, h, ctrl, t)               # predicts with the speed received so far
+                pub.publish(_odometry_msg(t, 0.2))
+                assert sp.until(lambda: c._t_wheels is not None
+                                and abs(c._t_wheels - t) < 1e-9, 5.0)
+            assert c.estimator.pose[0] - 0.4 == pytest.approx(0.2 * 0.096, abs=1e-9)
+            x_lost = c.estimator.pose[0]
+            for k in range(26, 51):                 # no odometry: 0.2 m/s held for 0.048 s
+                _tick(sp, h, ctrl, T0 + 0.004 * k)
+            assert c.estimator.pose[0] - x_lost == pytest.approx(0.2 * 0.048, abs=1e-9)
+            assert all(np.all(v == 0.0) for v in h.tracks), 'commands without a plan'
         finally:
             sp.shutdown()
             ctrl.destroy_node()
