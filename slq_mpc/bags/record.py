@@ -5,12 +5,17 @@
 Like ``ros2 bag record``: topic types come from the ROS graph, subscriptions are raw (the CDR
 bytes go to the bag untouched), their QoS is adapted to the publishers' offers (reliable /
 transient local only if every publisher offers it) and the offers are stored in the bag.
-Topics that appear later are picked up by a graph poll. ``log_time`` is the node clock at
-reception (sim time with ``use_sim_time``), ``publish_time`` the DDS source timestamp when the
-RMW reports one. Ctrl-C, SIGTERM or ``--duration`` end the recording; the bag is always
-closed into a valid file. ``--every /slq_mpc/plan:50:2`` keeps the first 2 of every 50
-messages of a topic (the plan is ~130 kB at up to 100 Hz; the regression needs a sample of
-consecutive plan pairs, not all).
+Topics that appear later are picked up by a graph poll. The subscriptions are not spun: every
+``drain_period`` (10 ms) one timer callback takes every message that arrived (a Python
+executor callback per message cost most of the recorder's CPU at the demo's ~800 messages/s).
+``log_time`` is the node clock at reception (sim time with ``use_sim_time``): the clock when
+the message is taken, less the time since the RMW received it (its receive timestamp; not
+before 0, the sim time before the first /clock, nor before the topic's previous message:
+sim time may run slower than the wall clock);
+``publish_time`` the DDS source timestamp when the RMW reports one. Ctrl-C, SIGTERM or
+``--duration`` end the recording; the bag is always closed into a valid file.
+``--every /slq_mpc/plan:50:2`` keeps the first 2 of every 50 messages of a topic (the plan is
+~130 kB at up to 100 Hz; the regression needs a sample of consecutive plan pairs, not all).
 """
 from __future__ import annotations
 
@@ -21,15 +26,43 @@ import time
 from pathlib import Path
 from typing import Any, Iterable
 
-from slq_mpc.bags.bagfile import BagWriter, qos_to_dict
-from slq_mpc.bags.interfaces import message_class, normalize_type_name
-from slq_mpc.bags.errors import BagError
+from rclpy.clock import Clock, ClockType
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-DEFAULT_DEPTH = 100  # subscription queue depth [messages]
+from slq_mpc.bags.bagfile import BagWriter, qos_to_dict
+from slq_mpc.bags.errors import BagError
+from slq_mpc.bags.interfaces import message_class, normalize_type_name
+from slq_mpc.ros.polled_topic import input_node
+
+DEFAULT_DEPTH = 100  # subscription queue depth [messages]: 0.4 s of a 250 Hz topic
+DRAIN_PERIOD_S = 0.01  # how often the arrived messages are taken [s]
 
 
 def _hidden(topic: str) -> bool:
     return any(part.startswith('_') for part in topic.split('/') if part)
+
+
+class _Recorded:
+    """One recorded topic: its raw subscription and the ``every`` decimation (keep the
+    first K of every N messages)."""
+
+    def __init__(self, sub: Any, cls: type, every: tuple[int, int]):
+        self.sub, self.cls = sub, cls
+        self.keep_n, self.keep_k = every
+        self.seen = 0
+        self.last_log = 0    #: log time of the last message written [ns]
+
+    def take_all(self) -> list[tuple[bytes, dict]]:
+        """The (CDR bytes, message info) of every message that arrived and is kept."""
+        out = []
+        with self.sub.handle:
+            while True:
+                got = self.sub.handle.take_message(self.cls, True)
+                if got is None:
+                    return out
+                self.seen += 1
+                if (self.seen - 1) % self.keep_n < self.keep_k:
+                    out.append((got[0], got[1] if isinstance(got[1], dict) else {}))
 
 
 class BagRecorder:
@@ -39,6 +72,7 @@ class BagRecorder:
     output: a bag directory path (a new :class:`BagWriter`) or an open :class:`BagWriter`;
     topics: topic names to record; all_topics: record every non-hidden topic;
     poll_period: graph poll period [s] for topics / publishers that appear later;
+    drain_period: period [s] of taking the arrived messages (steady clock);
     every: {topic: N or (N, K)} keeps the first K (default 1) of every N messages of a topic.
     Call :meth:`close` to stop and finish the bag (returns the bag directory).
     """
@@ -46,7 +80,7 @@ class BagRecorder:
     def __init__(self, node: Any, output: str | os.PathLike | BagWriter,
                  topics: Iterable[str] = (), all_topics: bool = False,
                  poll_period: float = 0.2, depth: int = DEFAULT_DEPTH,
-                 every: dict[str, int] | None = None):
+                 every: dict[str, int] | None = None, drain_period: float = DRAIN_PERIOD_S):
         self.node = node
         self.every = {node.resolve_topic_name(k): (v if isinstance(v, tuple) else (int(v), 1))
                       for k, v in (every or {}).items()}
@@ -59,15 +93,16 @@ class BagRecorder:
         if not self.topics and not self.all_topics:
             raise BagError('BagRecorder: give topics or all_topics=True')
         self.depth = int(depth)
-        self._subs: dict[str, Any] = {}
+        self._subs: dict[str, _Recorded] = {}
         self._skipped: set[str] = set()
         self._closed = False
+        self._inputs = input_node(node)     # never spun: its messages are taken by drain()
         self.poll_graph()
         # the graph is polled on the steady clock: with use_sim_time a recorder that starts
         # before the simulator still finds its topics (sim time stands still until then)
-        from rclpy.clock import Clock, ClockType
-        self._timer = node.create_timer(poll_period, self.poll_graph,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = node.create_timer(poll_period, self.poll_graph, clock=steady)
+        self._drain_timer = node.create_timer(drain_period, self.drain, clock=steady)
 
     @property
     def subscribed(self) -> list[str]:
@@ -95,7 +130,6 @@ class BagRecorder:
             self._subscribe(name, normalize_type_name(types[0]), infos)
 
     def _subscribe(self, name: str, type_name: str, infos: list) -> None:
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         try:
             cls = message_class(type_name)
         except BagError as exc:
@@ -114,34 +148,36 @@ class BagRecorder:
                            else ReliabilityPolicy.BEST_EFFORT)
         qos.durability = (DurabilityPolicy.TRANSIENT_LOCAL if dur and all(d == 1 for d in dur)
                           else DurabilityPolicy.VOLATILE)
-        writer, clock = self.writer, self.node.get_clock()
-        (keep_n, keep_k), seen = self.every.get(name, (1, 1)), [0]
-
-        def on_message(data: bytes, info: Any) -> None:
-            if writer.closed:
-                return
-            seen[0] += 1
-            if (seen[0] - 1) % keep_n >= keep_k:
-                return
-            src = info.get('source_timestamp') if isinstance(info, dict) else None
-            now = clock.now().nanoseconds
-            try:
-                writer.write(name, data, now, int(src) if src else now)
-            except BagError:
-                if not writer.closed:  # closed concurrently: drop; anything else is real
-                    raise
-
-        self._subs[name] = self.node.create_subscription(cls, name, on_message, qos, raw=True)
+        sub = self._inputs.create_subscription(cls, name, lambda _m: None, qos, raw=True)
+        self._subs[name] = _Recorded(sub, cls, self.every.get(name, (1, 1)))
         self.node.get_logger().info(f'recording {name} [{type_name}]')
+
+    def drain(self) -> None:
+        """Write every message that arrived since the last call (``every`` applied)."""
+        if self._closed or self.writer.closed:
+            return
+        now_node, now_wall = self.node.get_clock().now().nanoseconds, time.time_ns()
+        for name, rec in list(self._subs.items()):
+            for data, info in rec.take_all():
+                received = int(info.get('received_timestamp') or 0)
+                log = max(0, now_node - max(0, now_wall - received)) if received else now_node
+                log = rec.last_log = max(log, rec.last_log)     # in reception order
+                src = int(info.get('source_timestamp') or 0)
+                self.writer.write(name, data, log, src or log)
 
     def close(self) -> Path:
         """Stop recording and (if it owns the writer) finish the bag; returns its directory."""
         if not self._closed:
             self._closed = True
             self.node.destroy_timer(self._timer)
-            for sub in self._subs.values():
-                self.node.destroy_subscription(sub)
+            self.node.destroy_timer(self._drain_timer)
+            self._closed = False
+            self.drain()                    # what arrived before the stop is kept
+            self._closed = True
+            for rec in self._subs.values():
+                self._inputs.destroy_subscription(rec.sub)
             self._subs.clear()
+            self._inputs.destroy_node()
             if self._owns_writer:
                 self.writer.close()
         return self.writer.path

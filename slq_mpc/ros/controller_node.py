@@ -107,7 +107,9 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         self._reset_stats = threading.Event()   # set by ~/reset_statistics, read by a tick
         self._pending_plans: list = []          # lockstep: plans not yet active
         self._newest_seq = -1                   # lockstep: newest plan received
-        self._received = {'joint_states': -1.0, 'pose': -1.0, 'odom': -1.0}   # newest stamps [s]
+        # newest stamps [s] of the inputs lockstep waits for (odom only when it is used)
+        self._received = dict.fromkeys(('joint_states', 'pose')
+                                       + (('odom',) if cfg.use_odometry else ()), -1.0)
         self._inputs = threading.Condition()
         self._stop = threading.Event()
         self._ticks = TickClock(self, 1.0 / cfg.control_rate_hz)
@@ -224,7 +226,7 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
 
     def _mark_received(self, topic: str, stamp: float) -> None:
         with self._inputs:
-            self._received[topic] = max(self._received[topic], stamp)
+            self._received[topic] = max(self._received.get(topic, -1.0), stamp)
             self._inputs.notify_all()
 
     # ------------------------------------------------------------------ callbacks
