@@ -86,6 +86,8 @@ controller:
     control_rate_hz: 250.0
     # SCHED_FIFO priority of the control loop thread (0: normal scheduling); refused without an rtprio limit, with a warning; in [0, 99]; start-up only
     realtime_priority: 80
+    # SCHED_FIFO priority of the executor thread that receives plans, poses and joint states (0: normal scheduling; below realtime_priority); refused without an rtprio limit, with a warning; in [0, 99]; start-up only
+    executor_priority: 0
     # CPUs the control loop thread may run on (empty: all); each in [0, 1023]; start-up only
     cpu_affinity: []
     # mlockall the process (no page faults in the loop); start-up only

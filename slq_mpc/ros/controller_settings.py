@@ -31,6 +31,10 @@ class ControllerNodeSettings:
     realtime_priority: int = setting(80, 'SCHED_FIFO priority of the control loop thread '
                                      '(0: normal scheduling); refused without an rtprio '
                                      'limit, with a warning', '', 0, 99, read_only=True)
+    executor_priority: int = setting(0, 'SCHED_FIFO priority of the executor thread that '
+                                     'receives plans, poses and joint states (0: normal '
+                                     'scheduling; below realtime_priority); refused without an '
+                                     'rtprio limit, with a warning', '', 0, 99, read_only=True)
     cpu_affinity: tuple = setting((), 'CPUs the control loop thread may run on (empty: all)',
                                   lo=0, hi=1023, kind='ints', read_only=True)
     lock_memory: bool = setting(False, 'mlockall the process (no page faults in the loop)',
@@ -76,6 +80,10 @@ class ControllerNodeSettings:
         validate(self)
         if sorted(self.track_order) != ['left', 'right']:
             raise PolicyError("track_order must contain 'left' and 'right'")
+        if self.realtime_priority and self.executor_priority >= self.realtime_priority:
+            raise ConfigError(f'executor_priority={self.executor_priority} must be below '
+                              f'realtime_priority={self.realtime_priority} (the control loop '
+                              'preempts the executor)')
         if len(self.track_joint_names) not in (0, 2):
             raise ConfigError('track_joint_names needs 2 names (left, right) or none, got '
                               f'{len(self.track_joint_names)}')

@@ -15,6 +15,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.errors import ConfigError
+from slq_mpc.mpc.scheduling import make_realtime
 from slq_mpc.ros.params import help_text
 
 EXECUTORS = ('events', 'single')   #: values of the nodes' ``executor`` parameter
@@ -54,6 +55,20 @@ def _stop_on_signals() -> threading.Event:
     return stop
 
 
+def _executor_priority(node) -> None:
+    """SCHED_FIFO for the spinning thread at the node's ``executor_priority`` parameter (a
+    callback holding the GIL is then not preempted by other processes while the node's
+    real-time thread waits for it); refused: a warning, normal priority."""
+    prio = (node.get_parameter('executor_priority').value
+            if node.has_parameter('executor_priority') else 0)
+    if prio:
+        rt = make_realtime(int(prio))
+        if rt.ok:
+            node.get_logger().info(f'executor on SCHED_FIFO priority {rt.priority}')
+        else:
+            node.get_logger().warning(f'executor: {rt.message}')
+
+
 def run_node(make_node: Callable, prog: str = 'node',
              stop: threading.Event | None = None) -> int:
     """Create a node with ``make_node()`` (after ``rclpy.init``), spin it until ``stop`` is
@@ -63,7 +78,8 @@ def run_node(make_node: Callable, prog: str = 'node',
     traceback).
 
     The executor is the node's ``executor`` parameter (SingleThreadedExecutor for a node
-    without one). Spins in 0.1 s slices, checking ``stop`` in between.
+    without one), spinning in this thread at the node's ``executor_priority`` (SCHED_FIFO;
+    0 or none: normal). Spins in 0.1 s slices, checking ``stop`` in between.
     """
     stop = stop or threading.Event()
     node = None
@@ -73,6 +89,7 @@ def run_node(make_node: Callable, prog: str = 'node',
                 else 'single')
         executor = executor_for(kind, node.get_logger())
         executor.add_node(node)
+        _executor_priority(node)
         while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
