@@ -1,8 +1,8 @@
 """Outer-loop planner node: base estimate + joint states + goal -> Constrained SLQ plans.
 
 Node ``planner``; parameters: :class:`PlannerNodeSettings` (``slq-mpc planner --help``,
-docs/parameters.md); the planning logic is :class:`slq_mpc.mpc.planning.Planner`. Topic
-names are relative: ``-r __ns:=/robot1`` moves them.
+docs/parameters.md); the planning logic is :class:`slq_mpc.mpc.planning.Planner` for the
+``robot`` parameter's robot. Topic names are relative: ``-r __ns:=/robot1`` moves them.
 
 Subscriptions:
   ``base_estimate`` (nav_msgs/Odometry, sensor-data QoS): base pose, world frame; the
@@ -13,6 +13,8 @@ Subscriptions:
   ``goal_path`` (nav_msgs/Path, volatile reliable)
   Goals and estimates in another frame than ``map_frame`` are rejected with the reason (the
   planner has no transform to relate them: REP-105 goals are in map).
+  ``robot_identity`` (std_msgs/String): the peers' robots (:mod:`slq_mpc.ros.robot_identity`;
+  a different robot: no plans)
 Publishers:
   ``plan`` (std_msgs/Float64MultiArray, reliable + transient local, depth 1): the plan,
   layout in docs/ros_interface.md
