@@ -4,6 +4,7 @@ Problem: the IF1 repositioning with non-holonomic and end-effector-hold constrai
 (velocity form), receding-horizon solver settings. Each horizon is solved cold several
 times; the time per iteration is the median over all iterations of all runs. The log-log
 slope of time per iteration against the horizon shows the complexity (1 = linear).
+``--robot``: another robot's experiment B (run 0) as the hold task.
 """
 from __future__ import annotations
 
@@ -15,9 +16,10 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from slq_mpc.bench.common import command_settings, write_json
+from slq_mpc.bench.replan import DEFAULT_ROBOT, ROBOT_HELP, robot_hold_case, robot_json_name
 from slq_mpc.bench.results import json_help, json_path
 from slq_mpc.core.slq import SlqSettings, SlqSolver
-from slq_mpc.models.tasks import SCALING_HORIZONS_S, if1_hold_case
+from slq_mpc.models.tasks import SCALING_HORIZONS_S
 
 #: solver settings section of the scaling runs (at least 30 iterations allowed)
 SECTION = 'receding_horizon'
@@ -30,10 +32,11 @@ def scaling_settings(settings: SlqSettings | None = None) -> SlqSettings:
 
 
 def run(horizons: tuple[float, ...] = SCALING_HORIZONS_S, runs: int = 3,
-        settings: SlqSettings | None = None) -> dict:
-    """Measure nodes and time per iteration [s] for each horizon [s] of the IF1-hold task."""
+        settings: SlqSettings | None = None, robot: str = DEFAULT_ROBOT) -> dict:
+    """Measure nodes and time per iteration [s] for each horizon [s] of ``robot``'s hold
+    task (IF1-hold for the IF1)."""
     settings = scaling_settings(settings)
-    prob, x0, p = if1_hold_case()
+    prob, x0, p = robot_hold_case(robot)
     solver = SlqSolver(prob, settings)
     solver.solve(x0, 0.0, horizons[0], p=p)  # warm the caches
     nodes, tpi, iters, status = [], [], [], []
@@ -49,7 +52,8 @@ def run(horizons: tuple[float, ...] = SCALING_HORIZONS_S, runs: int = 3,
         status.append(res.status.value)
     slope = float(np.polyfit(np.log(horizons), np.log(tpi), 1)[0])
     node_slope = float(np.polyfit(np.log(horizons), np.log(nodes), 1)[0])
-    return {'problem': prob.name, 'horizons_s': list(horizons), 'nodes': nodes,
+    return {'problem': prob.name, 'robot': robot, 'nx': prob.nx,
+            'horizons_s': list(horizons), 'nodes': nodes,
             'time_per_iteration_s': tpi, 'loglog_slope': slope, 'nodes_loglog_slope': node_slope,
             'iterations': iters, 'status': status, 'runs': runs,
             'settings': {'rtol_forward': settings.rtol_forward,
@@ -79,11 +83,14 @@ def plot(result: dict, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     """CLI entry: JSON (and optional PNG) of the scaling runs."""
     ap = argparse.ArgumentParser(prog='slq-mpc bench scaling', description=__doc__)
-    ap.add_argument('--json', type=Path, default=None, help=json_help('scaling'))
+    ap.add_argument('--json', type=Path, default=None, help=json_help('scaling[_<robot>]'))
     ap.add_argument('--png', type=Path, help='optional log-log plot')
     ap.add_argument('--runs', type=int, default=3)
+    ap.add_argument('--robot', default=DEFAULT_ROBOT, help=ROBOT_HELP)
+    ap.add_argument('--horizons', type=float, nargs='+', default=list(SCALING_HORIZONS_S),
+                    help='horizons [s] (default: %(default)s)')
     args = ap.parse_args(argv)
-    res = run(runs=args.runs)
+    res = run(tuple(args.horizons), runs=args.runs, robot=args.robot)
     print(f'problem {res["problem"]}')
     print(f'{"horizon [s]":>12} {"nodes":>7} {"ms/iter":>9} {"iters":>6}')
     for h, n, t, k in zip(res['horizons_s'], res['nodes'], res['time_per_iteration_s'],
@@ -91,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{h:12.1f} {n:7d} {t * 1e3:9.3f} {k:6d}')
     print(f'log-log slope of time per iteration: {res["loglog_slope"]:.3f} '
           f'(nodes: {res["nodes_loglog_slope"]:.3f})')
-    write_json(json_path(args.json, 'scaling'), res,
+    write_json(json_path(args.json, robot_json_name('scaling', args.robot)), res,
                command_settings(args, solvers={SECTION: scaling_settings()}))
     if args.png:
         plot(res, args.png)
