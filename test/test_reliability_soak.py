@@ -29,3 +29,17 @@ def test_reliability_soak(tmp_path):
     for name, g in s['rss_growth'].items():
         assert g < 0.10, f'{name} RSS grew by {100 * g:.1f} % after warm-up'
     assert s['planner_solves'] > 100 and s['track_commands_received'] > 1000
+
+
+def test_soak_parser_defaults_and_float_options():
+    """Every float option of ``slq-mpc soak`` defaults to its SoakSettings field and parses
+    a given value."""
+    from slq_mpc.experiments.soak import FLOAT_OPTIONS, _parser
+
+    d, args = SoakSettings(), _parser().parse_args([])
+    for name in FLOAT_OPTIONS:
+        field = name.replace('-', '_')
+        assert getattr(args, field) == getattr(d, field)
+        assert getattr(_parser().parse_args([f'--{name}', '1.5']), field) == 1.5
+    assert args.max_catch_up_s == d.max_catch_up_s and args.sync == d.sync
+    assert args.domain == d.domain and args.max_growth == 0.10

@@ -141,3 +141,54 @@ def test_ros_planned_path_follows_nominal_base():
     assert cv.quaternion_to_yaw(last.orientation) == pytest.approx(
         wrap_angle(pol.x_nom[-1, 2]), abs=1e-12)
     assert cv.time_to_sec(path.poses[-1].header.stamp) == pytest.approx(pol.t_end, abs=1e-6)
+
+
+def test_ros_inputs_or_reject_decode_or_report_the_reason():
+    """A usable pose / joint state is decoded; an unusable one gives None and one
+    ``reject(what, reason)`` call naming the field."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    rejected = []
+
+    def reject(what, why):
+        rejected.append((what, why))
+
+    good = cv.pose_with_covariance_to_msg(cv.BasePose(t=3.5, frame_id='map', x=1.0, y=-2.0,
+                                                      yaw=0.25))
+    pose = cv.base_pose_or_reject(good, reject)
+    assert (pose.t, pose.frame_id, pose.x, pose.y) == (3.5, 'map', 1.0, -2.0)
+    assert pose.yaw == pytest.approx(0.25, abs=1e-15) and not rejected
+    for bad in (Odometry(), PoseWithCovarianceStamped()):
+        bad.pose.pose.position.x = math.nan
+        assert cv.base_pose_or_reject(bad, reject) is None
+    assert [w for w, _ in rejected] == ['base pose'] * 2
+    assert 'odometry' in rejected[0][1] and 'pose' in rejected[1][1]
+    rejected.clear()
+    js = cv.joint_state_to_msg(2.0, ['a', 'b'], np.array([0.5, -0.5]))
+    q, stamp = cv.joint_state_or_reject(js, ['b', 'a'], reject)
+    np.testing.assert_array_equal(q, [-0.5, 0.5])
+    assert stamp == 2.0 and not rejected
+    assert cv.joint_state_or_reject(JointState(), ['a'], reject) is None
+    assert len(rejected) == 1 and rejected[0][0] == 'joint state'
+
+
+def test_ros_gate_passed_rejects_or_logs_the_note():
+    """Rejected: ``reject`` called, nothing logged; accepted: the note (if any) logged."""
+    from slq_mpc.ros.reject_log import gate_passed
+
+    rejected, warnings = [], []
+
+    class Logger:
+        def warning(self, text):
+            warnings.append(text)
+
+    def reject(what, why):
+        rejected.append((what, why))
+
+    assert not gate_passed('base pose', 'stale', '', reject, Logger())
+    assert rejected == [('base pose', 'stale')] and not warnings
+    assert gate_passed('base pose', '', 're-initialised', reject, Logger())
+    assert gate_passed('base pose', '', '', reject, Logger())
+    assert warnings == ['base pose: re-initialised'] and len(rejected) == 1

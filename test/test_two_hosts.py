@@ -398,3 +398,43 @@ def test_fastdds_profile_limits_datagrams():
         td.find('d:transport_id', ns).text
     with pytest.raises(ValueError, match='max_message_bytes'):
         netns.fastdds_profile(100)
+
+
+def test_wait_ready_until_checks_pass_then_settles(capsys):
+    """The start-up wait of ``two_hosts`` and ``demo``: returns after the settle spin once all
+    checks pass, prints the waiting state, raises on an exited node or after the timeout."""
+    from slq_mpc.experiments.monitor import wait_ready
+
+    class Mon:
+        def __init__(self):
+            self.spins = []
+
+        def spin(self, s):
+            self.spins.append(s)
+
+    class Kids:
+        run_dir = '/nowhere'
+
+        def __init__(self, dead=()):
+            self._dead = list(dead)
+
+        def dead(self):
+            return self._dead
+
+        def log_tail(self, name):
+            return f'{name} log'
+
+    calls = []
+
+    def checks():
+        calls.append(1)
+        return {'clock': len(calls) >= 3, 'planner state': True}
+
+    mon = Mon()
+    wait_ready(mon, Kids(), checks, 60.0, 2.0, 'waiting', 0.0)
+    assert len(calls) == 3 and mon.spins == [0.05] * 3 + [2.0]
+    assert '  waiting: clock False, planner state True' in capsys.readouterr().out
+    with pytest.raises(RuntimeError, match='planner exited during start-up:\nplanner log'):
+        wait_ready(Mon(), Kids(['planner']), checks, 60.0, 2.0)
+    with pytest.raises(RuntimeError, match='not ready after 0 s; logs in /nowhere'):
+        wait_ready(Mon(), Kids(), lambda: {'clock': False}, 0.01, 2.0)

@@ -35,7 +35,7 @@ from slq_mpc.experiments.launcher import NodeProcesses, node_command, system_env
 from slq_mpc.experiments.metrics import (FINAL_AFTER_S, TARGET_EE_MINMAX_MM,
                                          TARGET_HEADING_RAD, TARGET_POSITION_M,
                                          SettleWatch, meets_targets, summarize)
-from slq_mpc.experiments.monitor import SystemLog, SystemMonitor
+from slq_mpc.experiments.monitor import SystemLog, SystemMonitor, wait_ready
 from slq_mpc.experiments.plots import plot_ee_stats, plot_overhead
 from slq_mpc.experiments.scenarios import EXPERIMENTS, R_FIRST_SEED, Experiment, experiment
 from slq_mpc.models.planar import wrap_angle
@@ -146,14 +146,8 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
     subscribed; then ``settle_s`` more (start-up load). ``inputs_only`` (lockstep, before
     the simulator starts): only until the goal's listeners are there and the recorder has
     subscribed to the plan and the estimate."""
-    t_end = time.monotonic() + timeout_s
-    last_msg = 0.0
-    while time.monotonic() < t_end:
-        mon.spin(0.05)
-        dead = kids.dead()
-        if dead:
-            raise RuntimeError(f'{dead[0]} exited during start-up:\n{kids.log_tail(dead[0])}')
-        checks = {
+    def checks() -> dict:
+        state = {
             'clock': bool(mon.log.truth_t),
             'goal subscribers': mon.count_subscribers('goal_pose') >= goal_listeners
             and mon.count_subscribers('goal_path') >= goal_listeners,
@@ -164,17 +158,13 @@ def _wait_ready(mon: SystemMonitor, kids: NodeProcesses, timeout_s: float,
             and 'no state' not in mon.log.status['planner'],
         }
         if inputs_only:     # no simulator yet: the recorder cannot know its topics' types
-            checks = {'goal subscribers': checks['goal subscribers'],
-                      'recorder': mon.count_subscribers('plan') >= 2
-                      and mon.count_subscribers('base_estimate') >= 2}
-        if all(checks.values()):
-            mon.spin(0.0 if inputs_only else settle_s)
-            return
-        if time.monotonic() - last_msg > 5.0:
-            print('  waiting for nodes: ' + ', '.join(f'{k} {v}' for k, v in checks.items()),
-                  flush=True)
-            last_msg = time.monotonic()
-    raise RuntimeError(f'nodes not ready after {timeout_s:.0f} s; logs in {kids.run_dir}')
+            state = {'goal subscribers': state['goal subscribers'],
+                     'recorder': mon.count_subscribers('plan') >= 2
+                     and mon.count_subscribers('base_estimate') >= 2}
+        return state
+
+    wait_ready(mon, kids, checks, timeout_s, 0.0 if inputs_only else settle_s,
+               'waiting for nodes', 5.0)
 
 
 def _monitor(exp: Experiment, mon: SystemMonitor, kids: NodeProcesses, t_goal: float,

@@ -185,3 +185,25 @@ class SystemMonitor:
 
     def count_publishers(self, topic: str) -> int:
         return self.node.count_publishers(self.node.resolve_topic_name(topic))
+
+
+def wait_ready(mon: SystemMonitor, kids, checks, timeout_s: float, settle_s: float,
+               label: str = 'waiting', report_every_s: float = 5.0) -> None:
+    """Spin ``mon`` until every value of ``checks()`` ({what: bool}) is true, then
+    ``settle_s`` [s] more; meanwhile print ``<label>: what value, ...`` every
+    ``report_every_s`` [s]. RuntimeError if a node of ``kids`` (:class:`NodeProcesses
+    <slq_mpc.experiments.launcher.NodeProcesses>`) exits or after ``timeout_s`` [s]."""
+    t_end, last = time.monotonic() + timeout_s, 0.0
+    while time.monotonic() < t_end:
+        mon.spin(0.05)
+        dead = kids.dead()
+        if dead:
+            raise RuntimeError(f'{dead[0]} exited during start-up:\n{kids.log_tail(dead[0])}')
+        state = checks()
+        if all(state.values()):
+            mon.spin(settle_s)
+            return
+        if time.monotonic() - last > report_every_s:
+            print(f'  {label}: ' + ', '.join(f'{k} {v}' for k, v in state.items()), flush=True)
+            last = time.monotonic()
+    raise RuntimeError(f'nodes not ready after {timeout_s:.0f} s; logs in {kids.run_dir}')

@@ -231,28 +231,31 @@ def _float(value) -> float | None:
     return None if value is None else float(value)
 
 
+#: float options of ``slq-mpc soak`` in help order (defaults from :class:`SoakSettings`):
+#: name -> help text (None: none)
+FLOAT_OPTIONS = {
+    'sim-minutes': None,
+    'rtf': 'simulator real_time_factor (a ceiling: the simulator never runs faster, so 5.25 '
+           'is asked for to show >= 5x)',
+    'goal-period-s': '[s] sim time',
+    'warmup-s': '[s] sim time',
+    'sample-s': '[s] wall time',
+    'planner-rate-hz': 'planner replan_rate_hz (a wall-clock cap: at --rtf 5, 20 Hz wall is '
+                       '4 Hz of simulated time)',
+    'physics-rate-hz': 'simulator physics rate [Hz] (/clock at min(this, the controller '
+                       'rate))',
+    'joint-state-rate-hz': 'simulator joint-state rate [Hz] (must divide the physics rate)',
+    'ground-truth-rate-hz': 'simulator ground-truth rate [Hz] (for the goal checks only)',
+    'pose-rate-hz': 'simulator fiducial pose rate [Hz]',
+}
+
+
 def _parser() -> argparse.ArgumentParser:
     d = SoakSettings()
     p = argparse.ArgumentParser(prog='slq-mpc soak', description=__doc__.splitlines()[0])
-    p.add_argument('--sim-minutes', type=float, default=d.sim_minutes)
-    p.add_argument('--rtf', type=float, default=d.rtf,
-                   help='simulator real_time_factor (a ceiling: the simulator never runs '
-                   'faster, so 5.25 is asked for to show >= 5x)')
-    p.add_argument('--goal-period-s', type=float, default=d.goal_period_s, help='[s] sim time')
-    p.add_argument('--warmup-s', type=float, default=d.warmup_s, help='[s] sim time')
-    p.add_argument('--sample-s', type=float, default=d.sample_s, help='[s] wall time')
-    p.add_argument('--planner-rate-hz', type=float, default=d.planner_rate_hz,
-                   help='planner replan_rate_hz (a wall-clock cap: at --rtf 5, 20 Hz wall is '
-                        '4 Hz of simulated time)')
-    p.add_argument('--physics-rate-hz', type=float, default=d.physics_rate_hz,
-                   help='simulator physics rate [Hz] (/clock at min(this, the controller '
-                   'rate))')
-    p.add_argument('--joint-state-rate-hz', type=float, default=d.joint_state_rate_hz,
-                   help='simulator joint-state rate [Hz] (must divide the physics rate)')
-    p.add_argument('--ground-truth-rate-hz', type=float, default=d.ground_truth_rate_hz,
-                   help='simulator ground-truth rate [Hz] (for the goal checks only)')
-    p.add_argument('--pose-rate-hz', type=float, default=d.pose_rate_hz,
-                   help='simulator fiducial pose rate [Hz]')
+    for name, text in FLOAT_OPTIONS.items():
+        p.add_argument(f'--{name}', type=float, default=getattr(d, name.replace('-', '_')),
+                       help=text)
     p.add_argument('--controller-executor', choices=EXECUTORS, default=d.controller_executor)
     p.add_argument('--simulator-executor', choices=EXECUTORS, default=d.simulator_executor)
     p.add_argument('--max-catch-up-s', type=float, default=d.max_catch_up_s,

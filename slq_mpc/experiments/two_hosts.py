@@ -122,30 +122,21 @@ class TwoHostRun:
         """Until the clock runs, the planner listens for goals and has a state, the
         controller commands and the plan readers are matched (controller, monitor and the
         planner host's probe; with the bridge: controller, monitor and the decoder)."""
-        t_end, last = time.monotonic() + timeout_s, 0.0
-        while time.monotonic() < t_end:
-            mon.spin(0.05)
-            if kids.dead():
-                d = kids.dead()[0]
-                raise RuntimeError(f'{d} exited during start-up:\n{kids.log_tail(d)}')
+        from slq_mpc.experiments.monitor import wait_ready
+
+        def checks() -> dict:
             readers = (mon.count_subscribers('plan') >= 2
                        and mon.count_subscribers('plan_packed') >= 1) if self.bridge \
                 else mon.count_subscribers('plan') >= 3
-            checks = {
+            return {
                 'clock': bool(mon.log.truth_t), 'plan readers': readers,
                 'planner subscribed to goals': mon.count_subscribers('goal_pose') >= 1,
                 'controller': mon.count_publishers('track_controller/commands') >= 1,
                 'planner state': 'planner' in mon.log.status
                 and 'no state' not in mon.log.status['planner'],
             }
-            if all(checks.values()):
-                mon.spin(settle_s)
-                return
-            if time.monotonic() - last > 10.0:
-                print('  waiting: ' + ', '.join(f'{k} {v}' for k, v in checks.items()),
-                      flush=True)
-                last = time.monotonic()
-        raise RuntimeError(f'nodes not ready after {timeout_s:.0f} s; logs in {kids.run_dir}')
+
+        wait_ready(mon, kids, checks, timeout_s, settle_s, 'waiting', 10.0)
 
     # ------------------------------------------------------------------ the motion
     def _schedule(self, t_since_goal: float) -> None:

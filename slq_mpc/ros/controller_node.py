@@ -65,7 +65,7 @@ from slq_mpc.ros.controller_settings import ESTIMATE_TWIST_VARIANCE, ControllerN
 from slq_mpc.ros.node_main import node_main
 from slq_mpc.ros.params import current_values, declare_robot, declare_settings, settings_validator
 from slq_mpc.ros.plan_message import plan_from_msg
-from slq_mpc.ros.reject_log import RejectLog
+from slq_mpc.ros.reject_log import RejectLog, gate_passed
 from slq_mpc.ros.robot_identity import RobotIdentity
 from slq_mpc.ros.qos import COMMAND_QOS, PLAN_QOS, SENSOR_QOS
 from slq_mpc.ros.tick_stats import TickStats
@@ -250,10 +250,8 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         self.plan_seq = pm.seq
 
     def _on_pose(self, msg: PoseWithCovarianceStamped) -> None:
-        try:
-            pose = cv.pose_with_covariance_from_msg(msg)
-        except cv.MessageError as e:
-            self._reject_input('base pose', str(e))
+        pose = cv.base_pose_or_reject(msg, self._reject_input)
+        if pose is None:
             return
         self._mark_received('pose', pose.t)
         if pose.frame_id != self.cfg.map_frame:
@@ -262,11 +260,9 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
             return
         t = self._clock_now()
         why = self._pose_gate.check(t, pose.t, (pose.x, pose.y, pose.yaw))
-        if why:
-            self._reject_input('base pose', why)
+        if not gate_passed('base pose', why, self._pose_gate.note, self._reject_input,
+                           self.get_logger()):
             return
-        if self._pose_gate.note:
-            self.get_logger().warning(f'base pose: {self._pose_gate.note}')
         with self._lock:
             self.controller.on_base_pose(self._input_time(t, pose.t), pose.x, pose.y, pose.yaw,
                                          stamp=pose.t)
@@ -278,12 +274,10 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
         return stamp if self.cfg.sync.lockstep else t_receipt
 
     def _on_joints(self, msg: JointState) -> None:
-        try:
-            q = cv.joint_positions_from_msg(msg, self.joint_names)
-            stamp = cv.joint_state_stamp(msg)
-        except cv.MessageError as e:
-            self._reject_input('joint state', str(e))
+        joints = cv.joint_state_or_reject(msg, self.joint_names, self._reject_input)
+        if joints is None:
             return
+        q, stamp = joints
         t = self._clock_now()
         why = self._js_gate.check(t, stamp)
         if why:

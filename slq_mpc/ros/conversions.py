@@ -154,6 +154,17 @@ def pose_with_covariance_from_msg(msg: PoseWithCovarianceStamped) -> BasePose:
     return _planar_pose(msg.pose.pose, msg.header, 'pose')
 
 
+def base_pose_or_reject(msg: Odometry | PoseWithCovarianceStamped, reject) -> BasePose | None:
+    """The :class:`BasePose` of an ``Odometry`` or ``PoseWithCovarianceStamped``, or None
+    after ``reject('base pose', reason)`` when it is not usable (:class:`MessageError`)."""
+    decode = odometry_from_msg if isinstance(msg, Odometry) else pose_with_covariance_from_msg
+    try:
+        return decode(msg)
+    except MessageError as e:
+        reject('base pose', str(e))
+        return None
+
+
 # --------------------------------------------------------------------------- joints
 
 def joint_state_to_msg(t: float, names: list[str], positions: np.ndarray,
@@ -218,6 +229,17 @@ def joint_state_stamp(msg: JointState) -> float:
         return time_to_sec(msg.header.stamp)
     except MessageError as exc:
         raise MessageError(f'joint_states {exc}') from None
+
+
+def joint_state_or_reject(msg: JointState, names: list[str], reject
+                          ) -> tuple[np.ndarray, float] | None:
+    """(positions (n,) [rad or m] of ``names``, header stamp [s]) of a JointState, or None
+    after ``reject('joint state', reason)`` when it is not usable (:class:`MessageError`)."""
+    try:
+        return joint_positions_from_msg(msg, names), joint_state_stamp(msg)
+    except MessageError as e:
+        reject('joint state', str(e))
+        return None
 
 
 # --------------------------------------------------------------------------- goals

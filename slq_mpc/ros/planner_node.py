@@ -57,7 +57,7 @@ from slq_mpc.ros.plan_message import plan_to_msg
 from slq_mpc.ros.planner_lockstep import PlannerLockstep
 from slq_mpc.ros.planner_settings import PlannerNodeSettings
 from slq_mpc.ros.polled_topic import PolledTopic, input_node
-from slq_mpc.ros.reject_log import RejectLog
+from slq_mpc.ros.reject_log import RejectLog, gate_passed
 from slq_mpc.ros.robot_identity import RobotIdentity
 from slq_mpc.ros.qos import GOAL_QOS, PLAN_QOS, SENSOR_QOS
 from slq_mpc.settings import from_flat
@@ -193,10 +193,8 @@ class PlannerNode(PlannerLockstep, Node):
         self._reject_log.warn(what, why)
 
     def _on_pose(self, msg: Odometry) -> None:
-        try:
-            pose = cv.odometry_from_msg(msg)
-        except cv.MessageError as e:
-            self._reject_input('base pose', str(e))
+        pose = cv.base_pose_or_reject(msg, self._reject_input)
+        if pose is None:
             return
         if not self._frame_ok(pose.frame_id, 'base pose'):
             self.rejected_inputs += 1
@@ -208,12 +206,8 @@ class PlannerNode(PlannerLockstep, Node):
                 # lockstep: inputs count at their stamps (the run does not depend on arrival)
                 self._pose = (pose.t if self.cfg.sync.lockstep else t, pose)
             note = self._pose_gate.note
-        if why:
-            self._reject_input('base pose', why)
-            return
-        if note:
-            self.get_logger().warning(f'base pose: {note}')
-        self._wake.set()
+        if gate_passed('base pose', why, note, self._reject_input, self.get_logger()):
+            self._wake.set()
 
     def _poll_joints(self, at: float | None = None) -> None:
         """Take the newest joint state (or, in lockstep, the one stamped ``at``) and gate it
@@ -221,12 +215,10 @@ class PlannerNode(PlannerLockstep, Node):
         msg = self._joint_states.newest() if at is None else self._joint_states.at(at)
         if msg is None:
             return
-        try:
-            q = cv.joint_positions_from_msg(msg, self.joint_names)
-            stamp = cv.joint_state_stamp(msg)
-        except cv.MessageError as e:
-            self._reject_input('joint state', str(e))
+        joints = cv.joint_state_or_reject(msg, self.joint_names, self._reject_input)
+        if joints is None:
             return
+        q, stamp = joints
         with self._lock:
             if self._q is not None and stamp == self._q[2]:
                 return                          # the same sample as last time
