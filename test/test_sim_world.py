@@ -405,3 +405,36 @@ def test_sim_world_simulation_runs_a_urdf_robot():
         est = sim.run(1.0)
         assert len(est) == 20
         assert 0.1 * 0.5 * 0.97 * 0.8 < sim.world.pose[0] < 0.1 * 0.5
+
+
+@pytest.mark.parametrize('name', ['if1', 'omni_panda'])
+def test_sim_odometry_at_its_rate_equals_the_per_step_integration(name):
+    """The wheel odometry integrated at the odometry rate equals the encoder twist
+    integrated step by step (exact SE(2) step, twist held over each physics step) within
+    1e-9, at every odometry sample of 4 s of a turning drive whose speeds change every
+    step, and between samples."""
+    from slq_mpc.sim.slip import BodyTwist, se2_step
+
+    robot = load_robot(name)
+    x0 = robot.home_state((0.3, -0.2), 0.4)
+    with Simulation(robot, _exact_cfg(initial_state=tuple(x0))) as sim:
+        ref, compared = np.zeros(3), 0
+        dt = sim.world.dt
+        for k in range(int(round(4.0 / dt))):
+            t = k * dt
+            if name == 'if1':
+                sim.world.set_track_command(0.1 + 0.1 * math.sin(3 * t), 0.3)
+            else:
+                sim.world.set_base_command((0.2 * math.cos(t), 0.1 * math.sin(2 * t),
+                                            0.3 + 0.2 * math.sin(1.5 * t)))
+            ev = sim.step()
+            v = robot.base.base_velocity(0.0, *sim.world.drive_states()[1])
+            twist = BodyTwist(float(v[0]), float(v[1]), float(v[2]))
+            ref = se2_step(ref, twist, dt)
+            if ev.odom or k % 7 == 3:
+                np.testing.assert_allclose(sim.odom_pose, ref, rtol=0, atol=1e-9)
+                got = sim.odom_twist
+                np.testing.assert_allclose((got.v_x, got.v_y, got.omega),
+                                           (twist.v_x, twist.v_y, twist.omega), atol=1e-12)
+                compared += 1
+        assert compared > 200 and abs(ref[2]) > 0.5 and np.hypot(*ref[:2]) > 0.15

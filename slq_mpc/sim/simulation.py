@@ -13,8 +13,14 @@ from slq_mpc.models.if1 import If1Params
 from slq_mpc.models.robot import MobileManipulator
 from slq_mpc.sim.config import SimConfig
 from slq_mpc.sim.noise import FiducialPoseNoise, PoseNoiseParams
-from slq_mpc.sim.slip import BodyTwist, se2_step
+from slq_mpc.sim.slip import BodyTwist, se2_steps
 from slq_mpc.sim.world import If1World, RobotWorld
+
+
+def encoder_twist_map(base, n_drive: int) -> np.ndarray:
+    """(3, n_drive) matrix of the drive encoders' body twist [m/s, m/s, rad/s] per drive
+    speed (``base.base_velocity`` at heading 0, linear in the speeds for every base)."""
+    return np.column_stack([base.base_velocity(0.0, *row) for row in np.eye(n_drive)])
 
 
 @dataclass(frozen=True)
@@ -54,19 +60,23 @@ class Simulation:
         self.n_clock = config.decimation('clock_rate_hz')
         self.last_estimate: np.ndarray | None = None
         base = params.base if isinstance(params, MobileManipulator) else params.base_model()
-        self._encoder_velocity = base.base_velocity    # body twist of the drive encoders
-        self.odom_pose = np.zeros(3)       #: wheel odometry [x, y, yaw] in the odom frame
-        self.odom_twist = BodyTwist(0.0, 0.0, 0.0)     #: its body twist (the encoders')
+        self._encoder_map = encoder_twist_map(base, self.world.drive_states()[1].size)
+        self._odom_pose = np.zeros(3)
+        self._odom_twist = BodyTwist(0.0, 0.0, 0.0)
+        # drive speeds of the steps not yet integrated into the odometry, one row a step
+        self._speeds = np.zeros((self.n_odom, self._encoder_map.shape[1]))
+        self._n_speeds = 0
 
     @property
     def t(self) -> float:
         return self.world.t
 
     def step(self) -> StepEvents:
-        """One physics step; integrates the wheel odometry and draws the pose estimate when
-        it is due (``last_estimate``, None during a dropout)."""
+        """One physics step; records the drive speeds (integrated into the wheel odometry
+        when it is due or read) and draws the pose estimate when it is due
+        (``last_estimate``, None during a dropout)."""
         self.world.step()
-        self._integrate_odometry()
+        self._record_drive_speeds()
         k = self.world.step_count
         pose = k % self.n_pose == 0
         if pose:
@@ -74,16 +84,42 @@ class Simulation:
             pose = self.last_estimate is not None
         joints, truth = k % self.n_joints == 0, k % self.n_truth == 0
         odom = k % self.n_odom == 0
+        if odom:
+            self._integrate_odometry()
         # /clock also goes out with every sensor sample (never behind a message's stamp)
         due = k % self.n_clock == 0 or joints or truth or odom or k % self.n_pose == 0
         return StepEvents(pose, joints, truth, due, odom)
 
+    @property
+    def odom_pose(self) -> np.ndarray:
+        """Wheel odometry (3,) [x, y, yaw] [m, m, rad] in the odom frame, up to this step."""
+        self._integrate_odometry()
+        return self._odom_pose
+
+    @property
+    def odom_twist(self) -> BodyTwist:
+        """Its body twist: the drive encoders' at the last step [m/s, m/s, rad/s]."""
+        self._integrate_odometry()
+        return self._odom_twist
+
+    def _record_drive_speeds(self) -> None:
+        if self._n_speeds == len(self._speeds):
+            self._integrate_odometry()
+        self._speeds[self._n_speeds] = self.world.drive_states()[1]
+        self._n_speeds += 1
+
     def _integrate_odometry(self) -> None:
-        """Dead-reckon the odom frame from the drive encoders over the last step (what the
-        robot's own odometry would report: the drives' lag shows, ground slip does not)."""
-        v = self._encoder_velocity(0.0, *self.world.drive_states()[1])   # body = world at 0
-        self.odom_twist = BodyTwist(float(v[0]), float(v[1]), float(v[2]))
-        self.odom_pose = se2_step(self.odom_pose, self.odom_twist, self.world.dt)
+        """Dead-reckon the odom frame from the drive encoders over the steps since the last
+        call (what the robot's own odometry would report: the drives' lag shows, ground
+        slip does not): each step's encoder twist held over that step (exact SE(2) steps,
+        :func:`slq_mpc.sim.slip.se2_steps`)."""
+        n = self._n_speeds
+        if n == 0:
+            return
+        twists = self._speeds[:n] @ self._encoder_map.T        # (n, 3) body twists
+        self._odom_pose = se2_steps(self._odom_pose, twists, self.world.dt)
+        self._odom_twist = BodyTwist(*(float(v) for v in twists[-1]))
+        self._n_speeds = 0
 
     def run(self, duration_s: float) -> list[tuple[float, np.ndarray]]:
         """Step for ``duration_s`` [s]; returns the pose estimates ``(t, (3,))`` produced."""

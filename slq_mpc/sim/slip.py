@@ -60,16 +60,31 @@ def se2_step(pose: np.ndarray, tw: BodyTwist, dt: float) -> np.ndarray:
 
     pose: (3,) [x, y, theta] of base_link in the world frame [m, m, rad]; returns a new (3,).
     """
+    return np.array(_se2_advance(float(pose[0]), float(pose[1]), float(pose[2]), tw.v_x,
+                                 tw.v_y, tw.omega, dt))
+
+
+def se2_steps(pose: np.ndarray, twists: np.ndarray, dt: float) -> np.ndarray:
+    """:func:`se2_step` repeated for each body twist row (n, 3) [m/s, m/s, rad/s] of
+    ``twists`` in turn, each held for ``dt`` [s], from ``pose`` (3,) [m, m, rad]; returns a
+    new (3,)."""
     x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
-    dth = tw.omega * dt
+    for v_x, v_y, omega in np.asarray(twists, float).tolist():
+        x, y, th = _se2_advance(x, y, th, v_x, v_y, omega, dt)
+    return np.array([x, y, th])
+
+
+def _se2_advance(x: float, y: float, th: float, v_x: float, v_y: float, omega: float,
+                 dt: float) -> tuple[float, float, float]:
+    dth = omega * dt
     if abs(dth) < 1e-9:
         a, b = 1.0 - dth * dth / 6.0, dth / 2.0  # sin(dth)/dth, (1-cos(dth))/dth
     else:
         a, b = math.sin(dth) / dth, (1.0 - math.cos(dth)) / dth
-    dx_b = (a * tw.v_x - b * tw.v_y) * dt
-    dy_b = (b * tw.v_x + a * tw.v_y) * dt
+    dx_b = (a * v_x - b * v_y) * dt
+    dy_b = (b * v_x + a * v_y) * dt
     c, s = math.cos(th), math.sin(th)
-    return np.array([x + c * dx_b - s * dy_b, y + s * dx_b + c * dy_b, th + dth])
+    return x + c * dx_b - s * dy_b, y + s * dx_b + c * dy_b, th + dth
 
 
 @dataclass(frozen=True)
