@@ -69,7 +69,7 @@ def test_bench_scaling_cli_writes_its_keys_and_meta(tmp_path):
     data = json.loads(path.read_text())
     assert list(data) == ['problem', 'horizons_s', 'nodes', 'time_per_iteration_s',
                           'loglog_slope', 'nodes_loglog_slope', 'iterations', 'status',
-                          'runs', 'settings', 'meta']
+                          'runs', 'settings', 'robot', 'nx', 'meta']
     assert data['problem'] == 'if1_hold_velocity'
     assert data['horizons_s'] == [5.0, 10.0, 15.0, 30.0, 60.0]
     solver = data['meta']['settings']['solver']['receding_horizon']
@@ -83,7 +83,8 @@ def test_bench_replan_cli_writes_meta(tmp_path):
     assert replan.main(['--json', str(path), '--replans', '2']) == 0
     data = json.loads(path.read_text())
     assert data['replans'] == 2 and data['problem'] == 'if1_hold_velocity'
-    assert data['meta']['settings']['options'] == {'json': str(path), 'replans': 2, 'seed': 0}
+    assert data['meta']['settings']['options'] == {'json': str(path), 'replans': 2, 'seed': 0,
+                                                   'robot': 'if1', 'docking_weight': 0.0}
     assert 'receding_horizon' in data['meta']['settings']['solver']
 
 

@@ -142,3 +142,14 @@ def test_bench_scaling_robot_default_json(tmp_path, monkeypatch):
     assert d['problem'] == 'omni_panda_hold_velocity' and d['horizons_s'] == [2.0, 4.0]
     assert len(d['nodes']) == len(d['time_per_iteration_s']) == 2 and d['nodes'][1] > d['nodes'][0]
     assert d['meta']['settings']['options']['horizons'] == [2.0, 4.0]
+
+
+def test_bench_robot_json_names():
+    """The default JSON names: the command's for the IF1, ``<command>_<robot name>``
+    otherwise (a robot YAML path by the name it gives)."""
+    from slq_mpc.models.resources import robots_dir
+
+    assert replan.robot_json_name('replan', 'if1') == 'replan'
+    assert replan.robot_json_name('scaling', 'tiago') == 'scaling_tiago'
+    assert replan.robot_json_name('replan', str(robots_dir() / 'omni_panda.yaml')) == \
+        'replan_omni_panda'

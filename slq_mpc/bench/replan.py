@@ -83,7 +83,7 @@ def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
         statuses[r.status.value] = statuses.get(r.status.value, 0) + 1
         pol = r.policy
     walls = np.array(walls)
-    return {'problem': prob.name, 'nx': prob.nx, 'horizon_s': horizon_s, 'replans': replans,
+    return {'problem': prob.name, 'horizon_s': horizon_s, 'replans': replans,
             'period_s': period_s, 'nodes': int(len(pol.times)),
             'cold_solve_s': cold_s, 'cold_iterations': cold_iters,
             'replan_wall_median_s': float(np.median(walls)),
@@ -93,7 +93,7 @@ def run(replans: int = 300, period_s: float = 0.01, horizon_s: float = 15.0,
             'replan_rate_hz_p5': float(1.0 / np.percentile(walls, 95)),
             'iterations_median': float(np.median(iters)), 'iterations_max': int(max(iters)),
             'status_counts': statuses,
-            'speedup_vs_cold': float(cold_s / np.median(walls))}
+            'speedup_vs_cold': float(cold_s / np.median(walls)), 'nx': prob.nx}
 
 
 def _planner_task(robot: str, ee_form: str, docking_weight: float):

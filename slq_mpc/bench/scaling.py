@@ -52,12 +52,12 @@ def run(horizons: tuple[float, ...] = SCALING_HORIZONS_S, runs: int = 3,
         status.append(res.status.value)
     slope = float(np.polyfit(np.log(horizons), np.log(tpi), 1)[0])
     node_slope = float(np.polyfit(np.log(horizons), np.log(nodes), 1)[0])
-    return {'problem': prob.name, 'robot': robot, 'nx': prob.nx,
-            'horizons_s': list(horizons), 'nodes': nodes,
+    return {'problem': prob.name, 'horizons_s': list(horizons), 'nodes': nodes,
             'time_per_iteration_s': tpi, 'loglog_slope': slope, 'nodes_loglog_slope': node_slope,
             'iterations': iters, 'status': status, 'runs': runs,
             'settings': {'rtol_forward': settings.rtol_forward,
-                         'max_step_s': settings.max_step_s}}
+                         'max_step_s': settings.max_step_s},
+            'robot': robot, 'nx': prob.nx}
 
 
 def plot(result: dict, path: Path) -> None:
