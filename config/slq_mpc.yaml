@@ -86,8 +86,8 @@ controller:
     control_rate_hz: 250.0
     # SCHED_FIFO priority of the control loop thread (0: normal scheduling); refused without an rtprio limit, with a warning; in [0, 99]; start-up only
     realtime_priority: 80
-    # SCHED_FIFO priority of the executor thread that receives plans, poses and joint states (0: normal scheduling; below realtime_priority); refused without an rtprio limit, with a warning; in [0, 99]; start-up only
-    executor_priority: 0
+    # SCHED_FIFO priority of the executor thread (the callbacks that feed the node's real-time thread; below realtime_priority, so a callback holding the GIL is not preempted by other processes; 0: normal scheduling); refused without an rtprio limit, with a warning; in [0, 99]; start-up only
+    executor_priority: 75
     # CPUs the control loop thread may run on (empty: all); each in [0, 1023]; start-up only
     cpu_affinity: []
     # mlockall the process (no page faults in the loop); start-up only
@@ -173,6 +173,8 @@ simulator:
     executor: events
     # SCHED_FIFO priority of the stepping thread, below the controller's (0: normal scheduling); keeps its steps on the wall clock when the cores are busy, as a robot's drivers are; refused without an rtprio limit, with a warning; in [0, 99]; start-up only
     realtime_priority: 70
+    # SCHED_FIFO priority of the executor thread (the callbacks that feed the node's real-time thread; below realtime_priority, so a callback holding the GIL is not preempted by other processes; 0: normal scheduling); refused without an rtprio limit, with a warning; in [0, 99]; start-up only
+    executor_priority: 65
     # namespaces of the robots this simulator hosts in one world and one /clock, e.g. [robot1, robot2] (their topics under <ns>/...; empty: one robot, topics at the node namespace); start-up only
     robots: []
     # start pose (x, y, yaw) of each hosted robot, flattened (empty: initial_state for all) [[m, m, rad]]; start-up only

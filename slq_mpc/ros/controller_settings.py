@@ -10,7 +10,7 @@ from slq_mpc.errors import ConfigError
 from slq_mpc.mpc.control import ControllerSettings
 from slq_mpc.mpc.gates import GateSettings
 from slq_mpc.ros import lockstep as ls
-from slq_mpc.ros.node_main import EXECUTORS
+from slq_mpc.ros.node_main import EXECUTORS, executor_priority_setting
 from slq_mpc.settings import section, setting, validate
 from slq_mpc.models.robot import robot_setting
 
@@ -31,10 +31,7 @@ class ControllerNodeSettings:
     realtime_priority: int = setting(80, 'SCHED_FIFO priority of the control loop thread '
                                      '(0: normal scheduling); refused without an rtprio '
                                      'limit, with a warning', '', 0, 99, read_only=True)
-    executor_priority: int = setting(0, 'SCHED_FIFO priority of the executor thread that '
-                                     'receives plans, poses and joint states (0: normal '
-                                     'scheduling; below realtime_priority); refused without an '
-                                     'rtprio limit, with a warning', '', 0, 99, read_only=True)
+    executor_priority: int = executor_priority_setting(75)
     cpu_affinity: tuple = setting((), 'CPUs the control loop thread may run on (empty: all)',
                                   lo=0, hi=1023, kind='ints', read_only=True)
     lock_memory: bool = setting(False, 'mlockall the process (no page faults in the loop)',

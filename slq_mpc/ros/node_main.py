@@ -17,6 +17,7 @@ from slq_mpc.env import apply_ros_env_defaults
 from slq_mpc.errors import ConfigError
 from slq_mpc.mpc.scheduling import make_realtime
 from slq_mpc.ros.params import help_text
+from slq_mpc.settings import setting
 
 EXECUTORS = ('events', 'single')   #: values of the nodes' ``executor`` parameter
 
@@ -53,6 +54,16 @@ def _stop_on_signals() -> threading.Event:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     return stop
+
+
+def executor_priority_setting(default: int):
+    """The ``executor_priority`` parameter of a node with a real-time thread (one
+    definition): SCHED_FIFO priority of the thread that spins the node's executor."""
+    return setting(default, 'SCHED_FIFO priority of the executor thread (the callbacks that '
+                   "feed the node's real-time thread; below realtime_priority, so a callback "
+                   'holding the GIL is not preempted by other processes; 0: normal '
+                   'scheduling); refused without an rtprio limit, with a warning', '', 0, 99,
+                   read_only=True)
 
 
 def _executor_priority(node) -> None:

@@ -51,7 +51,7 @@ from std_msgs.msg import Header
 
 from slq_mpc.mpc.scheduling import make_realtime
 from slq_mpc.ros import lockstep as ls
-from slq_mpc.ros.node_main import EXECUTORS, node_main
+from slq_mpc.ros.node_main import EXECUTORS, executor_priority_setting, node_main
 from slq_mpc.ros.params import declare_robot, declare_settings
 from slq_mpc.ros.simulated_robot import SimulatedRobot, robot_configs
 from slq_mpc.settings import section, setting, validate
@@ -73,6 +73,7 @@ class SimulatorNodeSettings:
                                      'steps on the wall clock when the cores are busy, as a '
                                      "robot's drivers are; refused without an rtprio limit, "
                                      'with a warning', '', 0, 99, read_only=True)
+    executor_priority: int = executor_priority_setting(65)
     robots: tuple = setting((), 'namespaces of the robots this simulator hosts in one world '
                             'and one /clock, e.g. [robot1, robot2] (their topics under '
                             '<ns>/...; empty: one robot, topics at the node namespace)',
@@ -85,6 +86,9 @@ class SimulatorNodeSettings:
 
     def __post_init__(self):
         validate(self, SimConfigError)
+        if self.realtime_priority and self.executor_priority >= self.realtime_priority:
+            raise SimConfigError(f'executor_priority={self.executor_priority} must be below '
+                                 f'realtime_priority={self.realtime_priority}')
         if self.sync.lockstep and len(self.robots) > 1:
             raise SimConfigError('lockstep hosts one robot (robots has '
                                  f'{len(self.robots)}); run one simulator per robot')
