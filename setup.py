@@ -34,10 +34,11 @@ setup(
         'viz': ['foxglove-sdk>=0.30'],
         # websockets + protobuf: the live view's tests read the Foxglove WebSocket protocol
         # mcap-ros2-support: an independent decoder of the recorded bags
+        # crocoddyl: the third peer of the peer-solver tests (the peers extra for users)
         'test': ['pytest', 'pytest-timeout', 'flake8', 'colcon-common-extensions', 'catkin_pkg',
                  'mcap-ros2-support',
                  'pin', 'example-robot-data', 'foxglove-sdk>=0.30', 'websockets>=13',
-                 'protobuf'],
+                 'protobuf', 'crocoddyl'],
         # optional third peer of ``slq-mpc bench peers`` (skipped cleanly when missing)
         'peers': ['crocoddyl'],
         # py-spy: ``slq-mpc bench realtime --profile-s S`` (where the nodes spend their CPU)

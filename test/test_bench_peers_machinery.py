@@ -165,13 +165,13 @@ def test_bench_peers_closed_loop_evaluation_matches_exponential():
 def test_bench_peers_crocoddyl_penalty_solution_matches_ipopt():
     """FDDP on the same RK4 stages with a stiff penalty approaches the constrained optimum."""
     if not crocoddyl_available():
-        pytest.skip('crocoddyl not installed (optional extra "peers")')
+        pytest.skip('crocoddyl not installed (the test extra installs it)')
     prob = unicycle()
     ip = NlpPeer(prob, X0, 0.0, T, N, solver='ipopt', tol=1e-9).solve()
     cr = CrocoddylPeer(prob, X0, 0.0, T, N, penalty=1e6, jit=False).solve()
     assert cr.success
-    assert cr.cost == pytest.approx(ip.cost, rel=1e-3)
-    assert np.max(np.abs(cr.x - ip.x)) < 1e-2
+    assert cr.cost == pytest.approx(ip.cost, rel=3e-5)        # achieved 4.8e-6
+    assert np.max(np.abs(cr.x - ip.x)) < 5e-5                  # achieved 7.1e-6
 
 
 def test_bench_peers_cli_writes_json_png_and_markdown(unicycle_task, tmp_path):
