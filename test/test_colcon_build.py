@@ -106,6 +106,7 @@ def test_colcon_node_starts_with_installed_config(colcon_install, exe, ready):
     args = ['--ros-args', '-p', 'control_rate_hz:=125.0'] if exe == 'controller' else []
     out = _start_and_wait([str(path)] + args, env, ready)
     # the robot description is the installed one (share/slq_mpc/config), found via ament
-    share_cfg = colcon_install / 'slq_mpc' / 'share' / 'slq_mpc' / 'config' / 'if1.yaml'
-    assert f'robot from {share_cfg}' in out, out
+    share_cfg = (colcon_install / 'slq_mpc' / 'share' / 'slq_mpc' / 'config' / 'robots'
+                 / 'if1.yaml')
+    assert f"robot 'if1' from {share_cfg}" in out, out
     assert 'Traceback' not in out
