@@ -168,10 +168,8 @@ class BagRecorder:
     def close(self) -> Path:
         """Stop recording and (if it owns the writer) finish the bag; returns its directory."""
         if not self._closed:
-            self._closed = True
             self.node.destroy_timer(self._timer)
             self.node.destroy_timer(self._drain_timer)
-            self._closed = False
             self.drain()                    # what arrived before the stop is kept
             self._closed = True
             for rec in self._subs.values():
