@@ -63,11 +63,18 @@ def declare_robot(node, cls: type) -> MobileManipulator:
     """Declare the ``robot`` parameter of ``cls`` on ``node`` and load that robot
     (ConfigError naming the file and the element for a bad robot description)."""
     spec = next(s for s in specs(cls) if s.name == ROBOT_PARAMETER)
+    return load_robot(_declare(node, spec, spec.default).value)
+
+
+def _declare(node, spec: Spec, value: Any) -> Parameter:
+    """The parameter ``spec`` of ``node`` (declared with default ``value`` unless it already
+    is); ConfigError naming the parameter when rclpy refuses the given value."""
+    if node.has_parameter(spec.name):
+        return node.get_parameter(spec.name)
     try:
-        p = node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        return node.declare_parameter(spec.name, value, descriptor(spec))
     except (InvalidParameterValueException, InvalidParameterTypeException):
         raise ConfigError(_override_reason(node, spec)) from None
-    return load_robot(p.value)
 
 
 def declare_settings(node, cls: type, defaults: dict | None = None) -> Any:
@@ -80,11 +87,7 @@ def declare_settings(node, cls: type, defaults: dict | None = None) -> Any:
     flat = {}
     for spec in specs(cls):
         value = _ros_value(defaults.get(spec.name, spec.default))
-        try:
-            p = (node.get_parameter(spec.name) if node.has_parameter(spec.name) else
-                 node.declare_parameter(spec.name, value, descriptor(spec)))
-        except (InvalidParameterValueException, InvalidParameterTypeException):
-            raise ConfigError(_override_reason(node, spec)) from None
+        p = _declare(node, spec, value)
         # an empty list in a params file has no type in ROS: it reads as not set
         flat[spec.name] = _plain(p.value) if p.value is not None else value
     return from_flat(cls, flat, base=_base(cls, defaults))
