@@ -53,3 +53,17 @@ def test_node_main_executor_priority_sets_fifo_or_warns():
 @pytest.mark.parametrize('priority', [0, None])
 def test_node_main_executor_priority_off_leaves_normal_scheduling(priority):
     assert _in_thread(priority) == (os.SCHED_OTHER, [])
+
+
+def test_node_main_executor_priority_must_stay_below_the_real_time_thread():
+    """Both nodes with a real-time thread refuse an executor at or above it (0: no order)."""
+    from slq_mpc.errors import ConfigError
+    from slq_mpc.ros.controller_settings import ControllerNodeSettings
+    from slq_mpc.ros.simulator_node import SimulatorNodeSettings
+    from slq_mpc.sim.errors import SimConfigError
+    with pytest.raises(ConfigError, match='executor_priority=80 must be below'):
+        ControllerNodeSettings(executor_priority=80)
+    with pytest.raises(SimConfigError, match='executor_priority=70 must be below'):
+        SimulatorNodeSettings(executor_priority=70)
+    assert ControllerNodeSettings(realtime_priority=0, executor_priority=90)
+    assert SimulatorNodeSettings(executor_priority=69).executor_priority == 69

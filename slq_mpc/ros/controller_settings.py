@@ -7,12 +7,13 @@ from dataclasses import dataclass
 
 from slq_mpc.core.errors import PolicyError
 from slq_mpc.errors import ConfigError
+from slq_mpc.models.robot import robot_setting
 from slq_mpc.mpc.control import ControllerSettings
 from slq_mpc.mpc.gates import GateSettings
 from slq_mpc.ros import lockstep as ls
-from slq_mpc.ros.node_main import EXECUTORS, executor_priority_setting
+from slq_mpc.ros.node_main import (EXECUTORS, check_executor_priority,
+                                   executor_priority_setting)
 from slq_mpc.settings import section, setting, validate
-from slq_mpc.models.robot import robot_setting
 
 BASE_OUTPUTS = ('auto', 'track_commands', 'cmd_vel', 'both')
 #: the estimate's body-twist variances (v_x, v_y, omega): the estimator tracks the pose,
@@ -77,10 +78,7 @@ class ControllerNodeSettings:
         validate(self)
         if sorted(self.track_order) != ['left', 'right']:
             raise PolicyError("track_order must contain 'left' and 'right'")
-        if self.realtime_priority and self.executor_priority >= self.realtime_priority:
-            raise ConfigError(f'executor_priority={self.executor_priority} must be below '
-                              f'realtime_priority={self.realtime_priority} (the control loop '
-                              'preempts the executor)')
+        check_executor_priority(self.executor_priority, self.realtime_priority, ConfigError)
         if len(self.track_joint_names) not in (0, 2):
             raise ConfigError('track_joint_names needs 2 names (left, right) or none, got '
                               f'{len(self.track_joint_names)}')

@@ -66,6 +66,16 @@ def executor_priority_setting(default: int):
                    read_only=True)
 
 
+def check_executor_priority(executor_priority: int, realtime_priority: int,
+                            error: type[Exception]) -> None:
+    """``error`` unless the executor runs below the node's real-time thread (either 0:
+    normal scheduling, no order to keep)."""
+    if realtime_priority and executor_priority >= realtime_priority:
+        raise error(f'executor_priority={executor_priority} must be below '
+                    f'realtime_priority={realtime_priority} (the real-time thread preempts '
+                    'the executor)')
+
+
 def _executor_priority(node) -> None:
     """SCHED_FIFO for the spinning thread at the node's ``executor_priority`` parameter (a
     callback holding the GIL is then not preempted by other processes while the node's

@@ -49,15 +49,16 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from std_msgs.msg import Header
 
+from slq_mpc.models.robot import robot_setting
 from slq_mpc.mpc.scheduling import make_realtime
 from slq_mpc.ros import lockstep as ls
-from slq_mpc.ros.node_main import EXECUTORS, executor_priority_setting, node_main
+from slq_mpc.ros.node_main import (EXECUTORS, check_executor_priority,
+                                   executor_priority_setting, node_main)
 from slq_mpc.ros.params import declare_robot, declare_settings
 from slq_mpc.ros.simulated_robot import SimulatedRobot, robot_configs
 from slq_mpc.settings import section, setting, validate
 from slq_mpc.sim.config import SimConfig
 from slq_mpc.sim.errors import SimConfigError
-from slq_mpc.models.robot import robot_setting
 
 
 @dataclass(frozen=True)
@@ -86,9 +87,8 @@ class SimulatorNodeSettings:
 
     def __post_init__(self):
         validate(self, SimConfigError)
-        if self.realtime_priority and self.executor_priority >= self.realtime_priority:
-            raise SimConfigError(f'executor_priority={self.executor_priority} must be below '
-                                 f'realtime_priority={self.realtime_priority}')
+        check_executor_priority(self.executor_priority, self.realtime_priority,
+                                SimConfigError)
         if self.sync.lockstep and len(self.robots) > 1:
             raise SimConfigError('lockstep hosts one robot (robots has '
                                  f'{len(self.robots)}); run one simulator per robot')
