@@ -226,7 +226,7 @@ class ControllerNode(ControllerLockstep, LifecycleNode):
 
     def _mark_received(self, topic: str, stamp: float) -> None:
         with self._inputs:
-            self._received[topic] = max(self._received.get(topic, -1.0), stamp)
+            self._received[topic] = max(self._received[topic], stamp)
             self._inputs.notify_all()
 
     # ------------------------------------------------------------------ callbacks

@@ -6,9 +6,9 @@ the wheel odometry in ``odom`` (continuous, drifts), both of ``base_link``.
 """
 from __future__ import annotations
 
-import numpy as np
-
 import math
+
+import numpy as np
 
 from geometry_msgs.msg import PointStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
